@@ -1,0 +1,11 @@
+# Validation configuration of Section 5.3.2 / Figure 7a: [0,8]^3, r = 1 m, U = 1 m/s^2, V = 5 m/s, H = 5, N = 1 antipodal.
+name: cube8_u1_v5_n1
+description: 'Validation configuration of Section 5.3.2 / Figure 7a: [0,8]^3, r =
+  1 m, U = 1 m/s^2, V = 5 m/s, H = 5, N = 1 antipodal.'
+domain: {type: cube, side: 8.0}
+v_max: 5.0
+u_max: 1.0
+dt: 0.1
+drones: {count: 1, radius: 1.0, generator: antipodal, seed: 0}
+mpc: {horizon: 5, q_position: 6.0, q_velocity: 1.0, r_input: 1.0, solver: fast, terminal: none}
+run: {time_limit_s: 60.0, goal_tolerance_m: 0.1}

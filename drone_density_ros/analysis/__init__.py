@@ -1,0 +1,1 @@
+"""analysis layer of drone_density_ros."""

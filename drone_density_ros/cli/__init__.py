@@ -1,0 +1,1 @@
+"""cli layer of drone_density_ros."""

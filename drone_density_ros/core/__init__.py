@@ -1,0 +1,1 @@
+"""The ROS-free core: plain Python + numpy (+ casadi for the MPC). Never imports rclpy."""

@@ -1,0 +1,470 @@
+"""Scenarios: the one YAML format every part of the package reads (nodes, MPC, experiments).
+
+A scenario fixes the airspace, the drones (safety radius, start, goal), the limits, the
+control period, the MPC settings and the run settings. Example (``config/default.yaml``)::
+
+    name: cube5_antipodal_n6
+    domain: {type: cube, side: 5.0}        # or {type: box, lower, upper} / {type: sphere, radius, centre}
+    v_max: 2.5                             # [m/s], 2-norm
+    u_max: 3.0                             # [m/s^2], 2-norm
+    dt: 0.1                                # [s]
+    drones:                                # generated ...
+      count: 6
+      radius: 1.0                          # [m] (or radii: [...], one per drone)
+      generator: antipodal                 # antipodal | random | opposite_faces | crossing
+      seed: 0
+    # drones:                              # ... or listed
+    #   - {radius: 1.0, start: [1, 1, 1], goal: [4, 4, 4]}
+    mpc: {horizon: 5, q_position: 6.0, q_velocity: 1.0, r_input: 1.0, solver: fast, terminal: none}
+    run: {time_limit_s: 60.0, goal_tolerance_m: 0.1}
+
+Loading validates everything and either returns a complete :class:`Scenario` or raises
+:class:`~.validation.ConfigError` naming the field and the problem; nothing is half-loaded.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .bounds import DELTA3, ball_volume, packing_number
+from .domain import Domain, domain_from_dict
+from .validation import (ConfigError, expect_choice, expect_int, expect_mapping,
+                         expect_number, expect_str, expect_vector, reject_unknown)
+
+__all__ = ['DroneSpec', 'MPCSettings', 'RunSettings', 'Scenario', 'GENERATORS', 'load_scenario',
+           'scenario_from_dict', 'generate_drones', 'validate_drones', 'SOLVERS', 'TERMINALS']
+
+GENERATORS = ('antipodal', 'random', 'opposite_faces', 'crossing')
+SOLVERS = ('fast', 'exact')
+TERMINALS = ('none', 'rest')
+
+
+@dataclass(frozen=True)
+class DroneSpec:
+    """One drone: safety radius r_i [m], start and goal positions [m; world frame]."""
+
+    radius: float
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """The joint MPC of Section 3.2.
+
+    Attributes
+    ----------
+    horizon : int
+        Prediction horizon H [steps of dt].
+    q_position, q_velocity, r_input : float
+        Weights: Qp = q_position I, Qv = q_velocity I, R = r_input I (paper: 6, 1, 1).
+    q_terminal : float
+        Extra weight on ||p(H) - goal||^2 (0 = the paper's cost).
+    terminal : str
+        ``'none'`` (the paper) or ``'rest'``: v(H) = 0, which makes the receding-horizon
+        problem recursively feasible (at the price of speed when H dt < v_max/u_max).
+    solver : str
+        ``'fast'`` (convexified QP, separation linearised around the previous plan) or
+        ``'exact'`` (nonconvex problem through CasADi + IPOPT).
+    max_sqp_iterations : int
+        Re-linearisations per tick for the fast solver.
+    symmetry_break : float
+        Magnitude [m/s^2] of the seeded deterministic lateral nudge that breaks symmetric
+        head-on saddles (the paper's code uses an unseeded random 0.05).
+    seed : int
+        Seed of the symmetry break.
+    """
+
+    horizon: int = 5
+    q_position: float = 6.0
+    q_velocity: float = 1.0
+    r_input: float = 1.0
+    q_terminal: float = 0.0
+    terminal: str = 'none'
+    solver: str = 'fast'
+    max_sqp_iterations: int = 2
+    symmetry_break: float = 0.05
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """When a closed-loop run ends and how it is classified (see :mod:`.metrics`).
+
+    Attributes
+    ----------
+    time_limit_s : float
+        Simulated-time limit [s] (never wall-clock).
+    goal_tolerance_m : float
+        A drone has reached its goal within this distance [m] ...
+    rest_speed_mps : float
+        ... and below this speed [m/s].
+    deadlock_window_s : float
+        Window W [s] over which progress is measured.
+    deadlock_progress_m : float
+        Progress below this [m] over the window (sum over drones of the decrease of each
+        drone's best distance to its goal so far) while not reached is a deadlock.
+    """
+
+    time_limit_s: float = 60.0
+    goal_tolerance_m: float = 0.1
+    rest_speed_mps: float = 0.1
+    deadlock_window_s: float = 10.0
+    deadlock_progress_m: float = 0.1
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, validated scenario (see the module docstring for the YAML form)."""
+
+    name: str
+    domain: Domain
+    drones: tuple[DroneSpec, ...]
+    v_max: float
+    u_max: float
+    dt: float = 0.1
+    mpc: MPCSettings = field(default_factory=MPCSettings)
+    run: RunSettings = field(default_factory=RunSettings)
+    description: str = ''
+
+    @property
+    def n(self) -> int:
+        """Number of drones N."""
+        return len(self.drones)
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Safety radii r_i [m], shape (N,)."""
+        return np.array([d.radius for d in self.drones], dtype=float)
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Start positions [m], shape (N, 3)."""
+        return np.array([d.start for d in self.drones], dtype=float).reshape(-1, 3)
+
+    @property
+    def goals(self) -> np.ndarray:
+        """Goal positions [m], shape (N, 3)."""
+        return np.array([d.goal for d in self.drones], dtype=float).reshape(-1, 3)
+
+    @property
+    def initial_state(self) -> np.ndarray:
+        """(N, 6) states at rest at the starts."""
+        return np.hstack([self.starts, np.zeros((self.n, 3))])
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with fields changed (``mpc`` and ``run`` may be given as dicts of changes)."""
+        for key in ('mpc', 'run'):
+            if isinstance(changes.get(key), Mapping):
+                changes[key] = dataclasses.replace(getattr(self, key), **changes[key])
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """YAML form with the drones listed explicitly (round-trips through :func:`scenario_from_dict`)."""
+        return {
+            'name': self.name, 'description': self.description, 'domain': self.domain.to_dict(),
+            'v_max': self.v_max, 'u_max': self.u_max, 'dt': self.dt,
+            'drones': [{'radius': d.radius, 'start': list(d.start), 'goal': list(d.goal)} for d in self.drones],
+            'mpc': dataclasses.asdict(self.mpc), 'run': dataclasses.asdict(self.run),
+        }
+
+
+# ---------------------------------------------------------------------------------------
+# Parsing
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario YAML file; errors name the file and the field."""
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(str(p), f'cannot read scenario file: {exc.strerror or exc}') from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(p), f'not valid YAML: {exc}') from None
+    if data is None:
+        raise ConfigError(str(p), 'the scenario file is empty')
+    try:
+        return scenario_from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f'{p.name}: {exc.field}', exc.problem) from None
+
+
+_TOP_KEYS = {'name', 'description', 'domain', 'drones', 'v_max', 'u_max', 'dt', 'mpc', 'run'}
+
+
+def _dataclass_from(spec: Any, cls, field_name: str, checks: dict):
+    spec = expect_mapping(spec if spec is not None else {}, field_name)
+    names = {f.name for f in dataclasses.fields(cls)}
+    reject_unknown(spec, names, field_name)
+    values = {}
+    for name, value in spec.items():
+        values[name] = checks[name](value, f'{field_name}.{name}')
+    return cls(**values)
+
+
+_MPC_CHECKS = {
+    'horizon': lambda v, f: expect_int(v, f, minimum=1, maximum=200),
+    'q_position': lambda v, f: expect_number(v, f, nonnegative=True),
+    'q_velocity': lambda v, f: expect_number(v, f, nonnegative=True),
+    'r_input': lambda v, f: expect_number(v, f, positive=True),
+    'q_terminal': lambda v, f: expect_number(v, f, nonnegative=True),
+    'terminal': lambda v, f: expect_choice(v, f, TERMINALS),
+    'solver': lambda v, f: expect_choice(v, f, SOLVERS),
+    'max_sqp_iterations': lambda v, f: expect_int(v, f, minimum=1, maximum=50),
+    'symmetry_break': lambda v, f: expect_number(v, f, nonnegative=True),
+    'seed': lambda v, f: expect_int(v, f, minimum=0),
+}
+
+_RUN_CHECKS = {
+    'time_limit_s': lambda v, f: expect_number(v, f, positive=True),
+    'goal_tolerance_m': lambda v, f: expect_number(v, f, positive=True),
+    'rest_speed_mps': lambda v, f: expect_number(v, f, positive=True),
+    'deadlock_window_s': lambda v, f: expect_number(v, f, positive=True),
+    'deadlock_progress_m': lambda v, f: expect_number(v, f, nonnegative=True),
+}
+
+
+def scenario_from_dict(data: Any) -> Scenario:
+    """Build and validate a :class:`Scenario` from its YAML form (see module docstring)."""
+    data = expect_mapping(data, 'scenario')
+    reject_unknown(data, _TOP_KEYS, '')
+    for key in ('domain', 'drones', 'v_max', 'u_max'):
+        if key not in data:
+            raise ConfigError(key, 'required field is missing')
+    name = expect_str(data.get('name', 'scenario'), 'name')
+    description = expect_str(data.get('description', ''), 'description')
+    domain = domain_from_dict(data['domain'], 'domain')
+    v_max = expect_number(data['v_max'], 'v_max', positive=True)
+    u_max = expect_number(data['u_max'], 'u_max', positive=True)
+    dt = expect_number(data.get('dt', 0.1), 'dt', positive=True, maximum=10.0)
+    mpc = _dataclass_from(data.get('mpc'), MPCSettings, 'mpc', _MPC_CHECKS)
+    run = _dataclass_from(data.get('run'), RunSettings, 'run', _RUN_CHECKS)
+    drones = _parse_drones(data['drones'], domain)
+    validate_drones(domain, drones)
+    return Scenario(name=name, domain=domain, drones=drones, v_max=v_max, u_max=u_max, dt=dt,
+                    mpc=mpc, run=run, description=description)
+
+
+_GEN_KEYS = {'count', 'radius', 'radii', 'generator', 'seed', 'margin_m', 'min_travel_m'}
+
+
+def _parse_drones(spec: Any, domain: Domain) -> tuple[DroneSpec, ...]:
+    if isinstance(spec, list):
+        if not spec:
+            raise ConfigError('drones', 'the list is empty: at least one drone is required')
+        out = []
+        for i, item in enumerate(spec):
+            f = f'drones[{i}]'
+            item = expect_mapping(item, f)
+            reject_unknown(item, {'radius', 'start', 'goal', 'name'}, f)
+            for key in ('radius', 'start', 'goal'):
+                if key not in item:
+                    raise ConfigError(f'{f}.{key}', 'required field is missing')
+            out.append(DroneSpec(expect_number(item['radius'], f'{f}.radius', positive=True),
+                                 tuple(expect_vector(item['start'], f'{f}.start')),
+                                 tuple(expect_vector(item['goal'], f'{f}.goal'))))
+        return tuple(out)
+    spec = expect_mapping(spec, 'drones')
+    reject_unknown(spec, _GEN_KEYS, 'drones')
+    if 'count' not in spec:
+        raise ConfigError('drones.count', 'required field is missing (or list the drones explicitly)')
+    count = expect_int(spec['count'], 'drones.count', minimum=1)
+    if 'radii' in spec:
+        if 'radius' in spec:
+            raise ConfigError('drones.radii', "give either 'radius' or 'radii', not both")
+        if not isinstance(spec['radii'], list) or len(spec['radii']) != count:
+            raise ConfigError('drones.radii', f'must be a list of {count} radii (one per drone)')
+        radii = np.array([expect_number(r, f'drones.radii[{i}]', positive=True) for i, r in enumerate(spec['radii'])])
+    else:
+        if 'radius' not in spec:
+            raise ConfigError('drones.radius', 'required field is missing')
+        radii = np.full(count, expect_number(spec['radius'], 'drones.radius', positive=True))
+    generator = expect_choice(spec.get('generator', 'antipodal'), 'drones.generator', GENERATORS)
+    seed = expect_int(spec.get('seed', 0), 'drones.seed', minimum=0)
+    margin = expect_number(spec.get('margin_m', 0.1), 'drones.margin_m', nonnegative=True)
+    min_travel = expect_number(spec.get('min_travel_m', 1.0), 'drones.min_travel_m', nonnegative=True)
+    check_packing_bound(domain, radii, 'drones.count')
+    starts, goals = generate_drones(generator, domain, radii, seed, margin_m=margin, min_travel_m=min_travel)
+    return tuple(DroneSpec(float(r), tuple(map(float, s)), tuple(map(float, g))) for r, s, g in zip(radii, starts, goals))
+
+
+def check_packing_bound(domain: Domain, radii: np.ndarray, field_name: str) -> None:
+    """Refuse populations whose safety balls cannot fit: sum V(B_ri) > delta3 |Omega| (Thm 1)."""
+    radii = np.asarray(radii, float)
+    total = float(sum(ball_volume(r) for r in radii))
+    if total > DELTA3 * domain.volume * (1 + 1e-12):
+        r_max = float(radii.max())
+        bound = packing_number(domain.volume, r_max)
+        raise ConfigError(field_name, (
+            f'{len(radii)} drones exceed the packing bound of Theorem 1: their safety balls total '
+            f'{total:.1f} m^3 > delta3*|Omega| = {DELTA3 * domain.volume:.1f} m^3; with r = {r_max:g} m '
+            f'at most N <= {math.floor(bound)} (delta3|Omega|/V(B_r) = {bound:.2f}) fit'))
+
+
+def validate_drones(domain: Domain, drones: tuple[DroneSpec, ...]) -> None:
+    """Every start and goal ball inside the domain; starts (and goals) pairwise >= r_i + r_j."""
+    if not drones:
+        raise ConfigError('drones', 'at least one drone is required')
+    radii = np.array([d.radius for d in drones])
+    for key in ('start', 'goal'):
+        pts = np.array([getattr(d, key) for d in drones], float)
+        clear = domain.clearance(pts)
+        for i in np.flatnonzero(clear < radii - 1e-9):
+            raise ConfigError(f'drones[{i}].{key}', (
+                f'the safety ball of radius {radii[i]:g} m at {list(np.round(pts[i], 4))} leaves the domain '
+                f'(boundary clearance {clear[i]:.3f} m < r = {radii[i]:g} m)'))
+        if len(pts) > 1:
+            d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
+            need = radii[:, None] + radii[None, :]
+            bad = np.argwhere(np.triu(d < need - 1e-9, 1))
+            if len(bad):
+                i, j = bad[0]
+                raise ConfigError(f'drones[{i}].{key}', (
+                    f'{key}s of drones {i} and {j} are {d[i, j]:.3f} m apart, closer than '
+                    f'r_{i} + r_{j} = {need[i, j]:g} m'))
+    check_packing_bound(domain, radii, 'drones')
+
+
+# ---------------------------------------------------------------------------------------
+# Generators
+
+
+def generate_drones(kind: str, domain: Domain, radii: np.ndarray, seed: int, margin_m: float = 0.1,
+                    min_travel_m: float = 1.0, attempts: int = 40) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and goals for ``len(radii)`` drones, deterministic in ``seed``.
+
+    * ``antipodal``: random separated starts; goal = point reflection of the start through
+      the domain centre (as in the paper's code), so the goals are separated too.
+    * ``random``: starts and goals each an independent random separated set.
+    * ``opposite_faces``: starts in a slab at the low-x side (even drones) or high-x side
+      (odd drones), goal = point reflection through the centre: two-way traffic across the
+      mid-plane, the cut-set situation of Theorem 4.
+    * ``crossing``: evenly spaced on a horizontal circle around the centre (or, when a
+      circle is too small, a Fibonacci sphere), each drone to the opposite point.
+
+    Separation used when placing: r_i + r_j + ``margin_m``; every drone travels at least
+    ``min_travel_m``. Raises :class:`ConfigError` on ``drones.count`` when no placement is
+    found in ``attempts`` restarts.
+    """
+    radii = np.asarray(radii, float)
+    n = len(radii)
+    rng = np.random.default_rng(seed)
+    region = domain.admissible_centres(float(radii.max()))
+    centre = domain.center
+    if kind == 'crossing':
+        return _crossing(domain, radii, rng, margin_m)
+    for _ in range(attempts):
+        if kind == 'antipodal':
+            starts = _sequential(region, radii, rng, margin_m,
+                                 accept=lambda p: 2 * np.linalg.norm(p - centre) >= min_travel_m)
+            if starts is not None:
+                return starts, 2 * centre - starts
+        elif kind == 'random':
+            starts = _sequential(region, radii, rng, margin_m)
+            goals = _sequential(region, radii, rng, margin_m) if starts is not None else None
+            if goals is not None and np.all(np.linalg.norm(goals - starts, axis=1) >= min_travel_m):
+                return starts, goals
+        elif kind == 'opposite_faces':
+            lo, hi = region.bounding_box
+            slab = max(0.25 * (hi[0] - lo[0]), 1e-6)
+            side = np.where(np.arange(n) % 2 == 0, -1.0, 1.0)
+
+            def in_slab(p, i, side=side, depth=0.5 * (hi[0] - lo[0]) - slab):
+                return side[i] * (p[0] - centre[0]) >= depth and 2 * np.linalg.norm(p - centre) >= min_travel_m
+
+            starts = _sequential(region, radii, rng, margin_m, accept_i=in_slab)
+            if starts is not None:
+                return starts, 2 * centre - starts
+        else:
+            raise ConfigError('drones.generator', f"must be one of {', '.join(GENERATORS)}, got {kind!r}")
+    placed = _lattice_subset(kind, region, radii, rng, margin_m, min_travel_m, centre)
+    if placed is not None:
+        return placed
+    raise ConfigError('drones.count', (
+        f'could not place {n} drones ({kind}, seed {seed}) with pairwise separation r_i + r_j + '
+        f'{margin_m:g} m in {attempts} attempts; lower the count or the radius'))
+
+
+def _lattice_subset(kind, region, radii, rng, margin, min_travel, centre):
+    """Dense fallback when random addition gets stuck: a random subset of the best lattice
+    with spacing 2 r_max + margin (antipodal and random kinds only).
+    """
+    from .packing import best_lattice_points
+
+    if kind not in ('antipodal', 'random'):
+        return None
+    n = len(radii)
+    pts, _ = best_lattice_points(region, 2 * float(radii.max()) + margin)
+    if kind == 'antipodal':
+        pts = pts[2 * np.linalg.norm(pts - centre, axis=1) >= min_travel]
+        if len(pts) < n:
+            return None
+        starts = pts[rng.permutation(len(pts))[:n]]
+        return starts, 2 * centre - starts
+    if len(pts) < n:
+        return None
+    for _ in range(200):
+        starts = pts[rng.permutation(len(pts))[:n]]
+        goals = pts[rng.permutation(len(pts))[:n]]
+        if np.all(np.linalg.norm(goals - starts, axis=1) >= min_travel):
+            return starts, goals
+    return None
+
+
+def _sequential(region: Domain, radii: np.ndarray, rng: np.random.Generator, margin: float,
+                accept=None, accept_i=None, tries_per_drone: int = 4000) -> np.ndarray | None:
+    """Random sequential addition of separated points in ``region`` (None when stuck)."""
+    pts = np.zeros((len(radii), 3))
+    for i, r in enumerate(radii):
+        cand = region.sample_uniform(rng, tries_per_drone)
+        ok = np.ones(len(cand), bool)
+        if i:
+            d = np.linalg.norm(cand[:, None, :] - pts[None, :i, :], axis=-1)
+            ok &= np.all(d >= radii[None, :i] + r + margin, axis=1)
+        idx = np.flatnonzero(ok)
+        chosen = None
+        for k in idx:
+            p = cand[k]
+            if (accept is None or accept(p)) and (accept_i is None or accept_i(p, i)):
+                chosen = p
+                break
+        if chosen is None:
+            return None
+        pts[i] = chosen
+    return pts
+
+
+def _crossing(domain: Domain, radii: np.ndarray, rng: np.random.Generator, margin: float):
+    n = len(radii)
+    region = domain.admissible_centres(float(radii.max()))
+    centre = domain.center
+    lo, hi = region.bounding_box
+    ring = float(np.min(hi - lo) / 2.0) if domain.kind != 'sphere' else float(region.radius)
+    need = 2 * float(radii.max()) + margin
+    phase = rng.uniform(0, 2 * math.pi)
+    ang = phase + 2 * math.pi * np.arange(n) / n
+    starts = centre + ring * np.stack([np.cos(ang), np.sin(ang), np.zeros(n)], axis=1)
+    if n > 1 and 2 * ring * math.sin(math.pi / n) < need:
+        k = np.arange(n) + 0.5
+        phi = np.arccos(1 - 2 * k / n)
+        theta = math.pi * (1 + 5 ** 0.5) * k + phase
+        starts = centre + ring * np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], 1)
+        d = np.linalg.norm(starts[:, None] - starts[None], axis=-1) + np.eye(n) * 1e9
+        if d.min() < need:
+            raise ConfigError('drones.count', (
+                f'{n} drones do not fit on a crossing circle or sphere of radius {ring:.2f} m with separation '
+                f'{need:g} m; lower the count or the radius'))
+    return starts, 2 * centre - starts
+

@@ -1,0 +1,1 @@
+"""io layer of drone_density_ros."""

@@ -1,0 +1,1 @@
+"""nodes layer of drone_density_ros."""

@@ -1,0 +1,93 @@
+"""Domains (volume, area, containment, admissible centres) and the double integrator."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drone_density_ros.core.domain import Box, Sphere, cube, domain_from_dict
+from drone_density_ros.core.dynamics import DoubleIntegrator, clamp_norm, step, transition_matrices
+from drone_density_ros.core.validation import ConfigError
+
+
+def test_cube_and_box_geometry():
+    c = cube(5.0)
+    assert c.volume == 125.0 and c.surface_area == 150.0
+    assert np.allclose(c.center, 2.5)
+    b = Box((0, 0, 0), (2, 3, 4))
+    assert b.volume == 24 and b.surface_area == 2 * (6 + 12 + 8)
+    assert c.contains_ball(np.array([1.0, 1.0, 1.0]), 1.0)
+    assert not c.contains_ball(np.array([0.99, 2.5, 2.5]), 1.0)
+    assert c.clearance(np.array([[2.5, 2.5, 2.5], [-1.0, 2.5, 2.5]])).tolist() == [2.5, -1.0]
+    inner = c.admissible_centres(1.0)
+    assert inner.lower == (1.0, 1.0, 1.0) and inner.upper == (4.0, 4.0, 4.0)
+    with pytest.raises(ValueError, match='does not fit'):
+        c.admissible_centres(2.5)
+
+
+def test_sphere_geometry():
+    s = Sphere((1.0, 2.0, 3.0), 3.1)
+    assert s.volume == pytest.approx(4 / 3 * math.pi * 3.1 ** 3)
+    assert s.surface_area == pytest.approx(4 * math.pi * 3.1 ** 2)
+    assert s.contains_ball(np.array([1.0, 2.0, 5.1]), 1.0)
+    assert not s.contains_ball(np.array([1.0, 2.0, 5.2]), 1.0)
+    assert s.admissible_centres(1.0).radius == pytest.approx(2.1)
+
+
+@pytest.mark.parametrize('domain', [cube(4.0), Sphere((0, 0, 0), 2.0), Box((-1, 0, 2), (3, 1, 5))])
+def test_uniform_samples_lie_inside(domain):
+    pts = domain.sample_uniform(np.random.default_rng(0), 500)
+    assert np.all(domain.clearance(pts) >= 0)
+    assert domain_from_dict(domain.to_dict()) == domain
+
+
+@pytest.mark.parametrize('spec,msg', [
+    ({'type': 'cube', 'side': -1}, 'domain.side: must be positive'),
+    ({'type': 'cube', 'side': 'five'}, 'domain.side: must be a number'),
+    ({'type': 'sphere', 'radius': 3, 'centre': [0, 0]}, 'domain.centre: must have 3 components'),
+    ({'type': 'torus'}, "domain.type: must be one of"),
+    ({'type': 'cube', 'side': 5, 'sides': 4}, 'domain.sides: unknown key'),
+    ({'type': 'box', 'lower': [0, 0, 0], 'upper': [1, 0, 1]}, 'upper'),
+])
+def test_domain_errors_name_the_field(spec, msg):
+    with pytest.raises(ConfigError, match=msg):
+        domain_from_dict(spec)
+
+
+def test_matrices_are_the_papers():
+    a, b = transition_matrices(0.1)
+    assert np.allclose(a[:3, 3:], 0.1 * np.eye(3)) and np.allclose(a[3:, :3], 0)
+    assert np.allclose(b[:3], 0.005 * np.eye(3)) and np.allclose(b[3:], 0.1 * np.eye(3))
+    x = np.arange(6.0)
+    u = np.array([0.3, -0.2, 1.0])
+    assert np.allclose(step(x, u, 0.1), a @ x + b @ u)
+
+
+@pytest.mark.parametrize('k', [1, 7, 40])
+def test_constant_acceleration_matches_closed_form(k):
+    dt = 0.1
+    x = np.array([1.0, -2.0, 0.5, 0.3, 0.0, -0.4])
+    u = np.array([0.5, 1.0, -0.25])
+    for _ in range(k):
+        x = step(x, u, dt)
+    t = k * dt
+    p0, v0 = np.array([1.0, -2.0, 0.5]), np.array([0.3, 0.0, -0.4])
+    assert np.allclose(x[:3], p0 + v0 * t + 0.5 * u * t * t, atol=1e-12)
+    assert np.allclose(x[3:], v0 + u * t, atol=1e-12)
+
+
+def test_plant_enforces_two_norm_limits():
+    plant = DoubleIntegrator(v_max=2.5, u_max=3.0)
+    x = np.zeros((2, 6))
+    x[1, 3:] = [2.4, 0, 0]
+    nxt, u_clamped, v_clamped = plant.step(x, np.array([[2.0, 2.0, 2.0], [3.0, 0, 0]]))
+    assert u_clamped.tolist() == [True, False]      # ||(2,2,2)|| = 3.46 > 3 (per-axis bounds would pass)
+    assert v_clamped.tolist() == [False, True]      # 2.4 + 0.3 > 2.5
+    assert np.linalg.norm(nxt[0, 3:]) == pytest.approx(0.3)
+    assert np.linalg.norm(nxt[1, 3:]) == pytest.approx(2.5)
+    assert plant.within_limits(nxt)
+    assert plant.stopping_time == pytest.approx(2.5 / 3) and plant.stopping_distance == pytest.approx(6.25 / 6)
+    with pytest.raises(ValueError, match='u_max'):
+        DoubleIntegrator(v_max=1.0, u_max=0.0)
+    w, over = clamp_norm(np.array([[3.0, 4.0, 0.0]]), 1.0)
+    assert over.tolist() == [True] and np.allclose(w, [[0.6, 0.8, 0.0]])
