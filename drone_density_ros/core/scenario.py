@@ -76,8 +76,10 @@ class MPCSettings:
     max_sqp_iterations : int
         Re-linearisations per tick for the fast solver.
     symmetry_break : float
-        Magnitude [m/s^2] of the seeded deterministic lateral nudge that breaks symmetric
-        head-on saddles (the paper's code uses an unseeded random 0.05).
+        Largest tilt [rad] of the linearised separation normals toward a seeded, fixed
+        direction per pair (``fast``), and the magnitude [m/s^2] of the seeded lateral
+        nudge added to the warm start (``exact``); breaks the saddle of symmetric swaps
+        deterministically (the paper's code adds an unseeded random 0.05 m/s^2 nudge).
     seed : int
         Seed of the symmetry break.
     """
@@ -90,7 +92,7 @@ class MPCSettings:
     terminal: str = 'none'
     solver: str = 'fast'
     max_sqp_iterations: int = 2
-    symmetry_break: float = 0.05
+    symmetry_break: float = 0.1
     seed: int = 0
 
 

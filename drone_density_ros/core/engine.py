@@ -1,0 +1,192 @@
+"""Headless lock-step closed loop: the same step the ROS graph runs, without ROS.
+
+Each tick: classify the state (:func:`.metrics.classify`), solve the joint MPC
+(:class:`.mpc.JointMPC`) on the true states, apply the first input to the plant (the exact
+double integrator with its physical limits, :class:`.dynamics.DoubleIntegrator`), advance
+the simulated clock by dt. Deterministic for a given scenario and MPC seed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .dynamics import DoubleIntegrator
+from .metrics import ProgressTracker, classify, goal_distances, trajectory_metrics
+from .mpc import JointMPC, MPCResult
+from .safety import min_separation, violations
+from .scenario import Scenario
+
+__all__ = ['Engine', 'RunResult', 'simulate', 'SUMMARY_KEYS']
+
+SUMMARY_KEYS = ('outcome', 'steps', 'sim_time_s', 'min_separation_m', 'min_separation_margin_m', 'fallbacks',
+                'step_ms_median', 'step_ms_p95')
+
+
+@dataclass
+class RunResult:
+    """A closed-loop run: per-tick records and the summary.
+
+    Attributes
+    ----------
+    outcome : str
+        ``reached``, ``deadlock``, ``infeasible`` or ``time_limit`` (:mod:`.metrics`).
+    times : array (T+1,)
+        Simulated time of each state [s].
+    states : array (T+1, N, 6)
+        Positions [m] and velocities [m/s].
+    inputs : array (T, N, 3)
+        Applied inputs [m/s^2].
+    step_s : array (T,)
+        Wall time of each controller call [s].
+    statuses, fallbacks : list of str
+        MPC status and fallback kind (or '') per tick.
+    iterations, pairs_kept : array (T,)
+        Solver iterations and pairs kept after pruning per tick.
+    min_separation_m, min_margin_m : array (T+1,)
+        Smallest pairwise distance and distance minus r_k + r_l per state [m].
+    goal_distance_m : array (T+1, N)
+        Distance of each drone to its goal [m].
+    violations : list of (tick, k, l, depth_m)
+        Separation violations of the closed loop (should be empty).
+    clamps : dict
+        How often the plant clamped the input or the speed (should be zero).
+    wall_time_s : float
+        Wall time of the whole run [s].
+    """
+
+    scenario: Scenario
+    outcome: str
+    times: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    step_s: np.ndarray
+    statuses: list
+    fallbacks: list
+    iterations: np.ndarray
+    pairs_kept: np.ndarray
+    min_separation_m: np.ndarray
+    min_margin_m: np.ndarray
+    goal_distance_m: np.ndarray
+    violations: list
+    clamps: dict
+    wall_time_s: float
+    plans: list = field(default_factory=list)
+
+    def summary(self) -> dict:
+        """The run's summary (the keys of ``simulate --json``)."""
+        sc = self.scenario
+        step_ms = self.step_s * 1000.0
+        metrics = trajectory_metrics(self.states[:, :, :3], sc.radii, sc.dt)
+        counts = Counter(self.statuses)
+        fb = Counter(f for f in self.fallbacks if f)
+        reached_at = float(self.times[-1]) if self.outcome == 'reached' else None
+        return {
+            'scenario': sc.name, 'n_drones': sc.n, 'solver': sc.mpc.solver, 'horizon': sc.mpc.horizon,
+            'terminal': sc.mpc.terminal, 'outcome': self.outcome, 'steps': int(len(self.inputs)),
+            'sim_time_s': float(self.times[-1]), 'time_to_goal_s': reached_at,
+            'min_separation_m': float(self.min_separation_m.min()) if sc.n > 1 else None,
+            'min_separation_margin_m': float(self.min_margin_m.min()) if sc.n > 1 else None,
+            'violations': len(self.violations), 'fallbacks': int(sum(fb.values())), 'fallback_kinds': dict(fb),
+            'statuses': dict(counts),
+            'step_ms_median': float(np.median(step_ms)) if step_ms.size else 0.0,
+            'step_ms_p95': float(np.percentile(step_ms, 95)) if step_ms.size else 0.0,
+            'step_ms_max': float(step_ms.max()) if step_ms.size else 0.0,
+            'step_ms_mean': float(step_ms.mean()) if step_ms.size else 0.0,
+            'iterations_mean': float(self.iterations.mean()) if self.iterations.size else 0.0,
+            'max_distance_m': metrics['max_distance_m'], 'mean_pairwise_distance_m': metrics['mean_pairwise_distance_m'],
+            'mean_step_distance_m': metrics['mean_step_distance_m'], 'jerk_integral_m2ps5': metrics['jerk_integral_m2ps5'],
+            'jerk_mean_mps3': metrics['jerk_mean_mps3'],
+            'final_goal_distance_max_m': float(self.goal_distance_m[-1].max()),
+            'accel_clamps': self.clamps['accel'], 'speed_clamps': self.clamps['speed'],
+            'wall_time_s': self.wall_time_s,
+        }
+
+    def save_npz(self, path) -> None:
+        """Write the per-tick arrays to a compressed ``.npz`` file."""
+        np.savez_compressed(path, times=self.times, states=self.states, inputs=self.inputs, step_s=self.step_s,
+                            iterations=self.iterations, pairs_kept=self.pairs_kept, min_separation_m=self.min_separation_m,
+                            min_margin_m=self.min_margin_m, goal_distance_m=self.goal_distance_m,
+                            statuses=np.array(self.statuses), fallbacks=np.array(self.fallbacks),
+                            radii=self.scenario.radii, goals=self.scenario.goals)
+
+
+class Engine:
+    """Step-by-step closed loop of one scenario; :func:`simulate` runs it to the end.
+
+    The ROS graph runs exactly this sequence, split across nodes: the coordinator calls
+    :meth:`control`, each drone simulator applies :meth:`plant_step` to its own state.
+    """
+
+    def __init__(self, scenario: Scenario, controller: JointMPC | None = None):
+        self.scenario = scenario
+        self.mpc = controller or JointMPC.from_scenario(scenario)
+        self.plant = DoubleIntegrator(scenario.v_max, scenario.u_max, scenario.dt)
+        self.goals = scenario.goals.copy()
+        self.tracker = ProgressTracker(self.goals, scenario.run, scenario.dt)
+        self.state = scenario.initial_state.copy()
+        self.t = 0.0
+        self.tick = 0
+        self.no_plan_streak = 0
+        self.tracker.update(self.state)
+
+    def outcome(self) -> str | None:
+        """The outcome decided now, or None."""
+        return classify(self.state, self.goals, self.t, self.scenario.run, self.tracker, self.no_plan_streak)
+
+    def control(self) -> MPCResult:
+        """Solve the joint MPC for the current state."""
+        res = self.mpc.solve(self.state, self.goals)
+        self.no_plan_streak = 0 if res.verified else self.no_plan_streak + 1
+        return res
+
+    def plant_step(self, u: np.ndarray):
+        """Apply inputs (N, 3) for one period; returns the clamp flags (accel, speed)."""
+        self.state, u_over, v_over = self.plant.step(self.state, u)
+        self.tick += 1
+        self.t = self.tick * self.scenario.dt
+        self.tracker.update(self.state)
+        return u_over, v_over
+
+
+def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None) -> RunResult:
+    """Run ``scenario`` in lock-step until its outcome is decided (simulated time only).
+
+    ``on_tick(engine, result)`` is called after every controller call (progress display).
+    """
+    eng = Engine(scenario)
+    sc = scenario
+    states, inputs, step_s, statuses, fallbacks, iters, kept, plans = [eng.state.copy()], [], [], [], [], [], [], []
+    viol, clamps = [], Counter(accel=0, speed=0)
+    t_start = time.perf_counter()
+    outcome = eng.outcome()
+    while outcome is None:
+        res = eng.control()
+        u_over, v_over = eng.plant_step(res.u0)
+        clamps['accel'] += int(u_over.sum())
+        clamps['speed'] += int(v_over.sum())
+        states.append(eng.state.copy())
+        inputs.append(res.u0)
+        step_s.append(res.solve_time_s)
+        statuses.append(res.status)
+        fallbacks.append(res.fallback or '')
+        iters.append(res.iterations)
+        kept.append(res.pairs_kept)
+        if keep_plans:
+            plans.append(res.plan_states[:, :, :3])
+        viol += [(eng.tick, k, l, depth) for k, l, depth in violations(eng.state[:, :3], sc.radii)]
+        if on_tick is not None:
+            on_tick(eng, res)
+        outcome = eng.outcome()
+    st = np.array(states)
+    seps = [min_separation(s[:, :3], sc.radii) for s in st]
+    return RunResult(
+        scenario=sc, outcome=outcome, times=np.arange(len(st)) * sc.dt, states=st,
+        inputs=np.array(inputs).reshape(-1, sc.n, 3), step_s=np.array(step_s), statuses=statuses, fallbacks=fallbacks,
+        iterations=np.array(iters), pairs_kept=np.array(kept),
+        min_separation_m=np.array([s[0] for s in seps]), min_margin_m=np.array([s[1] for s in seps]),
+        goal_distance_m=goal_distances(st[:, :, :3], sc.goals), violations=viol, clamps=dict(clamps),
+        wall_time_s=time.perf_counter() - t_start, plans=plans)

@@ -1,0 +1,141 @@
+"""The one definition of "reached", "deadlock" and the run outcome, plus trajectory metrics.
+
+Used by the headless engine, the ROS coordinator, monitor and swarm bring-up, and the bag
+analysis alike.
+
+Definitions (all times are *simulated* seconds, never wall-clock):
+
+* **reached**: every drone within ``goal_tolerance_m`` of its goal and slower than
+  ``rest_speed_mps``.
+* **progress** over a window W: with b_i(t) = min_{s <= t} ||p_i(s) - goal_i|| each drone's
+  best distance to its goal so far, progress(t) = sum_i [b_i(t - W) - b_i(t)] [m]: how much
+  closer the swarm got, counting only new best approaches (oscillation earns nothing).
+* **deadlock** at t: not reached, t >= W, and progress(t) < ``deadlock_progress_m``.
+* **infeasible**: the controller produced no verified plan for ``INFEASIBLE_TICKS``
+  consecutive ticks (it is braking blind).
+* **time_limit**: t >= ``time_limit_s`` without any of the above.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from .scenario import RunSettings
+
+__all__ = ['OUTCOMES', 'INFEASIBLE_TICKS', 'goal_distances', 'is_reached', 'ProgressTracker', 'classify',
+           'jerk_series', 'trajectory_metrics']
+
+OUTCOMES = ('reached', 'deadlock', 'infeasible', 'time_limit')
+INFEASIBLE_TICKS = 10
+"""Consecutive ticks without a verified plan that end a run as ``infeasible`` (1 s at 10 Hz)."""
+
+
+def goal_distances(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """||p_i - goal_i|| per drone [m]."""
+    return np.linalg.norm(np.asarray(positions, float)[..., :3] - np.asarray(goals, float), axis=-1)
+
+
+def is_reached(states: np.ndarray, goals: np.ndarray, run: RunSettings) -> bool:
+    """Every drone within the goal tolerance and below the rest speed."""
+    x = np.asarray(states, float)
+    return bool(np.all(goal_distances(x[:, :3], goals) <= run.goal_tolerance_m)
+                and np.all(np.linalg.norm(x[:, 3:6], axis=1) <= run.rest_speed_mps))
+
+
+class ProgressTracker:
+    """Progress toward the goals over a sliding window (see the module docstring).
+
+    Feed it one configuration per tick with :meth:`update`; :meth:`progress` is the swarm's
+    progress over the last ``window_s`` and :meth:`deadlocked` applies the definition.
+    """
+
+    def __init__(self, goals: np.ndarray, run: RunSettings, dt: float):
+        self.run = run
+        self.dt = float(dt)
+        self.window_ticks = max(1, int(round(run.deadlock_window_s / dt)))
+        self.reset(goals)
+
+    def reset(self, goals: np.ndarray) -> None:
+        """Start over (e.g. when goals change)."""
+        self.goals = np.asarray(goals, float).copy()
+        self.best: np.ndarray | None = None
+        self.history: deque = deque(maxlen=self.window_ticks + 1)
+
+    def update(self, positions: np.ndarray) -> None:
+        """Record the configuration of one tick."""
+        d = goal_distances(np.asarray(positions, float)[:, :3], self.goals)
+        self.best = d if self.best is None else np.minimum(self.best, d)
+        self.history.append(float(self.best.sum()))
+
+    @property
+    def elapsed_s(self) -> float:
+        """Simulated time covered by the history [s]."""
+        return (len(self.history) - 1) * self.dt
+
+    def progress(self) -> float:
+        """sum_i [b_i(t - W) - b_i(t)] over the window (or since the start, if shorter) [m]."""
+        if len(self.history) < 2:
+            return float('inf')
+        return self.history[0] - self.history[-1]
+
+    def deadlocked(self) -> bool:
+        """Full window elapsed and progress below ``deadlock_progress_m``."""
+        return len(self.history) > self.window_ticks and self.progress() < self.run.deadlock_progress_m
+
+
+def classify(states: np.ndarray, goals: np.ndarray, t: float, run: RunSettings, tracker: ProgressTracker,
+             no_plan_streak: int) -> str | None:
+    """The outcome decided at time t [s], or None while the run continues (order: reached,
+    infeasible, deadlock, time limit).
+    """
+    if is_reached(states, goals, run):
+        return 'reached'
+    if no_plan_streak >= INFEASIBLE_TICKS:
+        return 'infeasible'
+    if tracker.deadlocked():
+        return 'deadlock'
+    if t >= run.time_limit_s - 1e-9:
+        return 'time_limit'
+    return None
+
+
+def jerk_series(positions: np.ndarray, dt: float) -> np.ndarray:
+    """Jerk, the third time derivative of position, by third finite differences [m/s^3].
+
+    positions: (T, N, 3) sampled every dt; returns (T - 3, N, 3). For the double integrator
+    with piecewise-constant inputs this equals (u(t+1) - u(t)) / dt.
+    """
+    p = np.asarray(positions, float)
+    if len(p) < 4:
+        return np.zeros((0,) + p.shape[1:])
+    return np.diff(p, n=3, axis=0) / dt ** 3
+
+
+def trajectory_metrics(positions: np.ndarray, radii: np.ndarray, dt: float) -> dict:
+    """Paper-style metrics of a trajectory (T, N, 3).
+
+    Returns min/max/mean pairwise centre distance [m] over all pairs and samples, the mean
+    distance flown per step [m], the jerk integral sum ||j||^2 dt over drones and time
+    [m^2/s^5], the mean jerk norm [m/s^3], and the minimum separation margin [m].
+    """
+    p = np.asarray(positions, float)
+    t, n = p.shape[0], p.shape[1]
+    out = {}
+    if n > 1:
+        i, j = np.triu_indices(n, 1)
+        d = np.linalg.norm(p[:, i] - p[:, j], axis=-1)
+        r = np.asarray(radii, float)
+        out.update(min_distance_m=float(d.min()), max_distance_m=float(d.max()), mean_pairwise_distance_m=float(d.mean()),
+                   min_separation_margin_m=float((d - (r[i] + r[j])).min()))
+    else:
+        out.update(min_distance_m=float('inf'), max_distance_m=0.0, mean_pairwise_distance_m=0.0,
+                   min_separation_margin_m=float('inf'))
+    steps = np.linalg.norm(np.diff(p, axis=0), axis=-1) if t > 1 else np.zeros((0, n))
+    out['mean_step_distance_m'] = float(steps.mean()) if steps.size else 0.0
+    jk = jerk_series(p, dt)
+    jn = np.linalg.norm(jk, axis=-1)
+    out['jerk_integral_m2ps5'] = float((jn ** 2).sum() * dt)
+    out['jerk_mean_mps3'] = float(jn.mean()) if jn.size else 0.0
+    return out

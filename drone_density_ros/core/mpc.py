@@ -1,0 +1,385 @@
+"""The joint MPC of Section 3.2: one optimisation over all drones per tick, never an unsafe input.
+
+:class:`JointMPC` is built once per (drones, horizon, domain, limits, weights) and called
+every control period with the current states and goals; it returns an :class:`MPCResult`
+(in the spirit of scipy's ``OptimizeResult``) with the first input per drone, the whole
+predicted plan, status, timing, iterations, the minimum predicted separation and which
+constraints were active.
+
+Problem (paper, Section 3.2): minimise sum_k sum_h ||p_k(h) - goal_k||^2_Qp + ||v_k(h)||^2_Qv
++ ||u_k(h)||^2_R subject to the double integrator, ||p_k(h) - p_l(h)|| >= r_k + r_l,
+||u|| <= u_max, ||v|| <= v_max (2-norms) and B_{r_k}(p_k(h)) inside the airspace.
+
+Back-ends (``MPCSettings.solver``): ``fast`` (:mod:`.mpc_fast`, the problem convexified
+around the shifted previous plan, one to a few re-linearisations per tick) and ``exact``
+(:mod:`.mpc_exact`, the nonconvex problem with CasADi + IPOPT).
+
+Safety, which the paper's controller lacks:
+
+1. a solution is accepted only after :func:`.safety.check_plan` passes on its exact
+   roll-out with the *true* nonconvex constraints, for every pair (pruned ones included);
+2. otherwise the previous accepted plan, shifted by one step and padded with braking, is
+   re-checked from the current state and used (``fallback = 'shifted_plan'``);
+3. otherwise a braking plan (horizon long enough to stop, terminal rest, convexified
+   separation) is solved and checked (``'brake_plan'``);
+4. otherwise every drone brakes at full deceleration (``'brake'``), reported unverified.
+
+With ``terminal = 'rest'`` every accepted plan ends at rest, so the shifted plan stays
+feasible forever: the receding-horizon problem is recursively feasible.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .domain import Domain
+from .dynamics import step
+from .prediction import braking_inputs, rollout, shift_plan
+from .safety import SEPARATION_TOL_M, check_plan, pairwise_distances
+from .scenario import MPCSettings, Scenario
+
+__all__ = ['JointMPC', 'MPCResult', 'STATUSES', 'FALLBACKS']
+
+STATUSES = ('solved', 'solved_inexact', 'fallback', 'infeasible', 'solver_error')
+"""``solved``: the nominal problem was solved and its plan verified; ``solved_inexact``: the
+solver stopped at reduced accuracy (or an earlier re-linearisation was used) but the plan
+verified; ``fallback``: the nominal problem failed and a verified fallback plan is applied;
+``infeasible``: the solver certified infeasibility (or failed phase one) and no fallback
+verified; ``solver_error``: the solver failed otherwise and no fallback verified."""
+
+FALLBACKS = ('shifted_plan', 'brake_plan', 'brake')
+
+
+@dataclass
+class MPCResult:
+    """What one call of :meth:`JointMPC.solve` decided.
+
+    Attributes
+    ----------
+    u0 : array (N, 3)
+        Input to apply now [m/s^2; world frame].
+    plan_inputs : array (N, H, 3)
+        The accepted input plan.
+    plan_states : array (N, H+1, 6)
+        Its exact roll-out (positions [m], velocities [m/s]).
+    status : str
+        One of :data:`STATUSES`.
+    fallback : str or None
+        Which fallback produced ``u0`` (:data:`FALLBACKS`), None for a nominal solution.
+    verified : bool
+        The applied plan passed the true-constraint check.
+    solver_status : str
+        The back-end's own status text of the last nominal solve.
+    solve_time_s : float
+        Wall time of the whole controller call [s].
+    iterations : int
+        Solver iterations in this call (all re-linearisations).
+    sqp_iterations : int
+        Convexified solves (fast) or NLP solves (exact) in this call.
+    min_predicted_separation_m, min_predicted_margin_m : float
+        Smallest predicted pairwise distance, and distance minus r_k + r_l [m].
+    active : dict
+        ``separation``: list of (k, l, h) active pairs and steps; ``input_limit``,
+        ``speed_limit``, ``airspace``: how many (drone, step) constraints were at the bound.
+    pairs_kept, pairs_total : int
+        Pairs given to the solver after pruning, and all pairs N(N-1)/2.
+    message : str
+        Human-readable summary.
+    """
+
+    u0: np.ndarray
+    plan_inputs: np.ndarray
+    plan_states: np.ndarray
+    status: str
+    fallback: str | None
+    verified: bool
+    solver_status: str
+    solve_time_s: float
+    iterations: int
+    sqp_iterations: int
+    min_predicted_separation_m: float
+    min_predicted_margin_m: float
+    active: dict = field(default_factory=dict)
+    pairs_kept: int = 0
+    pairs_total: int = 0
+    message: str = ''
+
+    @property
+    def success(self) -> bool:
+        """True when a verified plan (nominal or fallback) produced ``u0``."""
+        return self.verified
+
+
+class JointMPC:
+    """Centralised joint MPC for N drones (Section 3.2), built once, solved every tick.
+
+    Parameters
+    ----------
+    radii : array (N,)
+        Safety radii r_k [m].
+    domain : Domain
+        Airspace.
+    v_max, u_max : float
+        Speed [m/s] and acceleration [m/s^2] limits (2-norms).
+    dt : float
+        Control period [s].
+    settings : MPCSettings
+        Horizon, weights, terminal condition, back-end, symmetry break.
+    """
+
+    def __init__(self, radii, domain: Domain, v_max: float, u_max: float, dt: float, settings: MPCSettings):
+        self.radii = np.asarray(radii, dtype=float).reshape(-1)
+        if self.radii.size == 0:
+            raise ValueError('drones: the MPC needs at least one drone (N = 0)')
+        if not np.all(np.isfinite(self.radii)) or np.any(self.radii <= 0):
+            raise ValueError('radii: every safety radius must be a positive finite number')
+        if settings.horizon < 1:
+            raise ValueError(f'mpc.horizon: must be >= 1, got {settings.horizon}')
+        for name, value in (('v_max', v_max), ('u_max', u_max), ('dt', dt)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'{name}: must be a positive finite number, got {value}')
+        self.n = self.radii.size
+        self.domain = domain
+        self.v_max, self.u_max, self.dt = float(v_max), float(u_max), float(dt)
+        self.settings = settings
+        self.horizon = int(settings.horizon)
+        self.brake_horizon = max(self.horizon, int(math.ceil(self.v_max / (self.u_max * self.dt))) + 2)
+        i, j = np.triu_indices(self.n, 1)
+        self._pairs_all = np.stack([i, j], axis=1)
+        self._need = self.radii[i] + self.radii[j]
+        rng = np.random.default_rng(settings.seed)
+        w = rng.normal(size=(len(i), 3))
+        self._tilt_dirs = w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-12)
+        self._nudge_dirs = rng.normal(size=(self.n, 3))
+        self._nudge_dirs /= np.maximum(np.linalg.norm(self._nudge_dirs, axis=1, keepdims=True), 1e-12)
+        self.backend = self._make_backend(settings.solver)
+        self._brake_qp = None
+        self.prev_plan: np.ndarray | None = None
+        self.counters: Counter = Counter()
+        self.infeasible_streak = 0
+        self.ticks = 0
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, **changes) -> JointMPC:
+        """Controller for a :class:`~.scenario.Scenario` (``changes`` override MPC settings)."""
+        settings = scenario.mpc if not changes else scenario.replace(mpc=changes).mpc
+        return cls(scenario.radii, scenario.domain, scenario.v_max, scenario.u_max, scenario.dt, settings)
+
+    def _make_backend(self, name: str):
+        s = self.settings
+        if name == 'fast':
+            from .mpc_fast import ConvexQP
+            return ConvexQP(self.radii, self.domain, self.horizon, self.dt, self.v_max, self.u_max, s.q_position,
+                            s.q_velocity, s.r_input, s.q_terminal, terminal_rest=s.terminal == 'rest')
+        if name == 'exact':
+            from .mpc_exact import ExactNLP
+            return ExactNLP(self.radii, self.domain, self.horizon, self.dt, self.v_max, self.u_max, s.q_position,
+                            s.q_velocity, s.r_input, s.q_terminal, terminal_rest=s.terminal == 'rest')
+        raise ValueError(f"mpc.solver: must be 'fast' or 'exact', got {name!r}")
+
+    def reset(self) -> None:
+        """Forget the previous plan (warm start) and the counters."""
+        self.prev_plan = None
+        self.counters.clear()
+        self.infeasible_streak = 0
+        self.ticks = 0
+
+    # -- helpers ----------------------------------------------------------------------------------
+    def _check_inputs(self, states, goals):
+        x = np.asarray(states, dtype=float)
+        g = np.asarray(goals, dtype=float)
+        if x.shape != (self.n, 6):
+            raise ValueError(f'states: expected shape ({self.n}, 6), got {x.shape}')
+        if g.shape != (self.n, 3):
+            raise ValueError(f'goals: expected shape ({self.n}, 3), got {g.shape}')
+        if not np.all(np.isfinite(x)):
+            bad = sorted({int(k) for k in np.argwhere(~np.isfinite(x))[:, 0]})
+            raise ValueError(f'states: non-finite values for drones {bad}')
+        if not np.all(np.isfinite(g)):
+            bad = sorted({int(k) for k in np.argwhere(~np.isfinite(g))[:, 0]})
+            raise ValueError(f'goals: non-finite values for drones {bad}')
+        return x, g
+
+    def kept_pairs(self, states: np.ndarray) -> np.ndarray:
+        """Indices into all pairs that can come within r_k + r_l during the horizon.
+
+        A pair is left out when its distance exceeds r_k + r_l + 2 H dt v_max: at speeds
+        <= v_max neither can close that gap within the horizon.
+        """
+        p = states[:, :3]
+        i, j = self._pairs_all[:, 0], self._pairs_all[:, 1]
+        dist = np.linalg.norm(p[i] - p[j], axis=1)
+        return np.flatnonzero(dist <= self._need + 2 * self.horizon * self.dt * self.v_max + 1e-9)
+
+    def normals(self, plan_positions: np.ndarray, pair_idx: np.ndarray) -> np.ndarray:
+        """Unit separation normals (P, H, 3) around a plan, tilted for the symmetry break.
+
+        n = (p_hat_k - p_hat_l) / ||.||, rotated toward the pair's fixed seeded direction
+        e (made perpendicular to n) by alpha = min(symmetry_break, acos(d / ||dp_hat||)),
+        so the linearisation point stays feasible. Any unit normal keeps the half-space
+        inside the true separation constraint.
+        """
+        pr = self._pairs_all[pair_idx]
+        dp = plan_positions[pr[:, 0]] - plan_positions[pr[:, 1]]            # (P, H, 3)
+        dist = np.linalg.norm(dp, axis=-1, keepdims=True)
+        w = np.broadcast_to(self._tilt_dirs[pair_idx][:, None, :], dp.shape)
+        n = np.where(dist > 1e-9, dp / np.maximum(dist, 1e-12), w)
+        alpha_max = self.settings.symmetry_break
+        if alpha_max > 0:
+            e = w - np.sum(w * n, axis=-1, keepdims=True) * n
+            e_norm = np.linalg.norm(e, axis=-1, keepdims=True)
+            e = np.where(e_norm > 1e-9, e / np.maximum(e_norm, 1e-12), 0.0)
+            need = self._need[pair_idx][:, None, None]
+            alpha = np.minimum(alpha_max, np.arccos(np.clip(need / np.maximum(dist, 1e-12), 0.0, 1.0)))
+            n = np.cos(alpha) * n + np.sin(alpha) * e
+            n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        return n
+
+    def _check(self, states, inputs):
+        return check_plan(states, inputs, self.radii, self.domain, self.v_max, self.u_max, self.dt)
+
+    def _guess(self, x: np.ndarray) -> np.ndarray:
+        """Warm start: the previous plan shifted by one step (padded with braking), else a braking step."""
+        if self.prev_plan is not None:
+            return shift_plan(x, self.prev_plan, 1, self.horizon, self.u_max, self.dt)
+        u = np.zeros((self.n, self.horizon, 3))
+        u[:, 0] = braking_inputs(x[:, 3:], self.u_max, self.dt)
+        return u
+
+    # -- the tick ------------------------------------------------------------------------------------
+    def solve(self, states: np.ndarray, goals: np.ndarray) -> MPCResult:
+        """One control tick: plan from ``states`` (N, 6) toward ``goals`` (N, 3).
+
+        Raises ``ValueError`` for wrongly shaped or non-finite input (before any solver runs).
+        """
+        t0 = time.perf_counter()
+        x, g = self._check_inputs(states, goals)
+        self.ticks += 1
+        guess = self._guess(x)
+        pair_idx = self.kept_pairs(x)
+        candidates, raw_status, iters, sqp = self._nominal(x, g, guess, pair_idx)
+        accepted = None
+        status = 'solver_error'
+        for inputs, exact_ok in candidates:
+            chk = self._check(x, inputs)
+            if chk.ok:
+                accepted = (inputs, chk, None)
+                status = 'solved' if exact_ok else 'solved_inexact'
+                break
+        if accepted is None:
+            accepted, fb_status = self._fallback(x, raw_status)
+            status = fb_status
+        inputs, chk, fallback = accepted
+        if fallback is not None:
+            self.counters[fallback] += 1
+        self.counters[status] += 1
+        self.infeasible_streak = self.infeasible_streak + 1 if status in ('infeasible', 'solver_error', 'fallback') else 0
+        self.prev_plan = inputs
+        traj = chk.trajectory
+        active = self._active_counts(traj, inputs)
+        active['separation'] = self._active_pairs(traj)
+        dmat = pairwise_distances(np.swapaxes(traj[:, 1:, :3], 0, 1))
+        if self.n > 1:
+            iu = np.triu_indices(self.n, 1)
+            min_dist = float(dmat[:, iu[0], iu[1]].min())
+        else:
+            min_dist = float('inf')
+        msg = f'{status}' + (f' via {fallback}' if fallback else '') + f' ({raw_status})'
+        return MPCResult(u0=inputs[:, 0].copy(), plan_inputs=inputs, plan_states=traj, status=status, fallback=fallback,
+                         verified=chk.ok, solver_status=raw_status, solve_time_s=time.perf_counter() - t0,
+                         iterations=iters, sqp_iterations=sqp, min_predicted_separation_m=min_dist,
+                         min_predicted_margin_m=chk.min_separation_margin_m, active=active,
+                         pairs_kept=int(len(pair_idx)), pairs_total=int(len(self._pairs_all)), message=msg)
+
+    def _nominal(self, x, g, guess, pair_idx):
+        """Candidate plans from the back-end, newest first: [(inputs, solved_exactly)], status, iterations."""
+        s = self.settings
+        if s.solver == 'exact':
+            nudge = guess + s.symmetry_break * self._nudge_dirs[:, None, :]
+            sol = self.backend.solve(x, g, nudge, self._pairs_all, pair_idx)
+            cands = [(sol.inputs, sol.status == 'Solve_Succeeded')] if sol.inputs is not None else []
+            return cands, sol.status, sol.iterations, 1
+        lin = rollout(x, guess, self.dt)[:, 1:, :3]
+        cands, status, iters, sqp = [], 'not_run', 0, 0
+        for _ in range(s.max_sqp_iterations):
+            sol = self.backend.solve(x, g, self._pairs_all[pair_idx], self.normals(lin, pair_idx))
+            sqp += 1
+            iters += sol.iterations
+            status = sol.status
+            if sol.inputs is None:
+                break
+            cands.insert(0, (sol.inputs, sol.status == 'Solved'))
+            lin = rollout(x, sol.inputs, self.dt)[:, 1:, :3]
+        # Only the newest solution counts as exact; older ones are inexact fall-backs of the SQP.
+        cands = [(u, ok and i == 0) for i, (u, ok) in enumerate(cands)]
+        return cands, status, iters, sqp
+
+    def _fallback(self, x, raw_status):
+        """The chain shifted plan -> brake plan -> brake; returns ((inputs, check, kind), status)."""
+        failed = 'infeasible' if 'Infeasible' in raw_status else 'solver_error'
+        if self.prev_plan is not None:
+            shifted = shift_plan(x, self.prev_plan, 1, self.horizon, self.u_max, self.dt)
+            chk = self._check(x, shifted)
+            if chk.ok:
+                return (shifted, chk, 'shifted_plan'), 'fallback'
+        plan = self._brake_plan(x)
+        if plan is not None:
+            chk = self._check(x, plan)
+            if chk.ok:
+                return (plan, chk, 'brake_plan'), 'fallback'
+        brake = np.zeros((self.n, self.horizon, 3))
+        xs = x.copy()
+        for h in range(self.horizon):
+            brake[:, h] = braking_inputs(xs[:, 3:], self.u_max, self.dt)
+            xs = step(xs, brake[:, h], self.dt)
+        chk = self._check(x, brake)
+        return (brake, chk, 'brake'), ('fallback' if chk.ok else failed)
+
+    def _brake_plan(self, x):
+        """Solve the braking problem: minimise speed to rest within the brake horizon, safely."""
+        from .mpc_fast import ConvexQP
+
+        hb = self.brake_horizon
+        if self._brake_qp is None:
+            self._brake_qp = ConvexQP(self.radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0, 0.01,
+                                      terminal_rest=True)
+        guess = np.zeros((self.n, hb, 3))
+        xs = x.copy()
+        for h in range(hb):
+            guess[:, h] = braking_inputs(xs[:, 3:], self.u_max, self.dt)
+            xs = step(xs, guess[:, h], self.dt)
+        lin = rollout(x, guess, self.dt)[:, 1:, :3]
+        pr = np.arange(len(self._pairs_all))
+        p = x[:, :3]
+        dist = np.linalg.norm(p[self._pairs_all[:, 0]] - p[self._pairs_all[:, 1]], axis=1)
+        pr = pr[dist <= self._need + 2 * hb * self.dt * self.v_max]
+        dp = lin[self._pairs_all[pr, 0]] - lin[self._pairs_all[pr, 1]]
+        nrm = np.linalg.norm(dp, axis=-1, keepdims=True)
+        normals = np.where(nrm > 1e-9, dp / np.maximum(nrm, 1e-12), self._tilt_dirs[pr][:, None, :])
+        sol = self._brake_qp.solve(x, x[:, :3], self._pairs_all[pr], normals)
+        if sol.inputs is None:
+            return None
+        return sol.inputs
+
+    def _active_counts(self, traj, inputs):
+        tol = 1e-4
+        speed = np.linalg.norm(traj[:, 1:, 3:], axis=-1)
+        acc = np.linalg.norm(inputs, axis=-1)
+        clear = self.domain.clearance(traj[:, 1:, :3]) - self.radii[:, None]
+        return {'input_limit': int((acc >= self.u_max * (1 - tol)).sum()),
+                'speed_limit': int((speed >= self.v_max * (1 - tol)).sum()),
+                'airspace': int((clear <= tol).sum())}
+
+    def _active_pairs(self, traj):
+        if self.n < 2:
+            return []
+        pos = traj[:, 1:, :3]
+        i, j = self._pairs_all[:, 0], self._pairs_all[:, 1]
+        margin = np.linalg.norm(pos[i] - pos[j], axis=-1) - self._need[:, None]
+        hit = np.argwhere(margin <= 1e-4 + SEPARATION_TOL_M)
+        return [(int(i[p]), int(j[p]), int(h) + 1) for p, h in hit]

@@ -1,0 +1,77 @@
+"""Horizon predictions of the double integrator: condensed matrices and exact roll-outs.
+
+For one drone and one axis, with inputs u(0..H-1) held for dt each (Section 3.1),
+
+    p(h) = p0 + h dt v0 + sum_{j<h} dt^2 (h - j - 1/2) u(j),    v(h) = v0 + dt sum_{j<h} u(j),
+
+for h = 1..H. :func:`condensed_matrices` returns the H x H lower-triangular maps ``Sp`` and
+``Sv`` of the inputs onto p(1..H) and v(1..H); the same maps serve every drone and axis,
+which makes the MPC's cost block-diagonal per drone. :func:`rollout` integrates the exact
+step instead, and is what every plan is checked with.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .dynamics import step
+
+__all__ = ['condensed_matrices', 'free_response', 'rollout', 'braking_inputs', 'shift_plan']
+
+
+def condensed_matrices(horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Sp, Sv), each H x H: p(1..H) = p_free + Sp u, v(1..H) = v0 + Sv u (per axis)."""
+    h = np.arange(1, horizon + 1)[:, None]
+    j = np.arange(horizon)[None, :]
+    mask = j < h
+    sp = np.where(mask, dt * dt * (h - j - 0.5), 0.0)
+    sv = np.where(mask, dt, 0.0)
+    return sp, sv
+
+
+def free_response(states: np.ndarray, horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (N, H, 3) and velocities (N, H, 3) at h = 1..H with zero input."""
+    x = np.asarray(states, float).reshape(-1, 6)
+    h = np.arange(1, horizon + 1)[None, :, None] * dt
+    pf = x[:, None, :3] + h * x[:, None, 3:]
+    vf = np.repeat(x[:, None, 3:], horizon, axis=1)
+    return pf, vf
+
+
+def rollout(states: np.ndarray, inputs: np.ndarray, dt: float) -> np.ndarray:
+    """Exact trajectory (N, H+1, 6) from states (N, 6) under inputs (N, H, 3)."""
+    x = np.asarray(states, float).reshape(-1, 6)
+    u = np.asarray(inputs, float)
+    out = np.empty((x.shape[0], u.shape[1] + 1, 6))
+    out[:, 0] = x
+    for h in range(u.shape[1]):
+        out[:, h + 1] = step(out[:, h], u[:, h], dt)
+    return out
+
+
+def braking_inputs(velocities: np.ndarray, u_max: float, dt: float) -> np.ndarray:
+    """Inputs (N, 3) that decelerate each drone along its velocity, never reversing it.
+
+    u = -min(u_max, ||v|| / dt) v / ||v||: full braking, or exactly to rest within the step.
+    """
+    v = np.asarray(velocities, float).reshape(-1, 3)
+    speed = np.linalg.norm(v, axis=1, keepdims=True)
+    mag = np.minimum(u_max, speed / dt)
+    return -np.divide(v, speed, out=np.zeros_like(v), where=speed > 0) * mag
+
+
+def shift_plan(states: np.ndarray, inputs: np.ndarray, steps: int, horizon: int, u_max: float, dt: float) -> np.ndarray:
+    """Drop the first ``steps`` inputs of a plan and pad it to ``horizon`` with braking.
+
+    The padding brakes from the state the shortened plan reaches (computed from ``states``),
+    so a plan that ended at rest is padded with zero input.
+    """
+    u = np.asarray(inputs, float)[:, steps:]
+    out = np.zeros((u.shape[0], horizon, 3))
+    keep = min(u.shape[1], horizon)
+    out[:, :keep] = u[:, :keep]
+    x = rollout(states, out[:, :keep], dt)[:, -1] if keep else np.asarray(states, float).reshape(-1, 6).copy()
+    for h in range(keep, horizon):
+        out[:, h] = braking_inputs(x[:, 3:], u_max, dt)
+        x = step(x, out[:, h], dt)
+    return out
