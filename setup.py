@@ -9,6 +9,8 @@ PACKAGE = 'drone_density_ros'
 #: Executables installed to lib/drone_density_ros/ (where `ros2 run` looks) -> module:function.
 EXECUTABLES = {
     'bounds': 'drone_density_ros.cli.bounds:entry',
+    'simulate': 'drone_density_ros.cli.simulate:entry',
+    'bench': 'drone_density_ros.cli.bench:entry',
 }
 
 setup(

@@ -41,20 +41,29 @@ if [ "$(cat "$STAMPS/requirements" 2>/dev/null)" != "$req_hash" ]; then
 fi
 
 # 3. The colcon build (symlink install: Python edits need no rebuild; new files,
-#    entry points or package metadata do, and change this hash).
-build_hash="$( { cat package.xml setup.py setup.cfg; ls resource config launch; find scripts/vendor -type f | sort | xargs cat; } | sha256sum | cut -c1-32)"
-if [ "$(cat "$STAMPS/build" 2>/dev/null)" != "$build_hash" ] || [ ! -d install/drone_density_ros ] || [ ! -d install/tf2_msgs ]; then
-  say "building with colcon into install/"
-  rm -rf build install   # a clean build: stale CMake caches would point at moved sources
+#    entry points or package metadata do, and change these hashes).
+tf2_hash="$(find scripts/vendor -type f | sort | xargs cat | sha256sum | cut -c1-32)"
+pkg_hash="$( { cat package.xml setup.py setup.cfg; ls resource config launch; } | sha256sum | cut -c1-32)"
+colcon_build() {
   mkdir -p log
   (
     export PATH="$VENV/bin:$PATH" AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" PYTHONNOUSERSITE=1
     unset PYTHONPATH
-    colcon --log-base log build --symlink-install --base-paths . scripts/vendor/tf2_msgs \
+    colcon --log-base log build --symlink-install --base-paths . scripts/vendor/tf2_msgs "$@" \
       --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \
       --event-handlers console_cohesion- summary- status- > log/colcon_last.txt 2>&1 \
       || { say "colcon build failed; its output:"; cat log/colcon_last.txt >&2; exit 1; }
   )
-  echo "$build_hash" > "$STAMPS/build"
+}
+if [ "$(cat "$STAMPS/tf2" 2>/dev/null)" != "$tf2_hash" ] || [ ! -d install/tf2_msgs ]; then
+  say "building the vendored tf2_msgs and the package with colcon into install/"
+  rm -rf build install   # a clean build: stale CMake caches would point at moved sources
+  colcon_build
+  echo "$tf2_hash" > "$STAMPS/tf2"
+  echo "$pkg_hash" > "$STAMPS/build"
+elif [ "$(cat "$STAMPS/build" 2>/dev/null)" != "$pkg_hash" ] || [ ! -d install/drone_density_ros ]; then
+  say "rebuilding drone_density_ros with colcon into install/"
+  colcon_build --packages-select drone_density_ros
+  echo "$pkg_hash" > "$STAMPS/build"
 fi
 say "ready: source scripts/env.sh"

@@ -24,6 +24,11 @@ Safety, which the paper's controller lacks:
    separation) is solved and checked (``'brake_plan'``);
 4. otherwise every drone brakes at full deceleration (``'brake'``), reported unverified.
 
+The safety filter (``MPCSettings.safety_filter``, on by default) closes the gap a short
+horizon leaves: a nominal plan is accepted only when a verified stop exists from the
+state it leads to, and that stop is the backup of step 2. Every applied input then keeps
+the loop in states from which a safe stop is known, whatever the horizon.
+
 With ``terminal = 'rest'`` every accepted plan ends at rest, so the shifted plan stays
 feasible forever: the receding-horizon problem is recursively feasible.
 """
@@ -38,8 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .domain import Domain
-from .dynamics import step
-from .prediction import braking_inputs, rollout, shift_plan
+from .prediction import braking_inputs, braking_plan, rollout, shift_plan
 from .safety import SEPARATION_TOL_M, check_plan, pairwise_distances
 from .scenario import MPCSettings, Scenario
 
@@ -185,6 +189,7 @@ class JointMPC:
     def reset(self) -> None:
         """Forget the previous plan (warm start) and the counters."""
         self.prev_plan = None
+        self.backup = None
         self.counters.clear()
         self.infeasible_streak = 0
         self.ticks = 0
@@ -260,33 +265,33 @@ class JointMPC:
         t0 = time.perf_counter()
         x, g = self._check_inputs(states, goals)
         self.ticks += 1
-        guess = self._guess(x)
         pair_idx = self.kept_pairs(x)
-        candidates, raw_status, iters, sqp = self._nominal(x, g, guess, pair_idx)
-        accepted = None
-        status = 'solver_error'
+        candidates, raw_status, iters, sqp = self._nominal(x, g, self._guess(x), pair_idx)
+        accepted, status = None, 'solver_error'
         for inputs, exact_ok in candidates:
             chk = self._check(x, inputs)
-            if chk.ok:
-                accepted = (inputs, chk, None)
-                status = 'solved' if exact_ok else 'solved_inexact'
-                break
+            if not chk.ok:
+                continue
+            backup = self._certify(inputs, chk)
+            if backup is None:
+                raw_status += ', safety filter: no verified stop from the next state'
+                continue
+            accepted, status, self.backup = (inputs, chk, None), ('solved' if exact_ok else 'solved_inexact'), backup
+            break
         if accepted is None:
-            accepted, fb_status = self._fallback(x, raw_status)
-            status = fb_status
+            accepted, status = self._fallback(x, raw_status)
         inputs, chk, fallback = accepted
         if fallback is not None:
             self.counters[fallback] += 1
         self.counters[status] += 1
-        self.infeasible_streak = self.infeasible_streak + 1 if status in ('infeasible', 'solver_error', 'fallback') else 0
+        self.infeasible_streak = 0 if status in ('solved', 'solved_inexact') else self.infeasible_streak + 1
         self.prev_plan = inputs
         traj = chk.trajectory
         active = self._active_counts(traj, inputs)
         active['separation'] = self._active_pairs(traj)
-        dmat = pairwise_distances(np.swapaxes(traj[:, 1:, :3], 0, 1))
         if self.n > 1:
             iu = np.triu_indices(self.n, 1)
-            min_dist = float(dmat[:, iu[0], iu[1]].min())
+            min_dist = float(pairwise_distances(np.swapaxes(traj[:, 1:, :3], 0, 1))[:, iu[0], iu[1]].min())
         else:
             min_dist = float('inf')
         msg = f'{status}' + (f' via {fallback}' if fallback else '') + f' ({raw_status})'
@@ -295,6 +300,24 @@ class JointMPC:
                          iterations=iters, sqp_iterations=sqp, min_predicted_separation_m=min_dist,
                          min_predicted_margin_m=chk.min_separation_margin_m, active=active,
                          pairs_kept=int(len(pair_idx)), pairs_total=int(len(self._pairs_all)), message=msg)
+
+    backup: np.ndarray | None = None
+
+    def _certify(self, inputs: np.ndarray, chk) -> np.ndarray | None:
+        """The backup plan (from the current state) that makes a nominal plan acceptable, or None.
+
+        Without the safety filter, or with terminal rest (the plan ends at rest), the plan
+        is its own backup. Otherwise a verified way to rest from the state after the first
+        input: straight braking, else the braking QP; the backup is that first input
+        followed by the stop.
+        """
+        if not self.settings.safety_filter or self.settings.terminal == 'rest':
+            return inputs
+        x1 = chk.trajectory[:, 1]
+        for tail in (braking_plan(x1, self.brake_horizon, self.u_max, self.dt), self._brake_plan(x1)):
+            if tail is not None and self._check(x1, tail).ok:
+                return np.concatenate([inputs[:, :1], tail], axis=1)
+        return None
 
     def _nominal(self, x, g, guess, pair_idx):
         """Candidate plans from the back-end, newest first: [(inputs, solved_exactly)], status, iterations."""
@@ -320,50 +343,49 @@ class JointMPC:
         return cands, status, iters, sqp
 
     def _fallback(self, x, raw_status):
-        """The chain shifted plan -> brake plan -> brake; returns ((inputs, check, kind), status)."""
+        """The chain backup -> brake plan -> brake; returns ((inputs, check, kind), status).
+
+        The backup is the previous tick's certified plan (its stop, when the safety filter
+        is on), shifted by one step and re-checked from the current state.
+        """
         failed = 'infeasible' if 'Infeasible' in raw_status else 'solver_error'
-        if self.prev_plan is not None:
-            shifted = shift_plan(x, self.prev_plan, 1, self.horizon, self.u_max, self.dt)
+        if self.backup is not None and self.backup.shape[1] > 1:
+            shifted = shift_plan(x, self.backup, 1, self.backup.shape[1] - 1, self.u_max, self.dt)
             chk = self._check(x, shifted)
             if chk.ok:
+                self.backup = shifted
                 return (shifted, chk, 'shifted_plan'), 'fallback'
         plan = self._brake_plan(x)
         if plan is not None:
             chk = self._check(x, plan)
             if chk.ok:
+                self.backup = plan
                 return (plan, chk, 'brake_plan'), 'fallback'
-        brake = np.zeros((self.n, self.horizon, 3))
-        xs = x.copy()
-        for h in range(self.horizon):
-            brake[:, h] = braking_inputs(xs[:, 3:], self.u_max, self.dt)
-            xs = step(xs, brake[:, h], self.dt)
+        brake = braking_plan(x, self.brake_horizon, self.u_max, self.dt)
         chk = self._check(x, brake)
+        self.backup = brake if chk.ok else None
         return (brake, chk, 'brake'), ('fallback' if chk.ok else failed)
 
     def _brake_plan(self, x):
-        """Solve the braking problem: minimise speed to rest within the brake horizon, safely."""
+        """Solve the braking problem from states x: minimum speed, rest at the brake horizon, safe.
+
+        The convexified QP (:mod:`.mpc_fast`) with zero position weight, velocity weight 1,
+        terminal rest, linearised around straight braking; None when it has no solution.
+        """
         from .mpc_fast import ConvexQP
 
         hb = self.brake_horizon
         if self._brake_qp is None:
             self._brake_qp = ConvexQP(self.radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0, 0.01,
                                       terminal_rest=True)
-        guess = np.zeros((self.n, hb, 3))
-        xs = x.copy()
-        for h in range(hb):
-            guess[:, h] = braking_inputs(xs[:, 3:], self.u_max, self.dt)
-            xs = step(xs, guess[:, h], self.dt)
-        lin = rollout(x, guess, self.dt)[:, 1:, :3]
-        pr = np.arange(len(self._pairs_all))
+        lin = rollout(x, braking_plan(x, hb, self.u_max, self.dt), self.dt)[:, 1:, :3]
         p = x[:, :3]
         dist = np.linalg.norm(p[self._pairs_all[:, 0]] - p[self._pairs_all[:, 1]], axis=1)
-        pr = pr[dist <= self._need + 2 * hb * self.dt * self.v_max]
+        pr = np.flatnonzero(dist <= self._need + 2 * hb * self.dt * self.v_max)
         dp = lin[self._pairs_all[pr, 0]] - lin[self._pairs_all[pr, 1]]
         nrm = np.linalg.norm(dp, axis=-1, keepdims=True)
         normals = np.where(nrm > 1e-9, dp / np.maximum(nrm, 1e-12), self._tilt_dirs[pr][:, None, :])
         sol = self._brake_qp.solve(x, x[:, :3], self._pairs_all[pr], normals)
-        if sol.inputs is None:
-            return None
         return sol.inputs
 
     def _active_counts(self, traj, inputs):

@@ -16,7 +16,7 @@ import numpy as np
 
 from .dynamics import step
 
-__all__ = ['condensed_matrices', 'free_response', 'rollout', 'braking_inputs', 'shift_plan']
+__all__ = ['condensed_matrices', 'free_response', 'rollout', 'braking_inputs', 'braking_plan', 'shift_plan']
 
 
 def condensed_matrices(horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -58,6 +58,16 @@ def braking_inputs(velocities: np.ndarray, u_max: float, dt: float) -> np.ndarra
     speed = np.linalg.norm(v, axis=1, keepdims=True)
     mag = np.minimum(u_max, speed / dt)
     return -np.divide(v, speed, out=np.zeros_like(v), where=speed > 0) * mag
+
+
+def braking_plan(states: np.ndarray, steps: int, u_max: float, dt: float) -> np.ndarray:
+    """Inputs (N, steps, 3) braking every drone straight along its velocity until rest."""
+    x = np.asarray(states, float).reshape(-1, 6).copy()
+    out = np.zeros((x.shape[0], steps, 3))
+    for h in range(steps):
+        out[:, h] = braking_inputs(x[:, 3:], u_max, dt)
+        x = step(x, out[:, h], dt)
+    return out
 
 
 def shift_plan(states: np.ndarray, inputs: np.ndarray, steps: int, horizon: int, u_max: float, dt: float) -> np.ndarray:

@@ -35,7 +35,7 @@ import numpy as np
 
 from .bounds import DELTA3, ball_volume, packing_number
 from .domain import Domain, domain_from_dict
-from .validation import (ConfigError, expect_choice, expect_int, expect_mapping,
+from .validation import (ConfigError, expect_bool, expect_choice, expect_int, expect_mapping,
                          expect_number, expect_str, expect_vector, reject_unknown)
 
 __all__ = ['DroneSpec', 'MPCSettings', 'RunSettings', 'Scenario', 'GENERATORS', 'load_scenario',
@@ -82,6 +82,11 @@ class MPCSettings:
         deterministically (the paper's code adds an unseeded random 0.05 m/s^2 nudge).
     seed : int
         Seed of the symmetry break.
+    safety_filter : bool
+        Accept a nominal plan only if, from the state its first input leads to, a verified
+        plan to rest exists (straight braking, else a braking QP); it becomes the backup
+        the controller falls back to. Keeps the loop out of states from which no safe
+        input exists, which a short horizon without terminal condition otherwise reaches.
     """
 
     horizon: int = 5
@@ -94,6 +99,7 @@ class MPCSettings:
     max_sqp_iterations: int = 2
     symmetry_break: float = 0.1
     seed: int = 0
+    safety_filter: bool = True
 
 
 @dataclass(frozen=True)
@@ -227,6 +233,7 @@ _MPC_CHECKS = {
     'max_sqp_iterations': lambda v, f: expect_int(v, f, minimum=1, maximum=50),
     'symmetry_break': lambda v, f: expect_number(v, f, nonnegative=True),
     'seed': lambda v, f: expect_int(v, f, minimum=0),
+    'safety_filter': lambda v, f: expect_bool(v, f),
 }
 
 _RUN_CHECKS = {

@@ -1,0 +1,92 @@
+"""``ros2 run drone_density_ros bench``: closed-loop benchmark of the joint MPC.
+
+Runs the headless engine on the paper's scenarios and larger ones and prints, per run,
+the median and p95 wall time of the whole controller call per 0.1 s step, the outcome,
+steps, the minimum separation margin and the fallbacks. Targets on a 2-core machine:
+N = 7, H = 5 in [0,5]^3 median <= 10 ms (the paper's SLSQP controller: about 1.1 s);
+N = 25, H = 5 in [0,8]^3 p95 <= 100 ms (real time at 10 Hz); zero separation violations.
+The machine is shared and noisy: compare medians and ratios from the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..core.engine import simulate
+from ..core.scenario import SOLVERS, scenario_from_dict
+from .common import cli_main, dump_json
+
+#: Paper reference (Section 5.3.1 and DESIGN notes): its SLSQP controller's time per step.
+PAPER_SLSQP_MS = {(6, 4): 360.0, (7, 5): 1100.0}
+
+
+def bench_cases(quick: bool) -> list[dict]:
+    """The benchmark matrix: (side, N, H, generator, time limit) records."""
+    if quick:
+        return [dict(side=5.0, n=2, h=5, gen='antipodal', limit=40.0), dict(side=5.0, n=7, h=5, gen='antipodal', limit=40.0),
+                dict(side=8.0, n=25, h=5, gen='antipodal', limit=6.0)]
+    cases = [dict(side=5.0, n=n, h=h, gen=g, limit=60.0) for g in ('antipodal', 'random') for n in (2, 4, 6, 7, 8)
+             for h in (4, 5, 10)]
+    cases += [dict(side=8.0, n=n, h=5, gen='antipodal', limit=60.0) for n in (10, 16, 25)]
+    cases += [dict(side=10.0, n=50, h=5, gen='antipodal', limit=30.0)]
+    return cases
+
+
+def case_scenario(case: dict, solver: str, seed: int = 0):
+    """The scenario of one benchmark case (r = 1 m, V = 2.5 m/s, U = 3 m/s^2, the paper's weights)."""
+    return scenario_from_dict({
+        'name': f"cube{case['side']:g}_{case['gen']}_n{case['n']}_h{case['h']}",
+        'domain': {'type': 'cube', 'side': case['side']}, 'v_max': 2.5, 'u_max': 3.0, 'dt': 0.1,
+        'drones': {'count': case['n'], 'radius': 1.0, 'generator': case['gen'], 'seed': seed},
+        'mpc': {'horizon': case['h'], 'solver': solver}, 'run': {'time_limit_s': case['limit']}})
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line options of ``bench``."""
+    p = argparse.ArgumentParser(prog='bench', description=__doc__.split('\n\n')[0].replace('``', ''))
+    p.add_argument('--quick', action='store_true', help='three short runs (N = 2, 7 in [0,5]^3; N = 25 for 6 s)')
+    p.add_argument('--solver', choices=SOLVERS, default='fast', help='MPC back-end (default fast)')
+    p.add_argument('--json', metavar='FILE', help='write one record per run to FILE')
+    p.add_argument('--only', metavar='N', type=int, action='append', help='only runs with this many drones (repeatable)')
+    return p
+
+
+@cli_main
+def main(argv) -> int:
+    """Run ``bench`` with ``argv``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    records = []
+    head = f"{'domain':<8} {'N':>3} {'H':>3} {'scenario':<10} {'median ms':>10} {'p95 ms':>8} {'outcome':<11} {'steps':>5} " \
+           f"{'min margin m':>13} {'fallbacks':>9} {'viol':>4}"
+    print(head)
+    print('-' * len(head))
+    for case in bench_cases(args.quick):
+        if args.only and case['n'] not in args.only:
+            continue
+        sc = case_scenario(case, args.solver)
+        s = simulate(sc).summary()
+        rec = {'domain': f"[0,{case['side']:g}]^3", 'n_drones': case['n'], 'horizon': case['h'], 'solver': args.solver,
+               'scenario': case['gen'], 'step_ms_median': s['step_ms_median'], 'step_ms_p95': s['step_ms_p95'],
+               'outcome': s['outcome'], 'steps': s['steps'], 'min_separation_margin_m': s['min_separation_margin_m'],
+               'fallbacks': s['fallbacks'], 'violations': s['violations'], 'sim_time_s': s['sim_time_s'],
+               'paper_slsqp_ms': PAPER_SLSQP_MS.get((case['n'], case['h']))}
+        records.append(rec)
+        margin = rec['min_separation_margin_m']
+        print(f"{rec['domain']:<8} {case['n']:>3} {case['h']:>3} {case['gen']:<10} {rec['step_ms_median']:>10.2f} "
+              f"{rec['step_ms_p95']:>8.2f} {rec['outcome']:<11} {rec['steps']:>5} "
+              f"{(margin if margin is not None else float('nan')):>13.2e} {rec['fallbacks']:>9} {rec['violations']:>4}",
+              flush=True)
+    total_viol = sum(r['violations'] for r in records)
+    print(f'\nruns {len(records)}, separation violations in closed loop: {total_viol}')
+    if args.json:
+        with open(args.json, 'w') as fp:
+            dump_json(records, fp)
+        print(f'wrote {args.json}', file=sys.stderr)
+    return 1 if total_viol else 0
+
+
+entry = main.entry
+
+if __name__ == '__main__':
+    entry()

@@ -1,0 +1,99 @@
+"""``ros2 run drone_density_ros simulate SCENARIO.yaml``: run a scenario headless, in lock-step.
+
+The closed loop of the ROS graph without ROS: the joint MPC on the exact double integrator,
+deterministic for a given scenario and seed, classified by simulated time only. Prints a
+summary; ``--out DIR`` writes ``trajectory.npz`` and ``summary.json``; ``--json`` prints the
+summary as JSON on stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..core.engine import simulate
+from ..core.scenario import SOLVERS, TERMINALS, load_scenario
+from ..core.validation import ConfigError
+from .common import cli_main, dump_json
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line options of ``simulate``."""
+    p = argparse.ArgumentParser(prog='simulate', description=__doc__.split('\n\n')[0].replace('``', ''),
+                                epilog='Example: simulate config/default.yaml --solver fast --out runs/default --json')
+    p.add_argument('scenario', help='scenario YAML file (see README, "Scenario format")')
+    p.add_argument('--solver', choices=SOLVERS, help='MPC back-end (default: the scenario\'s mpc.solver)')
+    p.add_argument('--horizon', type=int, help='override mpc.horizon [steps]')
+    p.add_argument('--terminal', choices=TERMINALS, help='override mpc.terminal (rest = recursively feasible)')
+    p.add_argument('--time-limit', type=float, help='override run.time_limit_s [s of simulated time]')
+    p.add_argument('--seed', type=int, help='override mpc.seed (symmetry break)')
+    p.add_argument('--out', metavar='DIR', help='write trajectory.npz and summary.json here')
+    p.add_argument('--json', action='store_true', help='print the summary as JSON on stdout')
+    p.add_argument('--progress', action='store_true', help='print one line per simulated second to stderr')
+    return p
+
+
+def apply_overrides(scenario, args):
+    """The scenario with the command-line overrides applied."""
+    mpc = {k: v for k, v in (('solver', args.solver), ('horizon', args.horizon), ('terminal', args.terminal),
+                             ('seed', args.seed)) if v is not None}
+    if args.horizon is not None and args.horizon < 1:
+        raise ConfigError('--horizon', f'must be >= 1, got {args.horizon}')
+    run = {}
+    if args.time_limit is not None:
+        if not args.time_limit > 0:
+            raise ConfigError('--time-limit', f'must be positive, got {args.time_limit}')
+        run['time_limit_s'] = args.time_limit
+    return scenario.replace(mpc=mpc, run=run) if (mpc or run) else scenario
+
+
+def format_summary(s: dict) -> str:
+    """Human-readable lines of a run summary."""
+    sep = ('n/a' if s['min_separation_m'] is None
+           else f"{s['min_separation_m']:.4f} m (margin {s['min_separation_margin_m']:+.2e} m)")
+    return '\n'.join([
+        f"scenario    {s['scenario']}: N = {s['n_drones']}, solver {s['solver']}, H = {s['horizon']}, terminal {s['terminal']}",
+        f"outcome     {s['outcome']} after {s['steps']} steps ({s['sim_time_s']:.1f} s simulated, {s['wall_time_s']:.1f} s wall)",
+        f"separation  min {sep}, violations {s['violations']}",
+        f"controller  step median {s['step_ms_median']:.2f} ms, p95 {s['step_ms_p95']:.2f} ms, max {s['step_ms_max']:.2f} ms; "
+        f"fallbacks {s['fallbacks']} {s['fallback_kinds'] or ''}; statuses {s['statuses']}",
+        f"trajectory  mean pairwise {s['mean_pairwise_distance_m']:.3f} m, mean step {s['mean_step_distance_m']:.4f} m, "
+        f"jerk integral {s['jerk_integral_m2ps5']:.1f} m^2/s^5",
+    ])
+
+
+@cli_main
+def main(argv) -> int:
+    """Run ``simulate`` with ``argv``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    sc = apply_overrides(load_scenario(args.scenario), args)
+
+    def tick(eng, res):
+        if args.progress and eng.tick % int(round(1 / sc.dt)) == 0:
+            print(f'  t = {eng.t:6.1f} s  {res.status:<14} {res.solve_time_s * 1000:7.2f} ms', file=sys.stderr)
+
+    result = simulate(sc, on_tick=tick)
+    summary = result.summary()
+    if args.out:
+        out = Path(args.out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            result.save_npz(out / 'trajectory.npz')
+            (out / 'summary.json').write_text(dump_json(summary) + '\n')
+        except OSError as exc:
+            raise ConfigError('--out', f'cannot write to {out}: {exc.strerror or exc}') from None
+    if args.json:
+        print(json.dumps(json.loads(dump_json(summary)), indent=2))
+    else:
+        print(format_summary(summary))
+        if args.out:
+            print(f'wrote {Path(args.out) / "trajectory.npz"} and summary.json')
+    return 0
+
+
+entry = main.entry
+
+if __name__ == '__main__':
+    entry()

@@ -1,0 +1,166 @@
+"""The joint MPC and the closed loop: never unsafe, fallbacks reported, bad input refused."""
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG
+from drone_density_ros.core.domain import Sphere, cube
+from drone_density_ros.core.engine import simulate
+from drone_density_ros.core.mpc import STATUSES, JointMPC
+from drone_density_ros.core.safety import SEPARATION_TOL_M, check_plan
+from drone_density_ros.core.scenario import MPCSettings, load_scenario, scenario_from_dict
+from drone_density_ros.core.validation import ConfigError
+
+
+def scenario(n, seed, gen='random', side=5.0, v=2.5, u=3.0, h=5, limit=6.0, sphere=False, **mpc):
+    dom = {'type': 'sphere', 'radius': 3.1} if sphere else {'type': 'cube', 'side': side}
+    return scenario_from_dict({'name': f't{n}_{seed}', 'domain': dom, 'v_max': v, 'u_max': u,
+                               'drones': {'count': n, 'radius': 1.0, 'generator': gen, 'seed': seed},
+                               'mpc': {'horizon': h, **mpc}, 'run': {'time_limit_s': limit}})
+
+
+def assert_closed_loop_safe(res):
+    sc = res.scenario
+    pos = res.states[:, :, :3]
+    r = sc.radii
+    i, j = np.triu_indices(sc.n, 1)
+    d = np.linalg.norm(pos[:, i] - pos[:, j], axis=-1)
+    assert np.all(d >= (r[i] + r[j]) - SEPARATION_TOL_M), 'separation violated'
+    assert np.all(np.linalg.norm(res.states[:, :, 3:], axis=-1) <= sc.v_max * (1 + 1e-6)), 'speed limit violated'
+    assert np.all(np.linalg.norm(res.inputs, axis=-1) <= sc.u_max * (1 + 1e-6)), 'acceleration limit violated'
+    assert np.all(sc.domain.clearance(pos) >= r[None, :] - SEPARATION_TOL_M), 'safety ball left the airspace'
+    assert res.violations == [] and res.clamps == {'accel': 0, 'speed': 0}
+
+
+CASES = [dict(n=n, seed=s, gen=g) for s in range(4) for n, g in ((3, 'random'), (4, 'antipodal'), (5, 'random'))]
+CASES += [dict(n=3, seed=s, gen='antipodal', sphere=True) for s in range(2)]
+CASES += [dict(n=4, seed=s, gen='crossing', h=4) for s in range(2)]
+CASES += [dict(n=2, seed=s, gen='random', v=4.0, u=1.5, h=3) for s in range(3)]
+
+
+@pytest.mark.parametrize('case', CASES, ids=lambda c: '-'.join(f'{k}{v}' for k, v in c.items()))
+def test_closed_loop_never_violates_constraints(case):
+    res = simulate(scenario(**case))
+    assert_closed_loop_safe(res)
+    assert set(res.statuses) <= set(STATUSES)
+
+
+def test_two_drone_head_on_swap_is_solved():
+    sc = load_scenario(CONFIG / 'paper_cube5_n2.yaml')
+    res = simulate(sc)
+    assert res.outcome == 'reached'
+    assert_closed_loop_safe(res)
+    assert np.all(np.linalg.norm(res.states[-1, :, :3] - sc.goals, axis=1) <= sc.run.goal_tolerance_m)
+
+
+def test_exact_head_on_line_is_resolved_by_the_symmetry_break():
+    # Perfectly collinear swap: without a symmetry break a local method sits at the saddle.
+    sc = scenario_from_dict({'name': 'line', 'domain': {'type': 'cube', 'side': 6.0}, 'v_max': 2.5, 'u_max': 3.0,
+                             'drones': [{'radius': 1.0, 'start': [1.0, 3.0, 3.0], 'goal': [5.0, 3.0, 3.0]},
+                                        {'radius': 1.0, 'start': [5.0, 3.0, 3.0], 'goal': [1.0, 3.0, 3.0]}],
+                             'run': {'time_limit_s': 30.0}})
+    res = simulate(sc)
+    assert res.outcome == 'reached'
+    stuck = simulate(sc.replace(mpc={'symmetry_break': 0.0}, run={'time_limit_s': 30.0, 'deadlock_window_s': 5.0}))
+    assert stuck.outcome == 'deadlock'           # reported honestly, never a violation
+    assert_closed_loop_safe(stuck)
+
+
+HEAD_ON_U1_V5 = {'name': 'headon', 'domain': {'type': 'cube', 'side': 8.0}, 'v_max': 5.0, 'u_max': 1.0,
+                 'drones': [{'radius': 1.0, 'start': [1.0, 4.0, 4.0], 'goal': [7.0, 4.0, 4.0]},
+                            {'radius': 1.0, 'start': [7.0, 4.0, 4.0], 'goal': [1.0, 4.0, 4.0]}],
+                 'mpc': {'horizon': 5}, 'run': {'time_limit_s': 40.0}}
+
+
+def test_forced_fallback_is_survived_and_reported():
+    # u_max = 1, v_max = 5 head-on: H dt = 0.5 s is far below the stopping time of 5 s; the
+    # paper's controller fails here. The safety filter falls back to the certified stop.
+    res = simulate(scenario_from_dict(HEAD_ON_U1_V5))
+    assert_closed_loop_safe(res)
+    s = res.summary()
+    assert s['fallbacks'] > 0 and s['fallback_kinds'].get('shifted_plan', 0) > 0
+    assert s['statuses'].get('fallback', 0) == s['fallbacks']
+
+
+def test_without_the_safety_filter_the_short_horizon_trap_is_real():
+    # The same scenario with the filter off reaches a state where no safe input exists;
+    # the controller then reports it (infeasible), which is what the filter prevents.
+    res = simulate(scenario_from_dict({**HEAD_ON_U1_V5, 'mpc': {'horizon': 5, 'safety_filter': False}}))
+    assert res.outcome == 'infeasible'
+    assert 'infeasible' in res.statuses or 'solver_error' in res.statuses
+
+
+def test_terminal_rest_is_recursively_feasible():
+    res = simulate(scenario_from_dict({**HEAD_ON_U1_V5, 'mpc': {'horizon': 5, 'terminal': 'rest', 'safety_filter': False}}))
+    assert_closed_loop_safe(res)
+    assert res.outcome == 'reached' and res.summary()['fallbacks'] == 0
+
+
+def test_run_is_deterministic():
+    sc = scenario(4, 3, gen='antipodal', limit=5.0)
+    a, b = simulate(sc), simulate(sc)
+    assert np.array_equal(a.states, b.states) and a.statuses == b.statuses
+
+
+def test_result_object_reports_everything():
+    sc = load_scenario(CONFIG / 'default.yaml')
+    mpc = JointMPC.from_scenario(sc)
+    res = mpc.solve(sc.initial_state, sc.goals)
+    assert res.status == 'solved' and res.verified and res.fallback is None
+    assert res.u0.shape == (6, 3) and res.plan_inputs.shape == (6, 5, 3) and res.plan_states.shape == (6, 6, 6)
+    assert res.pairs_total == 15 and 0 < res.pairs_kept <= 15
+    assert res.min_predicted_margin_m >= -SEPARATION_TOL_M and res.min_predicted_separation_m >= 2.0 - 1e-6
+    assert res.iterations > 0 and res.solve_time_s > 0
+    assert set(res.active) == {'separation', 'input_limit', 'speed_limit', 'airspace'}
+    assert all(isinstance(res.active[k], int) and res.active[k] >= 0 for k in ('input_limit', 'speed_limit', 'airspace'))
+    chk = check_plan(sc.initial_state, res.plan_inputs, sc.radii, sc.domain, sc.v_max, sc.u_max, sc.dt)
+    assert chk.ok and np.allclose(chk.trajectory, res.plan_states)
+
+
+def test_far_pairs_are_pruned():
+    st = np.zeros((3, 6))
+    st[:, :3] = [[1.0, 1.0, 1.0], [3.5, 1.0, 1.0], [19.0, 19.0, 19.0]]
+    mpc = JointMPC(np.ones(3), cube(20.0), 2.5, 3.0, 0.1, MPCSettings())
+    res = mpc.solve(st, st[:, :3])
+    # Only (0, 1) can meet: the others are more than 2 + 2 H dt v_max = 4.5 m apart.
+    assert res.pairs_kept == 1 and res.pairs_total == 3
+
+
+def test_sphere_domain_keeps_balls_inside():
+    res = simulate(scenario(3, 1, gen='antipodal', sphere=True, limit=10.0))
+    assert_closed_loop_safe(res)
+    assert isinstance(res.scenario.domain, Sphere)
+
+
+# ---- bad input
+
+def test_nan_states_are_refused_before_any_solver_runs():
+    sc = load_scenario(CONFIG / 'paper_cube5_n2.yaml')
+    mpc = JointMPC.from_scenario(sc)
+    x = sc.initial_state.copy()
+    x[1, 4] = np.nan
+    with pytest.raises(ValueError, match=r'states: non-finite values for drones \[1\]'):
+        mpc.solve(x, sc.goals)
+    with pytest.raises(ValueError, match='goals: expected shape'):
+        mpc.solve(sc.initial_state, sc.goals[:1])
+    assert mpc.ticks == 0
+
+
+def test_zero_drones_and_zero_horizon_are_refused():
+    with pytest.raises(ValueError, match='N = 0'):
+        JointMPC(np.zeros(0), cube(5.0), 2.5, 3.0, 0.1, MPCSettings())
+    with pytest.raises(ValueError, match='mpc.horizon'):
+        JointMPC(np.ones(2), cube(5.0), 2.5, 3.0, 0.1, MPCSettings(horizon=0))
+    with pytest.raises(ConfigError, match='mpc.horizon: must be >= 1'):
+        scenario_from_dict({'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0,
+                            'drones': {'count': 2, 'radius': 1.0}, 'mpc': {'horizon': 0}})
+    with pytest.raises(ConfigError, match='drones.count: must be >= 1'):
+        scenario_from_dict({'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0,
+                            'drones': {'count': 0, 'radius': 1.0}})
+
+
+def test_scenario_with_overlapping_starts_never_reaches_the_solver():
+    with pytest.raises(ConfigError, match='closer than'):
+        scenario_from_dict({'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0,
+                            'drones': [{'radius': 1.0, 'start': [1.5, 1.5, 1.5], 'goal': [4.0, 4.0, 4.0]},
+                                       {'radius': 1.0, 'start': [2.5, 1.5, 1.5], 'goal': [1.0, 4.0, 4.0]}]})
