@@ -136,7 +136,7 @@ def _check_file(f: Path, report: CheckReport, decoder, prefix: bool) -> None:
         if decoder is not None:
             try:
                 decoder(schema, channel, message)
-            except Exception:  # noqa: BLE001 - any failure means the message cannot be used
+            except Exception:  # any failure means the message cannot be used
                 report.undecodable[channel.topic] = report.undecodable.get(channel.topic, 0) + 1
                 bad += 1
                 continue

@@ -114,7 +114,7 @@ def _read_complete(path: Path, topics: set[str] | None, log_time_order: bool) ->
                 yield BagMessage(channel.topic, schema.name if schema else '', message.log_time, decoded)
     except BagReadError:
         raise
-    except Exception as err:  # noqa: BLE001 - the library raises many kinds; report them uniformly
+    except Exception as err:  # the library raises many kinds; report them uniformly
         raise BagReadError(path, f'{type(err).__name__}: {err}') from None
 
 
@@ -126,7 +126,7 @@ def _read_scanned(path: Path, topics: set[str] | None) -> Iterator[BagMessage]:
             continue
         try:
             decoded = decode(schema, channel, message)
-        except Exception as err:  # noqa: BLE001
+        except Exception as err:
             raise BagReadError(path, f'message on {channel.topic!r} at log time {message.log_time} '
                                      f'cannot be decoded: {err}') from None
         yield BagMessage(channel.topic, schema.name if schema else '', message.log_time, decoded)
@@ -175,7 +175,7 @@ def _add_from_summary(path: Path, add: Callable[[str, str, int], None]) -> bool:
     try:
         with open(path, 'rb') as stream:
             summary = make_reader(stream).get_summary()
-    except Exception as err:  # noqa: BLE001
+    except Exception as err:
         raise BagReadError(path, f'the summary section cannot be read: {type(err).__name__}: {err}') from None
     if summary is None or summary.statistics is None:
         return False

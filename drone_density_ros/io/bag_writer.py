@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from mcap.writer import CompressionType, IndexType, Writer
+from mcap.writer import __version__ as MCAP_VERSION
 
 from .bag_metadata import ROS_DISTRO, TopicRecord, bag_metadata, write_metadata_file
 from .errors import BagWriteError, describe_os_error
@@ -44,17 +45,8 @@ _MESSAGE_OVERHEAD = 31
 """Bytes an MCAP Message record adds to its payload (opcode, length, channel, sequence, 2 times)."""
 
 
-def _library() -> str:
-    """The MCAP header's library string: this package and the mcap writer underneath."""
-    try:
-        from importlib.metadata import version
-        mcap_version = version('mcap')
-    except Exception:  # noqa: BLE001 - metadata of an installed wheel may be missing
-        mcap_version = 'unknown'
-    return f'drone_density_ros; mcap-python/{mcap_version}'
-
-
-LIBRARY = _library()
+LIBRARY = f'drone_density_ros; mcap-python/{MCAP_VERSION}'
+"""The MCAP header's library string: this package and the mcap writer underneath (rosbag2 writes libmcap's)."""
 
 
 class BagWriter:

@@ -168,7 +168,7 @@ class McapScanner:
                 body = f.read(length)
                 try:
                     record = self._parse(opcode, body)
-                except Exception as err:  # noqa: BLE001 - any parse failure means corrupt bytes
+                except Exception as err:  # any parse failure means corrupt bytes
                     st.problems.append(f'{_opcode_name(opcode)} record at offset {pos} is corrupt ({err}); reading stopped')
                     return
                 pos = end
@@ -197,7 +197,7 @@ class McapScanner:
         if isinstance(record, Chunk):
             try:
                 inner = breakup_chunk(record, validate_crc=True)
-            except Exception as err:  # noqa: BLE001 - bad compression or CRC: skip the chunk, keep going
+            except Exception as err:  # bad compression or CRC: skip the chunk, keep going
                 st.corrupt_chunks += 1
                 st.problems.append(f'chunk at offset {offset} cannot be read ({err}); skipped')
                 return
