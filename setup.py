@@ -11,6 +11,18 @@ EXECUTABLES = {
     'bounds': 'drone_density_ros.cli.bounds:entry',
     'simulate': 'drone_density_ros.cli.simulate:entry',
     'bench': 'drone_density_ros.cli.bench:entry',
+    'drone_sim': 'drone_density_ros.nodes.drone_sim:entry',
+    'coordinator': 'drone_density_ros.nodes.coordinator:entry',
+    'monitor': 'drone_density_ros.nodes.monitor:entry',
+    'sim_clock': 'drone_density_ros.nodes.sim_clock:entry',
+    'swarm': 'drone_density_ros.nodes.swarm:entry',
+    'bench_graph': 'drone_density_ros.cli.bench_graph:entry',
+    'recorder': 'drone_density_ros.nodes.recorder:entry',
+    'replay': 'drone_density_ros.nodes.replay:entry',
+    'rerun_bridge': 'drone_density_ros.nodes.rerun_bridge:entry',
+    'analyze': 'drone_density_ros.cli.analyze:entry',
+    'bag_check': 'drone_density_ros.cli.bag_check:entry',
+    'experiment': 'drone_density_ros.cli.experiment:entry',
 }
 
 setup(

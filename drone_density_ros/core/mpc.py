@@ -245,6 +245,16 @@ class JointMPC:
             n /= np.linalg.norm(n, axis=-1, keepdims=True)
         return n
 
+    _frozen: np.ndarray | None = None
+
+    def _freeze(self, inputs: np.ndarray) -> np.ndarray:
+        """Zero the inputs of frozen drones (a copy when any is frozen)."""
+        if self._frozen is None or not self._frozen.any():
+            return inputs
+        out = np.array(inputs, dtype=float, copy=True)
+        out[self._frozen] = 0.0
+        return out
+
     def _check(self, states, inputs):
         return check_plan(states, inputs, self.radii, self.domain, self.v_max, self.u_max, self.dt)
 
@@ -257,18 +267,28 @@ class JointMPC:
         return u
 
     # -- the tick ------------------------------------------------------------------------------------
-    def solve(self, states: np.ndarray, goals: np.ndarray) -> MPCResult:
+    def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None) -> MPCResult:
         """One control tick: plan from ``states`` (N, 6) toward ``goals`` (N, 3).
 
-        Raises ``ValueError`` for wrongly shaped or non-finite input (before any solver runs).
+        ``frozen`` (N,) marks drones to treat as static obstacles (e.g. whose odometry went
+        stale): held at their last position at rest, their inputs fixed to zero in every
+        checked plan, so the others plan around them. Raises ``ValueError`` for wrongly
+        shaped or non-finite input (before any solver runs).
         """
         t0 = time.perf_counter()
         x, g = self._check_inputs(states, goals)
+        self._frozen = np.zeros(self.n, bool) if frozen is None else np.asarray(frozen, bool).reshape(self.n)
+        if self._frozen.any():
+            x = x.copy()
+            g = g.copy()
+            x[self._frozen, 3:] = 0.0
+            g[self._frozen] = x[self._frozen, :3]
         self.ticks += 1
         pair_idx = self.kept_pairs(x)
         candidates, raw_status, iters, sqp = self._nominal(x, g, self._guess(x), pair_idx)
         accepted, status = None, 'solver_error'
         for inputs, exact_ok in candidates:
+            inputs = self._freeze(inputs)
             chk = self._check(x, inputs)
             if not chk.ok:
                 continue
@@ -315,6 +335,7 @@ class JointMPC:
             return inputs
         x1 = chk.trajectory[:, 1]
         for tail in (braking_plan(x1, self.brake_horizon, self.u_max, self.dt), self._brake_plan(x1)):
+            tail = None if tail is None else self._freeze(tail)
             if tail is not None and self._check(x1, tail).ok:
                 return np.concatenate([inputs[:, :1], tail], axis=1)
         return None
@@ -350,13 +371,14 @@ class JointMPC:
         """
         failed = 'infeasible' if 'Infeasible' in raw_status else 'solver_error'
         if self.backup is not None and self.backup.shape[1] > 1:
-            shifted = shift_plan(x, self.backup, 1, self.backup.shape[1] - 1, self.u_max, self.dt)
+            shifted = self._freeze(shift_plan(x, self.backup, 1, self.backup.shape[1] - 1, self.u_max, self.dt))
             chk = self._check(x, shifted)
             if chk.ok:
                 self.backup = shifted
                 return (shifted, chk, 'shifted_plan'), 'fallback'
         plan = self._brake_plan(x)
         if plan is not None:
+            plan = self._freeze(plan)
             chk = self._check(x, plan)
             if chk.ok:
                 self.backup = plan

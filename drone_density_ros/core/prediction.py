@@ -16,7 +16,8 @@ import numpy as np
 
 from .dynamics import step
 
-__all__ = ['condensed_matrices', 'free_response', 'rollout', 'braking_inputs', 'braking_plan', 'shift_plan']
+__all__ = ['condensed_matrices', 'free_response', 'rollout', 'braking_inputs', 'braking_plan', 'shift_plan',
+           'command_in_force', 'propagate']
 
 
 def condensed_matrices(horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -85,3 +86,33 @@ def shift_plan(states: np.ndarray, inputs: np.ndarray, steps: int, horizon: int,
         out[:, h] = braking_inputs(x[:, 3:], u_max, dt)
         x = step(x, out[:, h], dt)
     return out
+
+
+def command_in_force(schedule: list, t: float, validity_s: float):
+    """The command of ``schedule`` (sorted (t_effective [s], u)) in force at time t, or None.
+
+    A command is in force from its effective time for ``validity_s`` seconds (then the drone
+    brakes) or until a newer one takes effect.
+    """
+    due = [c for c in schedule if c[0] <= t + 1e-9]
+    if not due or t - due[-1][0] >= validity_s - 1e-9:
+        return None
+    return due[-1][1]
+
+
+def propagate(state: np.ndarray, t_from: float, t_to: float, schedule: list, dt: float, u_max: float,
+              validity_s: float) -> np.ndarray:
+    """State of one drone at ``t_to`` from ``state`` at ``t_from`` under a command schedule.
+
+    Integrated in whole steps of ``dt`` [s], each with the command in force at its start
+    (:func:`command_in_force`), straight braking when none is: exactly what the simulator
+    does, so a controller can predict where a drone will be when its next command takes
+    effect.
+    """
+    x = np.asarray(state, float).copy()
+    t = float(t_from)
+    while t + 0.5 * dt <= t_to:
+        u = command_in_force(schedule, t, validity_s)
+        x = step(x, braking_inputs(x[3:], u_max, dt)[0] if u is None else np.asarray(u, float), dt)
+        t += dt
+    return x

@@ -1,0 +1,223 @@
+"""Shared wiring of the nodes: topic names, QoS, parameter declaration, message conversion, main().
+
+Conventions (REP 103/105): SI units, ENU ``world`` frame, child frames ``drone_<i>/base_link``,
+every drone namespaced ``drone_<i>`` (drone 0 too), stamped commands, ROS time everywhere
+(``use_sim_time`` with :mod:`.sim_clock` as the single ``/clock`` authority).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+__all__ = [
+    'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'goal_topic', 'plan_topic', 'base_frame', 'RELIABLE',
+    'LATCHED', 'SENSOR', 'CLOCK_SUB', 'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
+    's_to_stamp', 'odom_to_state', 'fill_odom', 'run_node', 'json_default',
+]
+
+WORLD_FRAME = 'world'
+
+#: Reliable, keep last 10: commands, odometry for the controller (lock-step must not lose a sample).
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+#: Latched (transient local, depth 1): goals, outcome -- late joiners get the last value.
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Sensor data (best effort): monitoring subscriptions where losing one sample is fine.
+SENSOR = qos_profile_sensor_data
+#: Subscribing to /clock ourselves (lock-step triggers); best effort, matches any publisher.
+CLOCK_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def drone_ns(i: int) -> str:
+    """Namespace of drone i: ``drone_<i>``."""
+    return f'drone_{i}'
+
+
+def odom_topic(i: int) -> str:
+    """``/drone_<i>/odom`` (nav_msgs/Odometry)."""
+    return f'/{drone_ns(i)}/odom'
+
+
+def cmd_topic(i: int) -> str:
+    """``/drone_<i>/cmd_accel`` (geometry_msgs/AccelStamped)."""
+    return f'/{drone_ns(i)}/cmd_accel'
+
+
+def goal_topic(i: int) -> str:
+    """``/drone_<i>/goal`` (geometry_msgs/PoseStamped)."""
+    return f'/{drone_ns(i)}/goal'
+
+
+def plan_topic(i: int) -> str:
+    """``/drone_<i>/plan`` (nav_msgs/Path): the coordinator's predicted positions."""
+    return f'/{drone_ns(i)}/plan'
+
+
+def base_frame(i: int) -> str:
+    """``drone_<i>/base_link`` (tf2 has no tf_prefix, so frame ids carry the namespace)."""
+    return f'{drone_ns(i)}/base_link'
+
+
+class ParameterError(ValueError):
+    """A node parameter is missing, of the wrong type or out of range; the message names it."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """A declared node parameter: name, default (its type is the parameter's), description, range."""
+
+    name: str
+    default: Any
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] | None = None
+
+
+def _descriptor(p: Param) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=p.description)
+    if p.choices:
+        desc.additional_constraints = 'one of: ' + ', '.join(p.choices)
+    if isinstance(p.default, bool) or p.minimum is None:
+        return desc
+    if isinstance(p.default, int):
+        desc.integer_range = [IntegerRange(from_value=int(p.minimum), to_value=int(p.maximum), step=1)]
+    elif isinstance(p.default, float):
+        desc.floating_point_range = [FloatingPointRange(from_value=float(p.minimum), to_value=float(p.maximum), step=0.0)]
+    return desc
+
+
+def declare_parameters(node, params: list[Param]) -> dict[str, Any]:
+    """Declare ``params`` with descriptors and return their values, validated.
+
+    Raises :class:`ParameterError` naming the parameter for a wrong type, a value out of
+    range or not among the choices.
+    """
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+    values = {}
+    for p in params:
+        try:
+            value = node.declare_parameter(p.name, p.default, _descriptor(p)).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            raise ParameterError(f"parameter '{p.name}': {_range_text(p)}; rejected: {exc}") from None
+        if isinstance(p.default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if p.minimum is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not (p.minimum <= value <= p.maximum) or (isinstance(value, float) and not math.isfinite(value)):
+                raise ParameterError(f"parameter '{p.name}' = {value}: out of range, {_range_text(p)}")
+        if p.choices and value not in p.choices:
+            raise ParameterError(f"parameter '{p.name}' = {value!r}: must be one of {', '.join(p.choices)}")
+        values[p.name] = value
+    return values
+
+
+def _range_text(p: Param) -> str:
+    if p.choices:
+        return 'must be one of ' + ', '.join(p.choices)
+    if p.minimum is not None:
+        return f'must lie in [{p.minimum:g}, {p.maximum:g}]'
+    return f'must be of type {type(p.default).__name__}'
+
+
+def help_text(prog: str, summary: str, params: list[Param], example: str) -> str:
+    """The ``--help`` text of a node: usage, summary, its parameters with defaults and ranges."""
+    lines = [f'usage: ros2 run drone_density_ros {prog} [--ros-args -p NAME:=VALUE ... | --params-file FILE]', '',
+             summary, '', 'parameters:']
+    for p in params:
+        extra = ''
+        if p.choices:
+            extra = f" (one of {', '.join(p.choices)})"
+        elif p.minimum is not None:
+            extra = f' (range [{p.minimum:g}, {p.maximum:g}])'
+        lines.append(f'  {p.name:<22} default {p.default!r}{extra}\n      {p.description}')
+    lines += ['', f'example: {example}']
+    return '\n'.join(lines)
+
+
+def stamp_to_s(stamp) -> float:
+    """builtin_interfaces/Time -> seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def s_to_stamp(t: float):
+    """Seconds -> builtin_interfaces/Time (rounded to the nanosecond)."""
+    from builtin_interfaces.msg import Time
+
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def odom_to_state(msg) -> np.ndarray:
+    """nav_msgs/Odometry -> state (p, v) [m, m/s]; the twist is the world-frame velocity
+    (the body frame is kept aligned with ``world``, orientation identity).
+    """
+    p, v = msg.pose.pose.position, msg.twist.twist.linear
+    return np.array([p.x, p.y, p.z, v.x, v.y, v.z], dtype=float)
+
+
+def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):
+    """Fill a nav_msgs/Odometry from a state (identity orientation, world-aligned body frame)."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = WORLD_FRAME
+    msg.child_frame_id = child_frame
+    pos, lin = msg.pose.pose.position, msg.twist.twist.linear
+    pos.x, pos.y, pos.z = (float(v) for v in state[:3])
+    msg.pose.pose.orientation.w = 1.0
+    lin.x, lin.y, lin.z = (float(v) for v in state[3:6])
+    return msg
+
+
+def json_default(obj):
+    """json.dumps default for numpy values."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(type(obj).__name__)
+
+
+def run_node(make_node, argv=None, prog: str = '', summary: str = '', params: list[Param] | None = None,
+             example: str = '') -> int:
+    """Standard main: ``--help``, rclpy init, build the node, spin, clean shutdown.
+
+    A :class:`ParameterError` or :class:`~..core.validation.ConfigError` from the node's
+    construction is printed as one line and exits 2.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from ..core.validation import ConfigError
+
+    argv = sys.argv if argv is None else argv
+    user = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    if '-h' in user or '--help' in user:
+        print(help_text(prog, summary, params or [], example))
+        return 0
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except (ParameterError, ConfigError) as exc:
+        print(f'error: {prog}: {exc}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,261 @@
+"""``coordinator``: the 10 Hz joint-MPC coordinator (paper Section 3.2) as a ROS node.
+
+Subscribes every drone's ``/drone_<i>/odom`` and ``/drone_<i>/goal`` (goals may change
+while running; the scenario's goals are published there, latched, at start), solves the
+joint MPC of :mod:`..core.mpc` every control period of ROS time, and publishes each
+drone's first input on ``/drone_<i>/cmd_accel``, the predicted plans on ``/drone_<i>/plan``
+(nav_msgs/Path), and its statistics: ``/coordinator/stats`` (JSON per tick),
+``/coordinator/solve_time_ms``, ``/coordinator/status``, ``/diagnostics``.
+
+It commands nothing before it has every drone's state. A drone whose odometry is older
+than ``stale_timeout_s`` is reported (log and diagnostics ERROR) and kept in the problem
+as a static obstacle at its last known position, never silently dropped. In lock-step
+(``lockstep: true``, with ``sim_clock``) it solves once per clock tick, as soon as every
+live drone's state for that tick has arrived, and then announces ``/coordinator/tick``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped, PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64, Header, String
+
+from ..core.mpc import JointMPC
+from ..core.prediction import propagate
+from .common import (CLOCK_SUB, LATCHED, RELIABLE, WORLD_FRAME, Param, cmd_topic, declare_parameters, goal_topic,
+                     json_default, odom_to_state, odom_topic, plan_topic, run_node, s_to_stamp, stamp_to_s)
+from .swarm_config import SWARM_PARAMS, resolve_swarm
+
+PARAMS = SWARM_PARAMS + [
+    Param('lockstep', False, 'solve once per /clock tick when every state of that tick is in (with sim_clock lock-step)'),
+    Param('stale_timeout_s', 0.5, 'odometry older than this [s of ROS time] marks a drone stale (static obstacle)',
+          1e-3, 1e6),
+    Param('publish_goals', True, 'publish the scenario goals on /drone_<i>/goal (latched) at start'),
+    Param('cmd_validity_s', 0.1, 'how long the drones keep a command before braking [s] (drone_sim cmd_timeout_s)',
+          1e-3, 1e6),
+    Param('command_lead_s', -1.0, 'real time: commands take effect this long after the tick [s]; the MPC starts from '
+          'the state predicted for then (-1 = one control period)', -1.0, 10.0),
+]
+SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
+
+
+class Coordinator(Node):
+    """The coordinator node (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('coordinator', **kwargs)
+        self.scenario, _ = resolve_swarm(self)
+        p = declare_parameters(self, PARAMS[len(SWARM_PARAMS):])
+        sc = self.scenario
+        self.n, self.dt = sc.n, sc.dt
+        self.lockstep = bool(p['lockstep'])
+        self.stale_timeout = p['stale_timeout_s']
+        self.lead = 0.0 if self.lockstep else (self.dt if p['command_lead_s'] < 0 else p['command_lead_s'])
+        self.cmd_validity = p['cmd_validity_s']
+        self.sent: list[list] = [[] for _ in range(sc.n)]
+        self.late_ticks = 0   # (t_effective, u) per drone, for the prediction
+        self.mpc = JointMPC.from_scenario(sc)
+        self.goals = sc.goals.copy()
+        self.states = [None] * self.n              # latest (stamp [s], state) per drone
+        self.tick = 0
+        self.last_tick_t: float | None = None
+        self.last_cmds: list | None = None
+        self.clock_t = 0.0
+        self.stale_reported: set[int] = set()
+        self.cmd_pubs = [self.create_publisher(AccelStamped, cmd_topic(i), RELIABLE) for i in range(self.n)]
+        self.plan_pubs = [self.create_publisher(Path, plan_topic(i), 10) for i in range(self.n)]
+        self.goal_pubs = [self.create_publisher(PoseStamped, goal_topic(i), LATCHED) for i in range(self.n)]
+        self.stats_pub = self.create_publisher(String, '/coordinator/stats', 50)
+        self.status_pub = self.create_publisher(String, '/coordinator/status', 10)
+        self.time_pub = self.create_publisher(Float64, '/coordinator/solve_time_ms', 10)
+        self.tick_pub = self.create_publisher(Header, '/coordinator/tick', RELIABLE)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        for i in range(self.n):
+            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE)
+            self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
+        if p['publish_goals']:
+            for i in range(self.n):
+                self.goal_pubs[i].publish(self._goal_msg(self.goals[i]))
+        if self.lockstep:
+            self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
+        else:
+            self.create_timer(self.dt, self.on_timer)
+        self.get_logger().info(f'{self.n} drones, {sc.domain.kind}, H = {sc.mpc.horizon}, solver {sc.mpc.solver}, '
+                               f'{"lock-step" if self.lockstep else f"every {self.dt:g} s"}')
+
+    # -- inputs ----------------------------------------------------------------------------------
+    def now_s(self) -> float:
+        """Current ROS time [s]."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _goal_msg(self, g) -> PoseStamped:
+        msg = PoseStamped()
+        msg.header.stamp = s_to_stamp(self.now_s())
+        msg.header.frame_id = WORLD_FRAME
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in g)
+        msg.pose.orientation.w = 1.0
+        return msg
+
+    def on_odom(self, i: int, msg: Odometry) -> None:
+        """Store drone i's state; in lock-step, try the tick."""
+        x = odom_to_state(msg)
+        if not np.all(np.isfinite(x)):
+            self.get_logger().error(f'drone {i}: non-finite odometry ignored', throttle_duration_sec=1.0)
+            return
+        self.states[i] = (stamp_to_s(msg.header.stamp), x)
+        if self.lockstep:
+            self._maybe_lockstep_tick()
+
+    def on_goal(self, i: int, msg: PoseStamped) -> None:
+        """Accept a new goal for drone i when it is world-framed, finite and its ball fits the airspace."""
+        g = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
+        r = float(self.scenario.radii[i])
+        if msg.header.frame_id != WORLD_FRAME or not np.all(np.isfinite(g)) or not self.scenario.domain.contains_ball(g, r):
+            self.get_logger().error(f'drone {i}: goal {g.tolist()} in frame {msg.header.frame_id!r} refused '
+                                    f'(needs frame {WORLD_FRAME!r} and the safety ball inside the airspace)')
+            return
+        if not np.allclose(g, self.goals[i]):
+            self.get_logger().info(f'drone {i}: new goal {np.round(g, 3).tolist()}')
+            self.goals[i] = g
+
+    def on_clock(self, msg: Clock) -> None:
+        """Lock-step: a clock tick (or heartbeat) arrived."""
+        self.clock_t = stamp_to_s(msg.clock)
+        if self.last_tick_t is not None and abs(self.clock_t - self.last_tick_t) < 1e-6 and self.last_cmds:
+            for pub, m in zip(self.cmd_pubs, self.last_cmds):        # heartbeat: repeat (drones ignore duplicates)
+                if m is not None:
+                    pub.publish(m)
+            self.tick_pub.publish(Header(stamp=s_to_stamp(self.last_tick_t), frame_id=WORLD_FRAME))
+            return
+        self._maybe_lockstep_tick()
+
+    def on_timer(self) -> None:
+        """Real time: one control tick every dt of ROS time, on the grid t = k dt the simulators step on."""
+        t = round(self.now_s() / self.dt) * self.dt
+        if self.last_tick_t is not None and t <= self.last_tick_t + 1e-9:
+            return
+        if any(s is None for s in self.states):
+            missing = [i for i, s in enumerate(self.states) if s is None]
+            self.get_logger().warning(f'waiting for odometry of drones {missing}', throttle_duration_sec=2.0)
+            return
+        self._control(t)
+
+    def _maybe_lockstep_tick(self) -> None:
+        t = self.clock_t
+        if self.last_tick_t is not None and t <= self.last_tick_t + 1e-6:
+            return
+        if any(s is None for s in self.states):
+            return
+        fresh = [abs(s[0] - t) < 1e-6 for s in self.states]
+        stale = [t - s[0] > self.stale_timeout for s in self.states]
+        if all(f or st for f, st in zip(fresh, stale)):
+            self._control(t)
+
+    # -- the tick ------------------------------------------------------------------------------------
+    def _control(self, t: float) -> None:
+        t_eff = t + self.lead
+        stale = np.array([t - s[0] > self.stale_timeout for s in self.states])
+        if self.lead > 0:
+            x = np.array([s[1] if stale[i] else propagate(s[1], s[0], t_eff, self.sent[i], self.dt, self.scenario.u_max,
+                                                          self.cmd_validity) for i, s in enumerate(self.states)])
+        else:
+            x = np.array([s[1] for s in self.states])
+        for i in np.flatnonzero(stale):
+            if i not in self.stale_reported:
+                self.get_logger().error(f'drone {i}: odometry stale ({t - self.states[i][0]:.2f} s old); '
+                                        'kept as a static obstacle at its last position')
+                self.stale_reported.add(int(i))
+        for i in list(self.stale_reported):
+            if not stale[i]:
+                self.get_logger().info(f'drone {i}: odometry back')
+                self.stale_reported.discard(i)
+        try:
+            res = self.mpc.solve(x, self.goals, frozen=stale)
+        except ValueError as exc:
+            self.get_logger().error(f'tick at t = {t:.2f} s skipped: {exc}', throttle_duration_sec=1.0)
+            return
+        stamp = s_to_stamp(t_eff)
+        cmds = []
+        for i in range(self.n):
+            if stale[i]:
+                cmds.append(None)
+                continue
+            self.sent[i] = [c for c in self.sent[i] if c[0] > t - 2.0] + [(t_eff, res.u0[i].copy())]
+            m = AccelStamped()
+            m.header.stamp = stamp
+            m.header.frame_id = WORLD_FRAME
+            m.accel.linear.x, m.accel.linear.y, m.accel.linear.z = (float(v) for v in res.u0[i])
+            self.cmd_pubs[i].publish(m)
+            cmds.append(m)
+        self.last_cmds = cmds
+        self.last_tick_t = t
+        if self.lead > 0 and self.now_s() > t_eff + 1e-9:
+            # Published after it was due: the drones drop it and brake; predict that from now on.
+            self.late_ticks += 1
+            for i in range(self.n):
+                if self.sent[i] and self.sent[i][-1][0] == t_eff:
+                    self.sent[i].pop()
+            self.get_logger().warning(f'tick at t = {t:.2f} s finished after its commands were due '
+                                      f'({self.late_ticks} late ticks); drones brake', throttle_duration_sec=1.0)
+        self.tick_pub.publish(Header(stamp=s_to_stamp(t), frame_id=WORLD_FRAME))
+        self.tick += 1
+        self._publish_plans(res, t_eff)
+        self._publish_stats(res, t, stale)
+
+    def _publish_plans(self, res, t: float) -> None:
+        for i in range(self.n):
+            path = Path()
+            path.header.stamp = s_to_stamp(t)
+            path.header.frame_id = WORLD_FRAME
+            for h, xs in enumerate(res.plan_states[i]):
+                ps = PoseStamped()
+                ps.header.stamp = s_to_stamp(t + h * self.dt)
+                ps.header.frame_id = WORLD_FRAME
+                ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in xs[:3])
+                ps.pose.orientation.w = 1.0
+                path.poses.append(ps)
+            self.plan_pubs[i].publish(path)
+
+    def _publish_stats(self, res, t: float, stale) -> None:
+        stats = {'tick': self.tick, 't': t, 't_effective': t + self.lead, 'status': res.status, 'fallback': res.fallback,
+                 'verified': res.verified,
+                 'solver_status': res.solver_status, 'solve_time_ms': res.solve_time_s * 1000.0,
+                 'iterations': res.iterations, 'pairs_kept': res.pairs_kept,
+                 'min_predicted_margin_m': res.min_predicted_margin_m,
+                 'fallbacks_total': int(sum(self.mpc.counters[k] for k in ('shifted_plan', 'brake_plan', 'brake'))),
+                 'infeasible_streak': self.mpc.infeasible_streak, 'late_ticks': self.late_ticks,
+                 'stale': [int(i) for i in np.flatnonzero(stale)],
+                 'u0': res.u0}
+        self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))
+        self.status_pub.publish(String(data=res.status))
+        self.time_pub.publish(Float64(data=float(res.solve_time_s * 1000.0)))
+        st = DiagnosticStatus(name='coordinator', hardware_id='joint_mpc')
+        if stats['stale'] or not res.verified:
+            st.level = DiagnosticStatus.ERROR
+        elif res.fallback:
+            st.level = DiagnosticStatus.WARN
+        else:
+            st.level = DiagnosticStatus.OK
+        st.message = (f'stale drones {stats["stale"]}' if stats['stale'] else res.message)
+        st.values = [KeyValue(key=k, value=str(stats[k])) for k in
+                     ('tick', 'status', 'fallback', 'solve_time_ms', 'fallbacks_total', 'infeasible_streak', 'stale')]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = s_to_stamp(t)
+        self.diag_pub.publish(arr)
+
+
+def main(argv=None) -> int:
+    """Entry point of ``coordinator``."""
+    return run_node(Coordinator, argv, 'coordinator', SUMMARY, PARAMS,
+                    'ros2 run drone_density_ros coordinator --ros-args -p scenario:=config/default.yaml -p use_sim_time:=true')
+
+
+def entry():
+    """Console-script entry."""
+    raise SystemExit(main())

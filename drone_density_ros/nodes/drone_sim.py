@@ -1,0 +1,214 @@
+"""``drone_sim``: one simulated drone, the paper's double integrator (Section 3.1) as a ROS node.
+
+Namespace ``drone_<i>``. Subscribes ``cmd_accel`` (geometry_msgs/AccelStamped, frame
+``world``), publishes ``odom`` (nav_msgs/Odometry, frame ``world``, child
+``drone_<i>/base_link``, stamped with ROS time) and TF ``world -> drone_<i>/base_link``.
+It enforces its physical limits itself (clamps ||u|| to u_max and ||v|| to v_max, counting
+clamps), ignores non-finite or wrongly framed commands with a throttled error (counted),
+and brakes to rest when commands stop for longer than ``cmd_timeout_s``.
+
+Two stepping modes:
+
+* real time (``lockstep: false``): a ROS-time timer integrates every ``physics_dt`` with the
+  latest accepted command and publishes odometry;
+* lock-step (``lockstep: true``, with ``sim_clock`` in lock-step): the drone integrates one
+  control period when the command for its current time arrives and publishes the
+  resulting state stamped t + dt, which lets the clock advance. Bit-for-bit the
+  headless engine's plant step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped, TransformStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+from tf2_msgs.msg import TFMessage
+
+from ..core.dynamics import DoubleIntegrator
+from ..core.prediction import braking_inputs, command_in_force
+from ..core.scenario import load_scenario
+from .common import (CLOCK_SUB, RELIABLE, WORLD_FRAME, Param, ParameterError, base_frame, declare_parameters,
+                     fill_odom, run_node, s_to_stamp, stamp_to_s)
+
+PARAMS = [
+    Param('drone_id', 0, 'index i of this drone: namespace drone_<i>, frame drone_<i>/base_link', 0, 100000),
+    Param('scenario', '', 'scenario YAML: start, radius and limits of drone_id are taken from it'),
+    Param('start', [0.0, 0.0, 0.0], 'initial position [m; world] (without a scenario)'),
+    Param('radius', 1.0, 'safety radius [m] (reported in diagnostics)', 1e-6, 1e6),
+    Param('v_max', 2.5, 'speed limit, 2-norm [m/s]', 1e-6, 1e6),
+    Param('u_max', 3.0, 'acceleration limit, 2-norm [m/s^2]', 1e-6, 1e6),
+    Param('physics_dt', 0.1, 'physics step [s]; odometry is published every step', 1e-4, 10.0),
+    Param('control_dt', 0.1, 'control period [s] (lock-step: one step of this length per command)', 1e-4, 10.0),
+    Param('cmd_timeout_s', 0.1, 'a command is in force this long after its stamp [s of ROS time]; without a newer '
+          'one the drone then brakes to rest (default: one control period, the safety filter\'s backup)', 1e-3, 1e6),
+    Param('lockstep', False, 'step on each command (for sim_clock lock-step) instead of on a timer'),
+    Param('publish_tf', True, 'publish TF world -> drone_<i>/base_link'),
+]
+
+SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
+
+
+class DroneSim(Node):
+    """The drone simulator node (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('drone_sim', **kwargs)
+        p = declare_parameters(self, PARAMS)
+        self.i = int(p['drone_id'])
+        start = np.asarray(p['start'], float)
+        v_max, u_max, radius = p['v_max'], p['u_max'], p['radius']
+        if p['scenario']:
+            sc = load_scenario(p['scenario'])
+            if self.i >= sc.n:
+                raise ParameterError(f"parameter 'drone_id' = {self.i}: the scenario has only {sc.n} drones")
+            start, radius, v_max, u_max = sc.starts[self.i], float(sc.radii[self.i]), sc.v_max, sc.u_max
+        if start.shape != (3,) or not np.all(np.isfinite(start)):
+            raise ParameterError("parameter 'start': must be three finite numbers [m]")
+        self.radius = radius
+        self.plant = DoubleIntegrator(v_max, u_max, p['physics_dt'])
+        self.control_dt = p['control_dt']
+        self.cmd_timeout = p['cmd_timeout_s']
+        self.lockstep = bool(p['lockstep'])
+        self.publish_tf = bool(p['publish_tf'])
+        self.state = np.concatenate([start, np.zeros(3)])
+        self.t_state: float | None = None            # ROS time of self.state [s]
+        self.u = np.zeros(3)
+        self.counts = {'accel_clamps': 0, 'speed_clamps': 0, 'rejected_commands': 0, 'late_commands': 0,
+                       'braking_timeouts': 0}
+        self.queue: list = []                       # (stamp [s], u) of pending commands, real time
+        self.child = base_frame(self.i)
+        ns = f'/drone_{self.i}'
+        self.odom_pub = self.create_publisher(Odometry, f'{ns}/odom', RELIABLE)
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', 100)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(AccelStamped, f'{ns}/cmd_accel', self.on_cmd, RELIABLE)
+        if self.lockstep:
+            self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
+        else:
+            self.create_timer(self.plant.dt, self.on_physics)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.odom_msg = Odometry()
+        t0 = self.now_s()
+        self._publish(round(t0 / self.plant.dt) * self.plant.dt if not self.lockstep else t0)
+        self.get_logger().info(f'drone {self.i} at {np.round(start, 3).tolist()} m, '
+                               f'{"lock-step" if self.lockstep else f"physics every {self.plant.dt:g} s"}')
+
+    # -- helpers ---------------------------------------------------------------------------------
+    def now_s(self) -> float:
+        """Current ROS time [s]."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _publish(self, t: float) -> None:
+        self.t_state = t
+        stamp = s_to_stamp(t)
+        self.odom_pub.publish(fill_odom(self.odom_msg, self.state, stamp, self.child))
+        if self.publish_tf:
+            tf = TransformStamped()
+            tf.header.stamp = stamp
+            tf.header.frame_id = WORLD_FRAME
+            tf.child_frame_id = self.child
+            tf.transform.translation.x, tf.transform.translation.y, tf.transform.translation.z = \
+                (float(v) for v in self.state[:3])
+            tf.transform.rotation.w = 1.0
+            self.tf_pub.publish(TFMessage(transforms=[tf]))
+
+    def _integrate(self, u: np.ndarray, duration: float) -> None:
+        steps = max(1, int(round(duration / self.plant.dt)))
+        for _ in range(steps):
+            self.state, u_over, v_over = self.plant.step(self.state, u)
+            self.counts['accel_clamps'] += int(u_over)
+            self.counts['speed_clamps'] += int(v_over)
+
+    # -- callbacks -----------------------------------------------------------------------------------
+    def on_cmd(self, msg: AccelStamped) -> None:
+        """Accept a finite, world-framed command; it takes effect at its stamp.
+
+        Real time: commands are queued by stamp and applied from that ROS time on (the
+        coordinator stamps them one period ahead, so they arrive before they are due); a
+        command arriving after it was due is dropped and counted.
+        Lock-step: the command for our current time is applied at once, for one period.
+        """
+        u = np.array([msg.accel.linear.x, msg.accel.linear.y, msg.accel.linear.z])
+        if msg.header.frame_id != WORLD_FRAME or not np.all(np.isfinite(u)):
+            self.counts['rejected_commands'] += 1
+            why = f"frame '{msg.header.frame_id}' (expected '{WORLD_FRAME}')" if msg.header.frame_id != WORLD_FRAME \
+                else f'non-finite values {u.tolist()}'
+            self.get_logger().error(f'drone {self.i}: ignored command with {why} '
+                                    f'({self.counts["rejected_commands"]} rejected so far)', throttle_duration_sec=1.0)
+            return
+        t_cmd = stamp_to_s(msg.header.stamp)
+        if self.lockstep:
+            if self.t_state is not None and abs(t_cmd - self.t_state) < 1e-6:
+                self.u = u
+                self._integrate(u, self.control_dt)
+                self._publish(self.t_state + self.control_dt)
+            return
+        if self.t_state is not None and t_cmd < self.t_state - 1e-9:
+            # Arrived after it was due: the drone is already braking along the certified backup; applying the
+            # command now would follow neither the plan nor the backup. Dropped and counted.
+            self.counts['late_commands'] += 1
+            self.get_logger().warning(f'drone {self.i}: command for t = {t_cmd:.2f} s arrived at {self.t_state:.2f} s, '
+                                      f'dropped ({self.counts["late_commands"]} late so far)', throttle_duration_sec=1.0)
+            return
+        self.queue = [c for c in self.queue if c[0] < t_cmd - 1e-9] + [(t_cmd, u)]
+
+    def active_command(self, t: float) -> np.ndarray | None:
+        """The command in force at ROS time t (:func:`..core.prediction.command_in_force`), or None."""
+        u = command_in_force(self.queue, t, self.cmd_timeout)
+        due = [c for c in self.queue if c[0] <= t + 1e-9]
+        if len(due) > 1:
+            self.queue = self.queue[len(due) - 1:]
+        return u
+
+    def on_clock(self, msg: Clock) -> None:
+        """Lock-step: repeat our state while waiting for a command (lost-message insurance)."""
+        t = stamp_to_s(msg.clock)
+        if self.t_state is not None and abs(self.t_state - t) < 1e-6:
+            self._publish(self.t_state)
+
+    def on_physics(self) -> None:
+        """Real time: integrate every whole physics step up to now, each with the command due at its start."""
+        now = self.now_s()
+        if self.t_state is None or now < self.t_state - 1.0:           # first call, or the clock jumped back
+            self.t_state = round(now / self.plant.dt) * self.plant.dt
+        advanced = False
+        while self.t_state + self.plant.dt <= now + 1e-9:
+            u = self.active_command(self.t_state)
+            if u is None:
+                if self.queue and np.linalg.norm(self.state[3:]) > 0:
+                    self.counts['braking_timeouts'] += 1
+                    self.get_logger().warning(f'drone {self.i}: no command in force (timeout {self.cmd_timeout:g} s), braking',
+                                              throttle_duration_sec=2.0)
+                u = braking_inputs(self.state[3:], self.plant.u_max, self.plant.dt)[0]
+            self._integrate(u, self.plant.dt)
+            self.t_state += self.plant.dt
+            advanced = True
+        if advanced:
+            self._publish(self.t_state)
+
+    def publish_diagnostics(self) -> None:
+        """Counts of clamps, rejected commands and braking timeouts on /diagnostics."""
+        st = DiagnosticStatus(name=f'drone_{self.i}/sim', hardware_id=self.child)
+        bad = self.counts['rejected_commands'] or self.counts['accel_clamps'] or self.counts['speed_clamps']
+        st.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
+        st.message = 'commands rejected or limits clamped' if bad else 'ok'
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in self.counts.items()]
+        st.values.append(KeyValue(key='speed_mps', value=f'{np.linalg.norm(self.state[3:]):.4f}'))
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = Time(seconds=self.now_s()).to_msg()
+        self.diag_pub.publish(arr)
+
+
+def main(argv=None) -> int:
+    """Entry point of ``drone_sim``."""
+    return run_node(DroneSim, argv, 'drone_sim', SUMMARY, PARAMS,
+                    'ros2 run drone_density_ros drone_sim --ros-args -r __ns:=/drone_0 -p drone_id:=0 -p start:=[1.0,1.0,1.0]')
+
+
+def entry():
+    """Console-script entry."""
+    raise SystemExit(main())

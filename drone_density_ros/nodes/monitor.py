@@ -1,0 +1,300 @@
+"""``monitor``: checks separation and computes the paper's bounds live on the current configuration.
+
+Subscribes all ``/drone_<i>/odom`` and ``/drone_<i>/goal`` and ``/coordinator/stats``, and
+publishes, at ``rate_hz`` of ROS time (or once per complete tick in lock-step):
+
+* separation: minimum distance and margin, violations (which pair, when, how deep), the
+  boundary clearance of the safety balls;
+* density margins: N against the packing number (Thm 1, asymptotic, and the verified
+  finite-domain lower bound), against the dynamic jamming number (Tables 1-2 convention
+  and Definition 2's theta3 version); the fraction of the airspace covered by balls of
+  radius 2r (Thm 2) and rho_dyn (Thm 3) around the current positions;
+* the conflict graph's maximum degree against kappa(H) (Lemma 3, Thm 5);
+* cut-set demand (drones that still have to cross the configured plane) against its
+  capacity (Thm 4), as the least time needed to clear it;
+* progress and the run outcome, with the core's definitions (:mod:`..core.metrics`).
+
+Outputs: ``/diagnostics`` (OK/WARN/ERROR with key-values), ``/monitor/markers``
+(safety spheres coloured by margin, the airspace), plain ``std_msgs/Float64`` topics under
+``/monitor/`` for plotting, ``/monitor/summary`` (JSON) and ``/monitor/outcome`` (latched).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from std_msgs.msg import ColorRGBA, Float64, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..core import bounds as B
+from ..core.metrics import ProgressTracker, classify
+from ..core.safety import SEPARATION_TOL_M
+from .common import (LATCHED, RELIABLE, WORLD_FRAME, Param, declare_parameters, goal_topic, json_default, odom_to_state,
+                     odom_topic, run_node, s_to_stamp, stamp_to_s)
+from .swarm_config import SWARM_PARAMS, resolve_swarm
+
+PARAMS = SWARM_PARAMS + [
+    Param('rate_hz', 10.0, 'evaluation rate [Hz of ROS time] (real time)', 1e-3, 1000.0),
+    Param('lockstep', False, 'evaluate once per complete tick (all states with the same stamp) instead of on a timer'),
+    Param('stale_timeout_s', 0.5, 'odometry older than this [s of ROS time] is reported stale', 1e-3, 1e6),
+    Param('cut_axis', 0, 'axis of the cut-set plane (0 = x, 1 = y, 2 = z)', 0, 2),
+    Param('cut_position', float('nan'), 'position of the cut-set plane along cut_axis [m]; NaN = domain centre'),
+    Param('coverage_grid', 16, 'grid points per axis for the coverage fractions', 4, 64),
+    Param('finite_packing', True, 'compute the verified finite-domain packing at start (about a second)'),
+]
+SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
+
+FLOAT_TOPICS = ('min_separation_m', 'min_margin_m', 'boundary_clearance_m', 'packing_ratio', 'packing_finite_ratio',
+                'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r', 'coverage_rho_dyn', 'coverage_rho_dyn_jam',
+                'conflict_max_degree', 'kappa', 'cut_demand', 'cut_capacity_per_s', 'cut_min_clear_time_s', 'progress_m',
+                'violations')
+
+
+class Monitor(Node):
+    """The monitor node (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('monitor', **kwargs)
+        self.scenario, _ = resolve_swarm(self)
+        p = declare_parameters(self, PARAMS[len(SWARM_PARAMS):])
+        sc = self.scenario
+        self.n, self.r = sc.n, sc.radii
+        self.lockstep = bool(p['lockstep'])
+        self.stale_timeout = p['stale_timeout_s']
+        r_max = float(self.r.max())
+        self.report = B.bounds_report(sc.domain, r_max, sc.v_max, sc.u_max, sc.mpc.horizon, sc.dt, n_drones=sc.n,
+                                      finite_packing=bool(p['finite_packing']))
+        self.cover = B.cover_points(sc.domain, int(p['coverage_grid']))
+        self.cut_axis = int(p['cut_axis'])
+        cut = p['cut_position']
+        self.cut_pos = float(sc.domain.center[self.cut_axis]) if not math.isfinite(cut) else float(cut)
+        self.goals = sc.goals.copy()
+        self.states = [None] * self.n
+        self.period = 1.0 / p['rate_hz'] if not self.lockstep else sc.dt
+        self.tracker = ProgressTracker(self.goals, sc.run, self.period)
+        self.violation_events: list[dict] = []
+        self.in_violation: set[tuple[int, int]] = set()
+        self.no_plan_streak = 0
+        self.t0: float | None = None
+        self.outcome = 'running'
+        self.last_eval_t: float | None = None
+        self.pubs = {k: self.create_publisher(Float64, f'/monitor/{k}', 10) for k in FLOAT_TOPICS}
+        self.summary_pub = self.create_publisher(String, '/monitor/summary', 10)
+        self.outcome_pub = self.create_publisher(String, '/monitor/outcome', LATCHED)
+        self.marker_pub = self.create_publisher(MarkerArray, '/monitor/markers', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        for i in range(self.n):
+            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE)
+            self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
+        self.create_subscription(String, '/coordinator/stats', self.on_stats, 50)
+        if not self.lockstep:
+            self.create_timer(self.period, self.on_timer)
+        self.outcome_pub.publish(String(data=self.outcome))
+        rep = self.report
+        self.get_logger().info(f'N = {self.n}: packing {rep.packing_number:.2f} (finite >= {rep.packing_finite_lower_bound}), '
+                               f'dynamic jam {rep.dynamic_jamming_number:.2f}, kappa(H) = {rep.kappa}')
+
+    def now_s(self) -> float:
+        """Current ROS time [s]."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # -- inputs ----------------------------------------------------------------------------------
+    def on_odom(self, i: int, msg: Odometry) -> None:
+        """Store the state and check drone i's separation to every other drone at once."""
+        x = odom_to_state(msg)
+        if not np.all(np.isfinite(x)):
+            return
+        t = stamp_to_s(msg.header.stamp)
+        self.states[i] = (t, x)
+        for j, s in enumerate(self.states):
+            if j == i or s is None:
+                continue
+            depth = float(self.r[i] + self.r[j] - np.linalg.norm(x[:3] - s[1][:3]))
+            pair = (min(i, j), max(i, j))
+            if depth > SEPARATION_TOL_M and abs(s[0] - t) < 0.5 * self.scenario.dt:
+                if pair not in self.in_violation:
+                    self.in_violation.add(pair)
+                    self.violation_events.append({'pair': pair, 't': t, 'depth_m': depth})
+                    self.get_logger().error(f'separation violated: drones {pair} at t = {t:.2f} s, {depth:.4f} m deep')
+                else:
+                    ev = [e for e in self.violation_events if e['pair'] == pair][-1]
+                    ev['depth_m'] = max(ev['depth_m'], depth)
+            elif pair in self.in_violation and depth <= 0:
+                self.in_violation.discard(pair)
+        if self.lockstep and all(s is not None and abs(s[0] - t) < 1e-6 for s in self.states) and \
+                (self.last_eval_t is None or t > self.last_eval_t + 1e-6):
+            self.evaluate(t)
+
+    def on_goal(self, i: int, msg: PoseStamped) -> None:
+        """A new goal restarts the progress window."""
+        g = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
+        if msg.header.frame_id == WORLD_FRAME and np.all(np.isfinite(g)) and not np.allclose(g, self.goals[i]):
+            self.goals[i] = g
+            self.tracker.reset(self.goals)
+
+    def on_stats(self, msg: String) -> None:
+        """Coordinator statistics: the first tick starts the run clock; unverified ticks count."""
+        try:
+            st = json.loads(msg.data)
+        except ValueError:
+            return
+        if self.t0 is None:
+            self.t0 = float(st.get('t', 0.0))
+        self.no_plan_streak = 0 if st.get('verified', True) else self.no_plan_streak + 1
+
+    def on_timer(self) -> None:
+        """Real time: evaluate at rate_hz."""
+        if all(s is not None for s in self.states):
+            self.evaluate(self.now_s())
+
+    # -- evaluation ------------------------------------------------------------------------------------
+    def evaluate(self, t: float) -> dict:
+        """Compute every live margin for the configuration at ROS time t and publish it."""
+        self.last_eval_t = t
+        sc, rep = self.scenario, self.report
+        x = np.array([s[1] for s in self.states])
+        p = x[:, :3]
+        stale = [i for i, s in enumerate(self.states) if t - s[0] > self.stale_timeout]
+        out = {'t': t, 'n_drones': self.n, 'stale': stale}
+        if self.n > 1:
+            i, j = np.triu_indices(self.n, 1)
+            d = np.linalg.norm(p[i] - p[j], axis=1)
+            m = d - (self.r[i] + self.r[j])
+            k = int(np.argmin(m))
+            out.update(min_separation_m=float(d.min()), min_margin_m=float(m[k]), closest_pair=[int(i[k]), int(j[k])])
+        else:
+            out.update(min_separation_m=float('inf'), min_margin_m=float('inf'), closest_pair=None)
+        out['boundary_clearance_m'] = float((sc.domain.clearance(p) - self.r).min())
+        out['packing_ratio'] = self.n / rep.packing_number
+        out['packing_finite_ratio'] = (self.n / rep.packing_finite_lower_bound) if rep.packing_finite_lower_bound else None
+        out['dyn_jam_ratio'] = self.n / rep.dynamic_jamming_number
+        out['dyn_jam_def2_ratio'] = self.n / rep.dynamic_jamming_number_definition2
+        out['coverage_2r'] = B.covered_fraction(self.cover, p, 2.0 * self.r)
+        out['coverage_rho_dyn'] = B.covered_fraction(self.cover, p, rep.rho_dyn_m)
+        out['coverage_rho_dyn_jam'] = B.covered_fraction(self.cover, p, rep.rho_dyn_jam_m)
+        adj = B.conflict_graph(p, self.goals, self.r, sc.v_max, sc.mpc.horizon, sc.dt)
+        out['conflict_max_degree'] = B.max_degree(adj)
+        out['kappa'] = rep.kappa
+        out['horizon_infeasible'] = B.horizon_infeasible(adj, rep.kappa)
+        side_now = np.sign(p[:, self.cut_axis] - self.cut_pos)
+        side_goal = np.sign(self.goals[:, self.cut_axis] - self.cut_pos)
+        demand = int(np.sum(side_now * side_goal < 0))
+        out['cut_demand'] = demand
+        out['cut_capacity_per_s'] = rep.throughput_bound_per_s
+        out['cut_min_clear_time_s'] = demand / rep.throughput_bound_per_s
+        self.tracker.update(x)
+        prog = self.tracker.progress()
+        out['progress_m'] = prog if math.isfinite(prog) else None
+        out['violations'] = len(self.violation_events)
+        out['violation_events'] = self.violation_events[-10:]
+        out['max_violation_depth_m'] = max((e['depth_m'] for e in self.violation_events), default=0.0)
+        run_t = t - self.t0 if self.t0 is not None else 0.0
+        if self.t0 is not None and self.outcome == 'running':
+            decided = classify(x, self.goals, run_t, sc.run, self.tracker, self.no_plan_streak)
+            if decided is not None:
+                self.outcome = decided
+                self.get_logger().info(f'outcome: {decided} at t = {run_t:.1f} s')
+                self.outcome_pub.publish(String(data=decided))
+        out['outcome'] = self.outcome
+        out['run_time_s'] = run_t
+        self._publish(out, x)
+        return out
+
+    def _publish(self, out: dict, x: np.ndarray) -> None:
+        for k in FLOAT_TOPICS:
+            v = out.get(k)
+            if v is not None:
+                self.pubs[k].publish(Float64(data=float(v)))
+        self.summary_pub.publish(String(data=json.dumps(out, default=json_default)))
+        self.marker_pub.publish(self._markers(x, out['t']))
+        self.diag_pub.publish(self._diagnostics(out))
+
+    def _diagnostics(self, out: dict) -> DiagnosticArray:
+        rep = self.report
+        ok, warn, err = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+        def status(name, level, message, **values):
+            return DiagnosticStatus(name=f'monitor/{name}', hardware_id='swarm', level=level, message=message,
+                                    values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+        viol = out['violations']
+        sts = [
+            status('separation', err if viol else ok, f'{viol} violations' if viol else 'separated',
+                   min_separation_m=f"{out['min_separation_m']:.4f}", min_margin_m=f"{out['min_margin_m']:.4f}",
+                   closest_pair=out['closest_pair'], violations=viol, max_depth_m=f"{out['max_violation_depth_m']:.4f}",
+                   boundary_clearance_m=f"{out['boundary_clearance_m']:.4f}"),
+            status('density', err if out['packing_ratio'] > 1 else (warn if out['dyn_jam_ratio'] > 1 else ok),
+                   f"N = {self.n}: {out['dyn_jam_ratio']:.2f} x dynamic jam number, {out['packing_ratio']:.2f} x packing",
+                   n=self.n, packing_number=f'{rep.packing_number:.2f}', packing_finite=rep.packing_finite_lower_bound,
+                   dynamic_jamming_number=f'{rep.dynamic_jamming_number:.2f}',
+                   dynamic_jamming_number_def2=f'{rep.dynamic_jamming_number_definition2:.3f}',
+                   coverage_2r=f"{out['coverage_2r']:.3f}", coverage_rho_dyn=f"{out['coverage_rho_dyn']:.3f}"),
+            status('horizon', warn if out['horizon_infeasible'] else ok,
+                   f"conflict degree {out['conflict_max_degree']} vs kappa(H) = {rep.kappa}",
+                   conflict_max_degree=out['conflict_max_degree'], kappa=rep.kappa),
+            status('cut_set', ok, f"{out['cut_demand']} drones to cross, >= {out['cut_min_clear_time_s']:.2f} s",
+                   cut_demand=out['cut_demand'], cut_capacity_per_s=f"{out['cut_capacity_per_s']:.3f}"),
+            status('progress', warn if out['outcome'] == 'deadlock' else ok, f"outcome {out['outcome']}",
+                   progress_m=out['progress_m'], outcome=out['outcome']),
+            status('odometry', err if out['stale'] else ok, f"stale drones {out['stale']}" if out['stale'] else 'fresh',
+                   stale=out['stale']),
+        ]
+        arr = DiagnosticArray(status=sts)
+        arr.header.stamp = s_to_stamp(out['t'])
+        return arr
+
+    def _markers(self, x: np.ndarray, t: float) -> MarkerArray:
+        arr = MarkerArray()
+        stamp = s_to_stamp(t)
+        p = x[:, :3]
+        for i in range(self.n):
+            others = np.delete(np.arange(self.n), i)
+            margin = float((np.linalg.norm(p[others] - p[i], axis=1) - self.r[others] - self.r[i]).min()) \
+                if self.n > 1 else 10.0
+            level = min(max(margin / max(float(self.r[i]), 1e-6), 0.0), 1.0)     # 0 touching .. 1 one radius free
+            mk = Marker(ns='safety_spheres', id=i, type=Marker.SPHERE, action=Marker.ADD)
+            mk.header.stamp, mk.header.frame_id = stamp, WORLD_FRAME
+            mk.pose.position.x, mk.pose.position.y, mk.pose.position.z = (float(v) for v in p[i])
+            mk.pose.orientation.w = 1.0
+            mk.scale.x = mk.scale.y = mk.scale.z = float(2 * self.r[i])
+            mk.color = ColorRGBA(r=float(1.0 - level), g=float(level), b=0.2, a=0.35)
+            arr.markers.append(mk)
+        dom = self.scenario.domain
+        mk = Marker(ns='airspace', id=0, action=Marker.ADD)
+        mk.header.stamp, mk.header.frame_id = stamp, WORLD_FRAME
+        mk.pose.orientation.w = 1.0
+        mk.color = ColorRGBA(r=0.6, g=0.6, b=0.9, a=0.8)
+        if dom.kind == 'sphere':
+            mk.type = Marker.SPHERE
+            mk.pose.position.x, mk.pose.position.y, mk.pose.position.z = (float(v) for v in dom.center)
+            mk.scale.x = mk.scale.y = mk.scale.z = float(2 * dom.radius)
+            mk.color.a = 0.08
+        else:
+            mk.type = Marker.LINE_LIST
+            mk.scale.x = 0.03
+            lo, hi = dom.bounding_box
+            corners = [np.array([a, b, c]) for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])]
+            for a in range(8):
+                for b in range(a + 1, 8):
+                    if np.count_nonzero(corners[a] != corners[b]) == 1:
+                        mk.points += [Point(x=float(corners[a][0]), y=float(corners[a][1]), z=float(corners[a][2])),
+                                      Point(x=float(corners[b][0]), y=float(corners[b][1]), z=float(corners[b][2]))]
+        arr.markers.append(mk)
+        return arr
+
+
+def main(argv=None) -> int:
+    """Entry point of ``monitor``."""
+    return run_node(Monitor, argv, 'monitor', SUMMARY, PARAMS,
+                    'ros2 run drone_density_ros monitor --ros-args -p scenario:=config/default.yaml -p use_sim_time:=true')
+
+
+def entry():
+    """Console-script entry."""
+    raise SystemExit(main())

@@ -1,0 +1,157 @@
+"""``sim_clock``: the single ``/clock`` authority of the graph when ``use_sim_time`` is on.
+
+Two modes:
+
+* ``realtime``: ROS time = ``rate`` x elapsed wall time (1.0 = real time, 5.0 = five times
+  faster), published every ``publish_period_s`` of wall time;
+* ``lockstep``: the clock advances by one control period only after the coordinator has
+  announced the commands of the current tick (``/coordinator/tick``) and every drone has
+  published the resulting state (odometry stamped t + dt): fully deterministic, as fast
+  as the computation allows. A drone silent for ``lockstep_timeout_s`` of wall time once
+  the coordinator is done is declared missing (logged, on ``/diagnostics``) and no longer
+  waited for, so one dead simulator does not stop the swarm.
+
+This node keeps wall time itself (``use_sim_time`` must be false for it); while waiting it
+repeats the current time every ``heartbeat_s`` so late joiners and lost messages recover.
+"""
+
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
+
+from ..core.scenario import load_scenario
+from .common import RELIABLE, Param, ParameterError, declare_parameters, odom_topic, run_node, s_to_stamp, stamp_to_s
+
+PARAMS = [
+    Param('mode', 'realtime', 'realtime (scaled wall time) or lockstep (advance when the tick is complete)',
+          choices=('realtime', 'lockstep')),
+    Param('rate', 1.0, 'real-time factor in realtime mode (1.0 = real time)', 1e-3, 1e4),
+    Param('scenario', '', 'scenario YAML (for the number of drones and the control period)'),
+    Param('num_drones', 0, 'number of drones to wait for in lockstep (without a scenario)', 0, 100000),
+    Param('control_dt', 0.1, 'control period [s] (without a scenario)', 1e-4, 10.0),
+    Param('publish_period_s', 0.005, 'wall-time period of /clock in realtime mode [s]', 1e-4, 1.0),
+    Param('heartbeat_s', 0.1, 'wall-time period of the repeated /clock while waiting in lockstep [s]', 1e-3, 10.0),
+    Param('lockstep_timeout_s', 1.0, 'wall time after which a silent drone is declared missing in lockstep [s]',
+          1e-3, 1e6),
+]
+SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
+
+
+class SimClock(Node):
+    """The clock node (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('sim_clock', **kwargs)
+        p = declare_parameters(self, PARAMS)
+        if self.get_parameter('use_sim_time').value:
+            raise ParameterError("parameter 'use_sim_time': must be false for sim_clock, the clock authority")
+        n, dt = p['num_drones'], p['control_dt']
+        if p['scenario']:
+            sc = load_scenario(p['scenario'])
+            n, dt = sc.n, sc.dt
+        self.mode, self.rate, self.dt, self.n = p['mode'], p['rate'], dt, n
+        self.timeout = p['lockstep_timeout_s']
+        self.pub = self.create_publisher(Clock, '/clock', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.k = 0                                  # lock-step tick index: t = k dt
+        self.wall0 = time.monotonic()
+        self.ticks_published = 0
+        if self.mode == 'lockstep':
+            if self.n < 1:
+                raise ParameterError("parameter 'num_drones': lockstep needs the drones (a scenario or num_drones >= 1)")
+            self.drone_t = [None] * self.n
+            self.missing: set[int] = set()
+            self.coord_t: float | None = None
+            self.wait_since = time.monotonic()
+            for i in range(self.n):
+                self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE)
+            self.create_subscription(Header, '/coordinator/tick', self.on_tick, RELIABLE)
+            self.create_timer(p['heartbeat_s'], self.on_heartbeat)
+            self._publish(0.0)
+        else:
+            self.create_timer(p['publish_period_s'], self.on_realtime)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.get_logger().info(f'{self.mode} clock' + (f', rate {self.rate:g}' if self.mode == 'realtime' else
+                                                      f', {self.n} drones, dt {self.dt:g} s'))
+
+    @property
+    def t(self) -> float:
+        """The current simulated time [s]."""
+        if self.mode == 'lockstep':
+            return self.k * self.dt
+        return self.rate * (time.monotonic() - self.wall0)
+
+    def _publish(self, t: float) -> None:
+        self.pub.publish(Clock(clock=s_to_stamp(t)))
+        self.ticks_published += 1
+
+    def on_realtime(self) -> None:
+        """Realtime mode: publish scaled wall time."""
+        self._publish(self.t)
+
+    def on_odom(self, i: int, msg: Odometry) -> None:
+        """Lock-step: drone i reported its state."""
+        t = stamp_to_s(msg.header.stamp)
+        self.drone_t[i] = t
+        if i in self.missing and t >= self.t + self.dt - 1e-6:
+            self.missing.discard(i)
+            self.get_logger().info(f'drone {i} is back')
+        self._maybe_advance()
+
+    def on_tick(self, msg: Header) -> None:
+        """Lock-step: the coordinator published the commands of a tick."""
+        self.coord_t = stamp_to_s(msg.stamp)
+        self._maybe_advance()
+
+    def on_heartbeat(self) -> None:
+        """Lock-step: repeat the current time; declare silent drones missing after the timeout."""
+        coord_done = self.coord_t is not None and self.coord_t >= self.t - 1e-6
+        if coord_done and time.monotonic() - self.wait_since > self.timeout:
+            target = self.t + self.dt - 1e-6
+            late = [i for i in range(self.n) if i not in self.missing and (self.drone_t[i] or -1.0) < target]
+            for i in late:
+                self.missing.add(i)
+                self.get_logger().error(f'drone {i}: no state for t = {self.t + self.dt:.2f} s after '
+                                        f'{self.timeout:g} s of wall time; no longer waited for')
+            self._maybe_advance()
+        self._publish(self.t)
+
+    def _maybe_advance(self) -> None:
+        if self.coord_t is None or self.coord_t < self.t - 1e-6:
+            return
+        target = self.t + self.dt - 1e-6
+        if all(i in self.missing or (self.drone_t[i] is not None and self.drone_t[i] >= target) for i in range(self.n)):
+            self.k += 1
+            self.wait_since = time.monotonic()
+            self._publish(self.t)
+
+    def publish_diagnostics(self) -> None:
+        """Mode, time, and missing drones on /diagnostics."""
+        st = DiagnosticStatus(name='sim_clock', hardware_id='clock')
+        missing = sorted(getattr(self, 'missing', set()))
+        st.level = DiagnosticStatus.ERROR if missing else DiagnosticStatus.OK
+        st.message = f'missing drones {missing}' if missing else 'ok'
+        wall = time.monotonic() - self.wall0
+        st.values = [KeyValue(key='mode', value=self.mode), KeyValue(key='sim_time_s', value=f'{self.t:.3f}'),
+                     KeyValue(key='sim_per_wall', value=f'{self.t / wall if wall > 0 else 0.0:.3f}'),
+                     KeyValue(key='missing', value=str(missing))]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = s_to_stamp(self.t)
+        self.diag_pub.publish(arr)
+
+
+def main(argv=None) -> int:
+    """Entry point of ``sim_clock``."""
+    return run_node(SimClock, argv, 'sim_clock', SUMMARY, PARAMS,
+                    'ros2 run drone_density_ros sim_clock --ros-args -p mode:=lockstep -p scenario:=config/default.yaml')
+
+
+def entry():
+    """Console-script entry."""
+    raise SystemExit(main())

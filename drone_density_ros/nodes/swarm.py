@@ -1,0 +1,336 @@
+"""``swarm SCENARIO.yaml``: bring up the whole graph, run it until the outcome is decided, summarise.
+
+Starts one ``drone_sim`` per drone, the ``coordinator``, the ``monitor``, the ``sim_clock``
+and (with recording on) the ``recorder``: by default each node in its own process (real
+DDS between them), with ``--composed`` all in this process on one executor (for large N;
+DDS discovery degrades past about 100 participants on one host). It stops on its own when
+the monitor decides the outcome (reached, deadlock, infeasible, time limit), shuts every
+node down cleanly and prints a summary; ``--out DIR`` puts the bag (when recording),
+``summary.json`` (the keys of ``simulate --json`` plus ``ticks_on_time_fraction``),
+``trajectory.npz`` and the node logs there. A malformed scenario stops the bring-up
+before any node starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..core.engine import RunResult
+from ..core.safety import min_separation, violations
+from ..core.scenario import SOLVERS, load_scenario
+from ..core.validation import ConfigError
+
+CLOCK_MODES = ('lockstep', 'realtime')
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line options of ``swarm``."""
+    p = argparse.ArgumentParser(prog='swarm', description=__doc__.split('\n\n')[0].replace('``', ''),
+                                epilog='Example: swarm config/default.yaml --clock lockstep --out runs/default')
+    p.add_argument('scenario', help='scenario YAML file')
+    p.add_argument('--composed', action='store_true', help='all nodes in this process on one executor')
+    p.add_argument('--clock', choices=CLOCK_MODES, default='lockstep', help='sim_clock mode (default lockstep)')
+    p.add_argument('--rate', type=float, default=1.0, help='real-time factor for --clock realtime (default 1.0)')
+    rec = p.add_mutually_exclusive_group()
+    rec.add_argument('--record', dest='record', action='store_true', default=True, help='record an MCAP bag (default)')
+    rec.add_argument('--no-record', dest='record', action='store_false', help='do not record')
+    p.add_argument('--out', metavar='DIR', help='output folder: bag/, summary.json, trajectory.npz, logs/')
+    p.add_argument('--solver', choices=SOLVERS, help="override the scenario's MPC back-end")
+    p.add_argument('--time-limit', type=float, help='override run.time_limit_s [s of simulated time]')
+    p.add_argument('--odom-rate', type=float, help='odometry rate [Hz] in realtime mode (physics step 1/rate)')
+    p.add_argument('--startup-timeout', type=float, default=90.0, help='wall seconds to wait for the first tick')
+    p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    return p
+
+
+def node_specs(scenario_path: str, sc, args) -> list[dict]:
+    """(executable, name, namespace, parameters) of every node of the graph."""
+    lock = args.clock == 'lockstep'
+    physics_dt = sc.dt if (lock or not args.odom_rate) else 1.0 / args.odom_rate
+    common = {'scenario': scenario_path, 'use_sim_time': True}
+    specs = [{'exe': 'drone_sim', 'name': 'drone_sim', 'ns': f'/drone_{i}',
+              'params': {**common, 'drone_id': i, 'lockstep': lock, 'physics_dt': physics_dt, 'control_dt': sc.dt}}
+             for i in range(sc.n)]
+    extra = {}
+    if args.solver:
+        extra['solver'] = args.solver
+    specs.append({'exe': 'coordinator', 'name': 'coordinator', 'ns': '/', 'params': {**common, **extra, 'lockstep': lock}})
+    specs.append({'exe': 'monitor', 'name': 'monitor', 'ns': '/', 'params': {**common, **extra, 'lockstep': lock}})
+    specs.append({'exe': 'sim_clock', 'name': 'sim_clock', 'ns': '/',
+                  'params': {'scenario': scenario_path, 'use_sim_time': False, 'mode': args.clock, 'rate': args.rate}})
+    return specs
+
+
+def _param_arg(k, v) -> str:
+    if isinstance(v, bool):
+        return f'{k}:={"true" if v else "false"}'
+    if isinstance(v, (list, tuple)):
+        return f'{k}:=[{",".join(repr(float(x)) for x in v)}]'
+    return f'{k}:={v}'
+
+
+class ProcessGraph:
+    """Each node in its own process (the installed executables, real DDS between them)."""
+
+    def __init__(self, specs, log_dir: Path):
+        from ament_index_python.packages import get_package_prefix
+
+        self.lib = Path(get_package_prefix('drone_density_ros')) / 'lib' / 'drone_density_ros'
+        self.procs = {}
+        self.logs = []
+        for s in specs:
+            label = s['ns'].strip('/') + ('/' if s['ns'] != '/' else '') + s['name']
+            cmd = [str(self.lib / s['exe']), '--ros-args', '-r', f"__node:={s['name']}", '-r', f"__ns:={s['ns']}"]
+            for k, v in s['params'].items():
+                cmd += ['-p', _param_arg(k, v)]
+            log = open(log_dir / (label.replace('/', '_') + '.log'), 'w')
+            self.logs.append(log)
+            self.procs[label] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def dead(self) -> dict:
+        """Processes that exited, with their return codes."""
+        return {k: p.returncode for k, p in self.procs.items() if p.poll() is not None}
+
+    def stop(self, grace_s: float = 8.0) -> dict:
+        """SIGINT every process, then SIGTERM and SIGKILL what does not stop; returns the exit codes."""
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + grace_s
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            for p in self.procs.values():
+                try:
+                    p.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    p.send_signal(sig)
+            deadline = time.monotonic() + 3.0
+        for log in self.logs:
+            log.close()
+        return {k: p.wait() for k, p in self.procs.items()}
+
+
+def _make_composed(specs, executor):
+    """Instantiate every node in this process and add it to ``executor``."""
+    from rclpy.parameter import Parameter
+
+    from .coordinator import Coordinator
+    from .drone_sim import DroneSim
+    from .monitor import Monitor
+    from .sim_clock import SimClock
+
+    classes = {'drone_sim': DroneSim, 'coordinator': Coordinator, 'monitor': Monitor, 'sim_clock': SimClock}
+    try:
+        from .recorder import Recorder
+        classes['recorder'] = Recorder
+    except ImportError:  # pragma: no cover - recorder not installed
+        pass
+    nodes = []
+    for s in specs:
+        overrides = [Parameter(k, value=v) for k, v in s['params'].items()]
+        node = classes[s['exe']](namespace=s['ns'], parameter_overrides=overrides)
+        executor.add_node(node)
+        nodes.append(node)
+    return nodes
+
+
+class Supervisor:
+    """Collects what the summary needs and waits for the monitor's outcome (a node of its own)."""
+
+    def __init__(self, sc):
+        from nav_msgs.msg import Odometry
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+        from std_msgs.msg import String
+
+        from .common import LATCHED, RELIABLE, odom_to_state, odom_topic, stamp_to_s
+
+        self.sc = sc
+        self.node = Node('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
+        self.odom: dict[int, dict[int, np.ndarray]] = {i: {} for i in range(sc.n)}
+        self.stats: list[dict] = []
+        self.outcome: str | None = None
+        self.outcome_summary: dict | None = None
+        self.last_summary: dict | None = None
+        self._stamp = stamp_to_s
+
+        def on_odom(i, m):
+            self.odom[i][int(round(stamp_to_s(m.header.stamp) * 1e6))] = odom_to_state(m)
+
+        for i in range(sc.n):
+            self.node.create_subscription(Odometry, odom_topic(i), lambda m, i=i: on_odom(i, m), RELIABLE)
+        self.node.create_subscription(String, '/coordinator/stats', self._on_stats, 100)
+        self.node.create_subscription(String, '/monitor/summary', self._on_summary, 50)
+        self.node.create_subscription(String, '/monitor/outcome', self._on_outcome, LATCHED)
+
+    def _on_stats(self, m):
+        try:
+            self.stats.append(json.loads(m.data))
+        except ValueError:
+            pass
+
+    def _on_summary(self, m):
+        try:
+            s = json.loads(m.data)
+        except ValueError:
+            return
+        self.last_summary = s
+        if s.get('outcome', 'running') != 'running' and self.outcome_summary is None:
+            self.outcome_summary = s
+            self.outcome = s['outcome']
+
+    def _on_outcome(self, m):
+        if m.data != 'running' and self.outcome is None:
+            self.outcome = m.data
+
+    def result(self, wall_s: float, rate: float = 1.0) -> tuple[RunResult, dict]:
+        """The run as a :class:`RunResult` (same summary code as ``simulate``) plus graph extras."""
+        sc = self.sc
+        stats = sorted({s['tick']: s for s in self.stats}.values(), key=lambda s: s['tick'])
+        t0 = stats[0]['t'] if stats else 0.0
+        t_end = self.outcome_summary['t'] if self.outcome_summary else (stats[-1]['t'] + sc.dt if stats else t0)
+        stats = [s for s in stats if s['t'] < t_end - 1e-6]
+        tick_times = [s['t'] for s in stats] + [t_end]
+        states = []
+        for t in tick_times:
+            row = []
+            for i in range(sc.n):
+                keys = [k for k in self.odom[i] if k <= int(round(t * 1e6)) + 1] or sorted(self.odom[i])[:1]
+                row.append(self.odom[i][max(keys)] if keys else np.full(6, np.nan))
+            states.append(row)
+        st = np.array(states, dtype=float).reshape(-1, sc.n, 6)
+        seps = [min_separation(s[:, :3], sc.radii) for s in st]
+        viol = [(k, a, b, d) for k, s in enumerate(st) for a, b, d in violations(s[:, :3], sc.radii)]
+        res = RunResult(
+            scenario=sc, outcome=self.outcome or 'unknown', times=np.array(tick_times) - t0, states=st,
+            inputs=np.array([s['u0'] for s in stats], dtype=float).reshape(-1, sc.n, 3),
+            step_s=np.array([s['solve_time_ms'] / 1000.0 for s in stats]), statuses=[s['status'] for s in stats],
+            fallbacks=[s['fallback'] or '' for s in stats], iterations=np.array([s['iterations'] for s in stats]),
+            pairs_kept=np.array([s['pairs_kept'] for s in stats]),
+            min_separation_m=np.array([s[0] for s in seps]), min_margin_m=np.array([s[1] for s in seps]),
+            goal_distance_m=np.linalg.norm(st[:, :, :3] - sc.goals, axis=-1), violations=viol,
+            clamps={'accel': 0, 'speed': 0}, wall_time_s=wall_s)
+        gaps = np.diff(tick_times[:-1]) if len(stats) > 1 else np.zeros(0)
+        on_time = sum(1 for k, s in enumerate(stats) if s['solve_time_ms'] <= sc.dt * 1000.0 / rate
+                      and (k == 0 or gaps[k - 1] <= 1.5 * sc.dt))
+        expected = max(1, int(round((tick_times[-2] - t0) / sc.dt)) + 1) if len(stats) else 1
+        extra = {'ticks_on_time_fraction': on_time / expected, 'ticks': len(stats),
+                 'stale_drones': sorted({i for s in stats for i in s.get('stale', [])})}
+        if self.last_summary:
+            extra['bounds_live'] = {k: self.last_summary.get(k) for k in (
+                'packing_ratio', 'packing_finite_ratio', 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r',
+                'coverage_rho_dyn', 'conflict_max_degree', 'kappa', 'cut_demand', 'violations')}
+        return res, extra
+
+
+def run_swarm(args) -> int:
+    """Bring up, run and summarise (see the module docstring)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ..cli.common import dump_json
+    from ..cli.simulate import format_summary
+
+    scenario_path = str(Path(args.scenario).resolve())
+    sc = load_scenario(scenario_path)              # a bad file stops us here, before any node starts
+    if args.time_limit is not None:
+        if not args.time_limit > 0:
+            raise ConfigError('--time-limit', f'must be positive, got {args.time_limit}')
+        patched = sc.to_dict()
+        patched['run']['time_limit_s'] = args.time_limit
+        tmp = tempfile.NamedTemporaryFile('w', suffix='.yaml', delete=False)
+        import yaml
+        yaml.safe_dump(patched, tmp)
+        tmp.close()
+        scenario_path = tmp.name
+        sc = load_scenario(scenario_path)
+    if not args.rate > 0:
+        raise ConfigError('--rate', f'must be positive, got {args.rate}')
+    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix='swarm_'))
+    (out / 'logs').mkdir(parents=True, exist_ok=True)
+    specs = node_specs(scenario_path, sc, args)
+    if args.record:
+        specs.append({'exe': 'recorder', 'name': 'recorder', 'ns': '/',
+                      'params': {'use_sim_time': True, 'output_dir': str(out), 'bag_name': 'bag'}})
+    rclpy.init(args=['swarm'])
+    executor = SingleThreadedExecutor()
+    sup = Supervisor(sc)
+    executor.add_node(sup.node)
+    graph, nodes = None, []
+    t_start = time.monotonic()
+    error = None
+    try:
+        if args.composed:
+            nodes = _make_composed(specs, executor)
+        else:
+            graph = ProcessGraph(specs, out / 'logs')
+        wall_guard = t_start + args.startup_timeout
+        while sup.outcome is None:
+            executor.spin_once(timeout_sec=0.05)
+            if not sup.stats and time.monotonic() > wall_guard:
+                error = f'no coordinator tick within {args.startup_timeout:g} s of wall time (see {out / "logs"})'
+                break
+            if graph is not None:
+                dead = {k: c for k, c in graph.dead().items() if not k.startswith('drone_')}
+                if dead:
+                    error = f'node process(es) exited: {dead} (see {out / "logs"})'
+                    break
+        wall = time.monotonic() - t_start
+        for _ in range(10):                       # let the last messages of the deciding tick arrive
+            executor.spin_once(timeout_sec=0.01)
+    except KeyboardInterrupt:
+        error = 'interrupted'
+        wall = time.monotonic() - t_start
+    finally:
+        codes = graph.stop() if graph is not None else {}
+        for n in nodes:
+            close = getattr(n, 'close', None)
+            if close is not None:
+                close()
+            executor.remove_node(n)
+            n.destroy_node()
+    result, extra = sup.result(wall, args.rate if args.clock == 'realtime' else 1.0)
+    sup.node.destroy_node()
+    rclpy.try_shutdown()
+    summary = result.summary()
+    summary.update(extra, clock=args.clock, composed=bool(args.composed), rate=args.rate,
+                   bag=str(out / 'bag') if args.record else None, exit_codes=codes, error=error)
+    (out / 'summary.json').write_text(dump_json(summary) + '\n')
+    result.save_npz(out / 'trajectory.npz')
+    if args.json:
+        print(dump_json(summary))
+    else:
+        print(format_summary(summary))
+        print(f"graph       {'composed' if args.composed else 'separate processes'}, {args.clock} clock; "
+              f"ticks on time {summary['ticks_on_time_fraction']:.3f}; bound margins {summary.get('bounds_live')}")
+        print(f'output      {out}')
+    if error:
+        print(f'error: {error}', file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point of ``swarm``."""
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser().parse_args(argv)
+    try:
+        return run_swarm(args)
+    except ConfigError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+
+
+def entry():
+    """Console-script entry."""
+    os.environ.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    raise SystemExit(main())
