@@ -255,8 +255,14 @@ class JointMPC:
         out[self._frozen] = 0.0
         return out
 
+    _need_now: np.ndarray | None = None
+
     def _check(self, states, inputs):
-        return check_plan(states, inputs, self.radii, self.domain, self.v_max, self.u_max, self.dt)
+        return check_plan(states, inputs, self.radii, self.domain, self.v_max, self.u_max, self.dt, need=self._need_now)
+
+    def _pair_need(self, pair_idx: np.ndarray) -> np.ndarray | None:
+        """Required distances of the kept pairs when some are relaxed this tick, else None."""
+        return None if self._need_now is None else self._need_now[pair_idx]
 
     def _guess(self, x: np.ndarray) -> np.ndarray:
         """Warm start: the previous plan shifted by one step (padded with braking), else a braking step."""
@@ -278,11 +284,19 @@ class JointMPC:
         t0 = time.perf_counter()
         x, g = self._check_inputs(states, goals)
         self._frozen = np.zeros(self.n, bool) if frozen is None else np.asarray(frozen, bool).reshape(self.n)
+        self._need_now = None
         if self._frozen.any():
             x = x.copy()
             g = g.copy()
             x[self._frozen, 3:] = 0.0
             g[self._frozen] = x[self._frozen, :3]
+            # A drone frozen where it was last seen may already be closer to a moving one than r_k + r_l (the
+            # others planned with it moving on): hold such pairs to their current distance, never closer.
+            i, j = self._pairs_all[:, 0], self._pairs_all[:, 1]
+            dist = np.linalg.norm(x[i, :3] - x[j, :3], axis=1)
+            touch = (self._frozen[i] | self._frozen[j]) & (dist < self._need)
+            if touch.any():
+                self._need_now = np.where(touch, np.maximum(dist - 2 * SEPARATION_TOL_M, 0.0), self._need)
         self.ticks += 1
         pair_idx = self.kept_pairs(x)
         candidates, raw_status, iters, sqp = self._nominal(x, g, self._guess(x), pair_idx)
@@ -351,7 +365,8 @@ class JointMPC:
         lin = rollout(x, guess, self.dt)[:, 1:, :3]
         cands, status, iters, sqp = [], 'not_run', 0, 0
         for _ in range(s.max_sqp_iterations):
-            sol = self.backend.solve(x, g, self._pairs_all[pair_idx], self.normals(lin, pair_idx))
+            sol = self.backend.solve(x, g, self._pairs_all[pair_idx], self.normals(lin, pair_idx), self._pair_need(pair_idx),
+                                     self._frozen if self._frozen.any() else None)
             sqp += 1
             iters += sol.iterations
             status = sol.status
@@ -407,7 +422,8 @@ class JointMPC:
         dp = lin[self._pairs_all[pr, 0]] - lin[self._pairs_all[pr, 1]]
         nrm = np.linalg.norm(dp, axis=-1, keepdims=True)
         normals = np.where(nrm > 1e-9, dp / np.maximum(nrm, 1e-12), self._tilt_dirs[pr][:, None, :])
-        sol = self._brake_qp.solve(x, x[:, :3], self._pairs_all[pr], normals)
+        sol = self._brake_qp.solve(x, x[:, :3], self._pairs_all[pr], normals, self._pair_need(pr),
+                                   self._frozen if self._frozen is not None and self._frozen.any() else None)
         return sol.inputs
 
     def _active_counts(self, traj, inputs):

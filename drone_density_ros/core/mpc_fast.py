@@ -189,8 +189,11 @@ class ConvexQP:
         q[self.col(k, h, 3 + a)] = -self._diag[self.col(k, h, 3 + a)] * np.asarray(goals, float)[k, a]
         return q
 
-    def separation_rows(self, pairs: np.ndarray, normals: np.ndarray):
-        """A and b of the linearised separation rows for ``pairs`` (P, 2) and unit normals (P, H, 3)."""
+    def separation_rows(self, pairs: np.ndarray, normals: np.ndarray, need: np.ndarray | None = None):
+        """A and b of the linearised separation rows for ``pairs`` (P, 2) and unit normals (P, H, 3).
+
+        ``need`` (P,) replaces r_k + r_l as the required distance of each pair when given.
+        """
         npair = len(pairs)
         if npair == 0:
             return sp.csc_matrix((0, self.nz)), np.zeros(0)
@@ -202,26 +205,36 @@ class ConvexQP:
                            (np.concatenate([row, row]),
                             np.concatenate([self.col(k, hh.ravel(), 3 + aa.ravel()), self.col(l, hh.ravel(), 3 + aa.ravel())]))),
                           shape=(npair * self.h, self.nz))
-        d = self.radii[pairs[:, 0]] + self.radii[pairs[:, 1]] + SEP_MARGIN_M
+        d = (self.radii[pairs[:, 0]] + self.radii[pairs[:, 1]] if need is None else np.asarray(need, float)) + SEP_MARGIN_M
         b = -np.repeat(d, self.h)
         return A, b
 
-    def solve(self, states: np.ndarray, goals: np.ndarray, pairs: np.ndarray, normals: np.ndarray) -> QPSolution:
-        """Solve for states (N, 6), goals (N, 3), kept pairs (P, 2) with unit normals (P, H, 3)."""
+    def solve(self, states: np.ndarray, goals: np.ndarray, pairs: np.ndarray, normals: np.ndarray,
+              need: np.ndarray | None = None, frozen: np.ndarray | None = None) -> QPSolution:
+        """Solve for states (N, 6), goals (N, 3), kept pairs (P, 2) with unit normals (P, H, 3).
+
+        ``need`` (P,) optionally replaces r_k + r_l per pair (never larger); ``frozen`` (N,)
+        marks drones whose inputs are fixed to zero (their cone bound becomes 0).
+        """
         t0 = time.perf_counter()
         x0 = np.asarray(states, float)
         b_zero = np.zeros(self.m_zero)
         rp, rv, k, a = self._dyn_rows0
         b_zero[rp] = x0[k, a] + self.dt * x0[k, 3 + a]
         b_zero[rv] = x0[k, 3 + a]
-        A_sep, b_sep = self.separation_rows(np.asarray(pairs, int).reshape(-1, 2), np.asarray(normals, float))
+        A_sep, b_sep = self.separation_rows(np.asarray(pairs, int).reshape(-1, 2), np.asarray(normals, float), need)
         blocks, rhs = [self.A_zero, A_sep], [b_zero, b_sep]
         m_nonneg = A_sep.shape[0] + self.m_box
         if self.m_box:
             blocks.append(self.A_box)
             rhs.append(self.b_box)
         blocks.append(self.A_soc)
-        rhs.append(self.b_soc)
+        b_soc = self.b_soc
+        if frozen is not None and np.any(frozen):
+            b_soc = b_soc.copy()
+            rows = 4 * (np.flatnonzero(frozen)[:, None] * self.h + np.arange(self.h)[None, :]).ravel()
+            b_soc[rows] = 0.0
+        rhs.append(b_soc)
         cones = [clarabel.ZeroConeT(self.m_zero)]
         if m_nonneg:
             cones.append(clarabel.NonnegativeConeT(m_nonneg))

@@ -84,16 +84,21 @@ class PlanCheck:
 
 
 def check_plan(states: np.ndarray, inputs: np.ndarray, radii: np.ndarray, domain: Domain, v_max: float,
-               u_max: float, dt: float, tol: float = SEPARATION_TOL_M) -> PlanCheck:
+               u_max: float, dt: float, tol: float = SEPARATION_TOL_M, need: np.ndarray | None = None) -> PlanCheck:
     """Roll ``inputs`` (N, H, 3) out exactly from ``states`` (N, 6) and check every constraint.
 
     Separation, speed and airspace are checked at h = 1..H, the input norm at h = 0..H-1;
-    relative tolerance 1e-6 on the norms, ``tol`` [m] on distances.
+    relative tolerance 1e-6 on the norms, ``tol`` [m] on distances. ``need`` (P,) replaces
+    r_k + r_l per pair (upper-triangle order) where a pair may not be held to it (see
+    :meth:`.mpc.JointMPC.solve`, frozen drones); it is never larger than r_k + r_l.
     """
     traj = rollout(states, inputs, dt)
     pos = traj[:, 1:, :3]                                     # (N, H, 3)
     r = np.asarray(radii, float)
     sep = separation_margins(np.swapaxes(pos, 0, 1), r)       # (H, pairs)
+    if need is not None and sep.size:
+        i, j = np.triu_indices(len(r), 1)
+        sep = sep + (r[i] + r[j] - np.minimum(need, r[i] + r[j]))[None, :]
     min_sep = float(sep.min()) if sep.size else float('inf')
     speed = float(np.linalg.norm(traj[:, 1:, 3:], axis=-1).max() - v_max) if inputs.size else -v_max
     accel = float(np.linalg.norm(inputs, axis=-1).max() - u_max) if inputs.size else -u_max

@@ -66,7 +66,8 @@ class Coordinator(Node):
         self.tick = 0
         self.last_tick_t: float | None = None
         self.last_cmds: list | None = None
-        self.clock_t = 0.0
+        self.clock_t: float | None = None              # lock-step: no tick before the first /clock
+        self.t_start: float | None = None
         self.stale_reported: set[int] = set()
         self.cmd_pubs = [self.create_publisher(AccelStamped, cmd_topic(i), RELIABLE) for i in range(self.n)]
         self.plan_pubs = [self.create_publisher(Path, plan_topic(i), 10) for i in range(self.n)]
@@ -82,8 +83,10 @@ class Coordinator(Node):
         if p['publish_goals']:
             for i in range(self.n):
                 self.goal_pubs[i].publish(self._goal_msg(self.goals[i]))
+        self.missing: set[int] = set()
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
+            self.create_subscription(String, '/sim_clock/missing', self.on_missing, LATCHED)
         else:
             self.create_timer(self.dt, self.on_timer)
         self.get_logger().info(f'{self.n} drones, {sc.domain.kind}, H = {sc.mpc.horizon}, solver {sc.mpc.solver}, '
@@ -135,6 +138,14 @@ class Coordinator(Node):
             return
         self._maybe_lockstep_tick()
 
+    def on_missing(self, msg: String) -> None:
+        """Lock-step: the drones the clock no longer waits for (they are frozen obstacles until back)."""
+        try:
+            self.missing = {int(i) for i in json.loads(msg.data)}
+        except (ValueError, TypeError):
+            return
+        self._maybe_lockstep_tick()
+
     def on_timer(self) -> None:
         """Real time: one control tick every dt of ROS time, on the grid t = k dt the simulators step on."""
         t = round(self.now_s() / self.dt) * self.dt
@@ -148,19 +159,22 @@ class Coordinator(Node):
 
     def _maybe_lockstep_tick(self) -> None:
         t = self.clock_t
+        if t is None:
+            return
         if self.last_tick_t is not None and t <= self.last_tick_t + 1e-6:
             return
         if any(s is None for s in self.states):
             return
         fresh = [abs(s[0] - t) < 1e-6 for s in self.states]
-        stale = [t - s[0] > self.stale_timeout for s in self.states]
-        if all(f or st for f, st in zip(fresh, stale)):
+        gone = [i in self.missing or t - s[0] > self.stale_timeout for i, s in enumerate(self.states)]
+        if all(f or g for f, g in zip(fresh, gone)):
             self._control(t)
 
     # -- the tick ------------------------------------------------------------------------------------
     def _control(self, t: float) -> None:
         t_eff = t + self.lead
-        stale = np.array([t - s[0] > self.stale_timeout for s in self.states])
+        stale = np.array([t - s[0] > self.stale_timeout or (i in self.missing and t - s[0] > 1e-6)
+                          for i, s in enumerate(self.states)])
         if self.lead > 0:
             x = np.array([s[1] if stale[i] else propagate(s[1], s[0], t_eff, self.sent[i], self.dt, self.scenario.u_max,
                                                           self.cmd_validity) for i, s in enumerate(self.states)])
@@ -168,7 +182,7 @@ class Coordinator(Node):
             x = np.array([s[1] for s in self.states])
         for i in np.flatnonzero(stale):
             if i not in self.stale_reported:
-                self.get_logger().error(f'drone {i}: odometry stale ({t - self.states[i][0]:.2f} s old); '
+                self.get_logger().error(f'drone {i}: odometry stale or missing ({t - self.states[i][0]:.2f} s old); '
                                         'kept as a static obstacle at its last position')
                 self.stale_reported.add(int(i))
         for i in list(self.stale_reported):
@@ -223,8 +237,10 @@ class Coordinator(Node):
             self.plan_pubs[i].publish(path)
 
     def _publish_stats(self, res, t: float, stale) -> None:
-        stats = {'tick': self.tick, 't': t, 't_effective': t + self.lead, 'status': res.status, 'fallback': res.fallback,
-                 'verified': res.verified,
+        if self.t_start is None:
+            self.t_start = t
+        stats = {'tick': self.tick, 't': t, 't_start': self.t_start, 't_effective': t + self.lead, 'status': res.status,
+                 'fallback': res.fallback, 'verified': res.verified,
                  'solver_status': res.solver_status, 'solve_time_ms': res.solve_time_s * 1000.0,
                  'iterations': res.iterations, 'pairs_kept': res.pairs_kept,
                  'min_predicted_margin_m': res.min_predicted_margin_m,

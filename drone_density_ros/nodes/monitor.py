@@ -93,6 +93,8 @@ class Monitor(Node):
             self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE)
             self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
         self.create_subscription(String, '/coordinator/stats', self.on_stats, 50)
+        self.missing: set[int] = set()
+        self.create_subscription(String, '/sim_clock/missing', self.on_missing, LATCHED)
         if not self.lockstep:
             self.create_timer(self.period, self.on_timer)
         self.outcome_pub.publish(String(data=self.outcome))
@@ -127,9 +129,21 @@ class Monitor(Node):
                     ev['depth_m'] = max(ev['depth_m'], depth)
             elif pair in self.in_violation and depth <= 0:
                 self.in_violation.discard(pair)
-        if self.lockstep and all(s is not None and abs(s[0] - t) < 1e-6 for s in self.states) and \
+        self._maybe_lockstep_eval(t)
+
+    def _maybe_lockstep_eval(self, t: float) -> None:
+        """Lock-step: evaluate once per tick, when every drone not declared missing has reported it."""
+        if self.lockstep and all(s is not None and (abs(s[0] - t) < 1e-6 or (j in self.missing and s[0] < t))
+                                 for j, s in enumerate(self.states)) and \
                 (self.last_eval_t is None or t > self.last_eval_t + 1e-6):
             self.evaluate(t)
+
+    def on_missing(self, msg: String) -> None:
+        """Drones the lock-step clock no longer waits for."""
+        try:
+            self.missing = {int(i) for i in json.loads(msg.data)}
+        except (ValueError, TypeError):
+            pass
 
     def on_goal(self, i: int, msg: PoseStamped) -> None:
         """A new goal restarts the progress window."""
@@ -145,7 +159,7 @@ class Monitor(Node):
         except ValueError:
             return
         if self.t0 is None:
-            self.t0 = float(st.get('t', 0.0))
+            self.t0 = float(st.get('t_start', st.get('t', 0.0)))
         self.no_plan_streak = 0 if st.get('verified', True) else self.no_plan_streak + 1
 
     def on_timer(self) -> None:
@@ -160,7 +174,7 @@ class Monitor(Node):
         sc, rep = self.scenario, self.report
         x = np.array([s[1] for s in self.states])
         p = x[:, :3]
-        stale = [i for i, s in enumerate(self.states) if t - s[0] > self.stale_timeout]
+        stale = [i for i, s in enumerate(self.states) if t - s[0] > self.stale_timeout or (i in self.missing and s[0] < t)]
         out = {'t': t, 'n_drones': self.n, 'stale': stale}
         if self.n > 1:
             i, j = np.triu_indices(self.n, 1)

@@ -2,6 +2,9 @@
 
 Two modes:
 
+The clock starts (at 0) once the subscribers listed in ``wait_for_subscribers`` are there,
+so that the coordinator's first tick is seen by the monitor, the recorder and the bring-up.
+
 * ``realtime``: ROS time = ``rate`` x elapsed wall time (1.0 = real time, 5.0 = five times
   faster), published every ``publish_period_s`` of wall time;
 * ``lockstep``: the clock advances by one control period only after the coordinator has
@@ -9,7 +12,8 @@ Two modes:
   published the resulting state (odometry stamped t + dt): fully deterministic, as fast
   as the computation allows. A drone silent for ``lockstep_timeout_s`` of wall time once
   the coordinator is done is declared missing (logged, on ``/diagnostics``) and no longer
-  waited for, so one dead simulator does not stop the swarm.
+  waited for (announced on ``/sim_clock/missing``, latched), so one dead simulator does
+  not stop the swarm.
 
 This node keeps wall time itself (``use_sim_time`` must be false for it); while waiting it
 repeats the current time every ``heartbeat_s`` so late joiners and lost messages recover.
@@ -17,16 +21,17 @@ repeats the current time every ``heartbeat_s`` so late joiners and lost messages
 
 from __future__ import annotations
 
+import json
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 
 from ..core.scenario import load_scenario
-from .common import RELIABLE, Param, ParameterError, declare_parameters, odom_topic, run_node, s_to_stamp, stamp_to_s
+from .common import LATCHED, RELIABLE, Param, ParameterError, declare_parameters, odom_topic, run_node, s_to_stamp, stamp_to_s
 
 PARAMS = [
     Param('mode', 'realtime', 'realtime (scaled wall time) or lockstep (advance when the tick is complete)',
@@ -37,8 +42,11 @@ PARAMS = [
     Param('control_dt', 0.1, 'control period [s] (without a scenario)', 1e-4, 10.0),
     Param('publish_period_s', 0.005, 'wall-time period of /clock in realtime mode [s]', 1e-4, 1.0),
     Param('heartbeat_s', 0.1, 'wall-time period of the repeated /clock while waiting in lockstep [s]', 1e-3, 10.0),
-    Param('lockstep_timeout_s', 1.0, 'wall time after which a silent drone is declared missing in lockstep [s]',
+    Param('lockstep_timeout_s', 5.0, 'wall time after which a silent drone is declared missing in lockstep [s]',
           1e-3, 1e6),
+    Param('wait_for_subscribers', [''], 'hold the clock at 0 until each "topic:count" has that many subscribers '
+          '(so every node sees the run from its first tick)'),
+    Param('start_timeout_s', 60.0, 'start anyway after this much wall time of waiting [s]', 0.0, 1e6),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
@@ -58,9 +66,20 @@ class SimClock(Node):
         self.mode, self.rate, self.dt, self.n = p['mode'], p['rate'], dt, n
         self.timeout = p['lockstep_timeout_s']
         self.pub = self.create_publisher(Clock, '/clock', 10)
+        self.missing_pub = self.create_publisher(String, '/sim_clock/missing', LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.k = 0                                  # lock-step tick index: t = k dt
         self.wall0 = time.monotonic()
+        self.waits = []
+        for item in p['wait_for_subscribers']:
+            if not item:
+                continue
+            topic, _, count = item.rpartition(':')
+            if not topic or not count.isdigit():
+                raise ParameterError(f"parameter 'wait_for_subscribers': entries are 'topic:count', got {item!r}")
+            self.waits.append((topic, int(count)))
+        self.start_deadline = time.monotonic() + p['start_timeout_s']
+        self.started = not self.waits
         self.ticks_published = 0
         if self.mode == 'lockstep':
             if self.n < 1:
@@ -73,7 +92,6 @@ class SimClock(Node):
                 self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE)
             self.create_subscription(Header, '/coordinator/tick', self.on_tick, RELIABLE)
             self.create_timer(p['heartbeat_s'], self.on_heartbeat)
-            self._publish(0.0)
         else:
             self.create_timer(p['publish_period_s'], self.on_realtime)
         self.create_timer(1.0, self.publish_diagnostics)
@@ -83,16 +101,32 @@ class SimClock(Node):
     @property
     def t(self) -> float:
         """The current simulated time [s]."""
-        if self.mode == 'lockstep':
+        if self.mode == 'lockstep' or not self.started:
             return self.k * self.dt
         return self.rate * (time.monotonic() - self.wall0)
+
+    def ready(self) -> bool:
+        """Whether the subscribers waited for are there (or the start timeout passed); starts the clock once."""
+        if self.started:
+            return True
+        missing = [(t, c, self.count_subscribers(t)) for t, c in self.waits if self.count_subscribers(t) < c]
+        if missing and time.monotonic() < self.start_deadline:
+            return False
+        if missing:
+            self.get_logger().warning(f'starting without all subscribers: {missing} (topic, wanted, seen)')
+        self.started = True
+        self.wall0 = time.monotonic()
+        self.wait_since = time.monotonic()
+        self.get_logger().info('clock started')
+        return True
 
     def _publish(self, t: float) -> None:
         self.pub.publish(Clock(clock=s_to_stamp(t)))
         self.ticks_published += 1
 
     def on_realtime(self) -> None:
-        """Realtime mode: publish scaled wall time."""
+        """Realtime mode: publish scaled wall time (0 until the clock starts)."""
+        self.ready()
         self._publish(self.t)
 
     def on_odom(self, i: int, msg: Odometry) -> None:
@@ -102,6 +136,7 @@ class SimClock(Node):
         if i in self.missing and t >= self.t + self.dt - 1e-6:
             self.missing.discard(i)
             self.get_logger().info(f'drone {i} is back')
+            self.missing_pub.publish(String(data=json.dumps(sorted(self.missing))))
         self._maybe_advance()
 
     def on_tick(self, msg: Header) -> None:
@@ -111,6 +146,8 @@ class SimClock(Node):
 
     def on_heartbeat(self) -> None:
         """Lock-step: repeat the current time; declare silent drones missing after the timeout."""
+        if not self.ready():
+            return
         coord_done = self.coord_t is not None and self.coord_t >= self.t - 1e-6
         if coord_done and time.monotonic() - self.wait_since > self.timeout:
             target = self.t + self.dt - 1e-6
@@ -119,11 +156,13 @@ class SimClock(Node):
                 self.missing.add(i)
                 self.get_logger().error(f'drone {i}: no state for t = {self.t + self.dt:.2f} s after '
                                         f'{self.timeout:g} s of wall time; no longer waited for')
+            if late:
+                self.missing_pub.publish(String(data=json.dumps(sorted(self.missing))))
             self._maybe_advance()
         self._publish(self.t)
 
     def _maybe_advance(self) -> None:
-        if self.coord_t is None or self.coord_t < self.t - 1e-6:
+        if not self.started or self.coord_t is None or self.coord_t < self.t - 1e-6:
             return
         target = self.t + self.dt - 1e-6
         if all(i in self.missing or (self.drone_t[i] is not None and self.drone_t[i] >= target) for i in range(self.n)):

@@ -66,14 +66,20 @@ def node_specs(scenario_path: str, sc, args) -> list[dict]:
         extra['solver'] = args.solver
     specs.append({'exe': 'coordinator', 'name': 'coordinator', 'ns': '/', 'params': {**common, **extra, 'lockstep': lock}})
     specs.append({'exe': 'monitor', 'name': 'monitor', 'ns': '/', 'params': {**common, **extra, 'lockstep': lock}})
+    # Start the clock when the monitor, this supervisor (and the recorder) listen to the first tick.
+    listeners = 2 + int(bool(getattr(args, 'record', False)))
+    waits = [f'/coordinator/stats:{listeners}', f'/drone_0/odom:{listeners + 2}']
     specs.append({'exe': 'sim_clock', 'name': 'sim_clock', 'ns': '/',
-                  'params': {'scenario': scenario_path, 'use_sim_time': False, 'mode': args.clock, 'rate': args.rate}})
+                  'params': {'scenario': scenario_path, 'use_sim_time': False, 'mode': args.clock, 'rate': args.rate,
+                             'wait_for_subscribers': waits}})
     return specs
 
 
 def _param_arg(k, v) -> str:
     if isinstance(v, bool):
         return f'{k}:={"true" if v else "false"}'
+    if isinstance(v, (list, tuple)) and v and isinstance(v[0], str):
+        return f'{k}:=[{",".join(repr(x) for x in v)}]'
     if isinstance(v, (list, tuple)):
         return f'{k}:=[{",".join(repr(float(x)) for x in v)}]'
     return f'{k}:={v}'
@@ -196,7 +202,7 @@ class Supervisor:
         """The run as a :class:`RunResult` (same summary code as ``simulate``) plus graph extras."""
         sc = self.sc
         stats = sorted({s['tick']: s for s in self.stats}.values(), key=lambda s: s['tick'])
-        t0 = stats[0]['t'] if stats else 0.0
+        t0 = stats[0].get('t_start', stats[0]['t']) if stats else 0.0
         t_end = self.outcome_summary['t'] if self.outcome_summary else (stats[-1]['t'] + sc.dt if stats else t0)
         stats = [s for s in stats if s['t'] < t_end - 1e-6]
         tick_times = [s['t'] for s in stats] + [t_end]
@@ -204,8 +210,9 @@ class Supervisor:
         for t in tick_times:
             row = []
             for i in range(sc.n):
-                keys = [k for k in self.odom[i] if k <= int(round(t * 1e6)) + 1] or sorted(self.odom[i])[:1]
-                row.append(self.odom[i][max(keys)] if keys else np.full(6, np.nan))
+                keys = [k for k in self.odom[i] if k <= int(round(t * 1e6)) + 1]
+                # Before a drone's first odometry reached us it was at rest at its start (it waits for commands).
+                row.append(self.odom[i][max(keys)] if keys else sc.initial_state[i])
             states.append(row)
         st = np.array(states, dtype=float).reshape(-1, sc.n, 6)
         seps = [min_separation(s[:, :3], sc.radii) for s in st]

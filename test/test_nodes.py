@@ -1,0 +1,224 @@
+"""The ROS graph with real processes over DDS: bring-up, determinism, parameters, faults."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG
+from drone_density_ros.core import bounds as B
+from drone_density_ros.core.engine import simulate
+from drone_density_ros.core.scenario import load_scenario
+from rostest_util import Probe, Proc, exe, isolated_env
+
+pytestmark = pytest.mark.ros
+
+ODOM_LISTENER = textwrap.dedent('''
+    import json, sys, rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+    from drone_density_ros.nodes.common import RELIABLE
+    rclpy.init()
+    node = rclpy.create_node('odom_listener', parameter_overrides=[Parameter('use_sim_time', value=True)])
+    seen = []
+    def cb(m):
+        seen.append({'frame': m.header.frame_id, 'child': m.child_frame_id,
+                     't': m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                     'x': m.pose.pose.position.x, 'w': m.pose.pose.orientation.w})
+        if len(seen) >= 40:
+            print(json.dumps(seen), flush=True)
+            raise SystemExit(0)
+    node.create_subscription(Odometry, '/drone_0/odom', cb, RELIABLE)
+    try:
+        rclpy.spin(node)
+    except SystemExit:
+        pass
+''')
+
+
+def test_lockstep_graph_reaches_goals_matches_engine_and_reports_bounds(tmp_path):
+    env = isolated_env()
+    listener = Proc([sys.executable, '-c', ODOM_LISTENER], env)
+    out = tmp_path / 'run'
+    swarm = subprocess.run([exe('swarm'), str(CONFIG / 'paper_cube5_n4.yaml'), '--clock', 'lockstep', '--no-record',
+                            '--out', str(out)], env=env, capture_output=True, text=True, timeout=300)
+    assert swarm.returncode == 0, swarm.stdout + swarm.stderr
+    listener.p.wait(timeout=30)
+    summary = json.loads((out / 'summary.json').read_text())
+    sc = load_scenario(CONFIG / 'paper_cube5_n4.yaml')
+    assert summary['outcome'] == 'reached' and summary['violations'] == 0
+    assert summary['bounds_live']['violations'] == 0
+    # The monitor's live margins are the core's bounds.
+    rep = B.bounds_report(sc.domain, 1.0, sc.v_max, sc.u_max, sc.mpc.horizon, sc.dt, n_drones=sc.n)
+    live = summary['bounds_live']
+    assert live['packing_ratio'] == pytest.approx(sc.n / rep.packing_number)
+    assert live['dyn_jam_ratio'] == pytest.approx(sc.n / rep.dynamic_jamming_number)
+    assert live['packing_finite_ratio'] == pytest.approx(sc.n / rep.packing_finite_lower_bound)
+    assert live['kappa'] == rep.kappa
+    # Determinism: the graph in lock-step is the headless engine, step by step.
+    engine = simulate(sc)
+    traj = np.load(out / 'trajectory.npz')
+    assert traj['states'].shape == engine.states.shape
+    assert np.abs(traj['states'] - engine.states).max() <= 1e-9
+    assert np.abs(traj['inputs'] - engine.inputs).max() <= 1e-9
+    assert summary['steps'] == engine.summary()['steps']
+    for key in ('outcome', 'steps', 'sim_time_s', 'min_separation_m', 'min_separation_margin_m', 'fallbacks',
+                'step_ms_median', 'step_ms_p95', 'ticks_on_time_fraction'):
+        assert key in summary
+    # A separate process saw /drone_0/odom with the right frames and ROS-time stamps on the tick grid.
+    seen = json.loads(listener.output.strip().splitlines()[-1])
+    assert all(s['frame'] == 'world' and s['child'] == 'drone_0/base_link' and s['w'] == 1.0 for s in seen)
+    stamps = sorted({round(s['t'], 6) for s in seen})
+    assert all(abs(t / sc.dt - round(t / sc.dt)) < 1e-6 for t in stamps)
+    assert stamps == sorted(stamps) and len(stamps) > 10
+
+
+def test_coordinator_answers_ros_args_and_params_file(tmp_path):
+    env = isolated_env()
+    c = Proc([exe('coordinator'), '--ros-args', '-p', f'scenario:={CONFIG / "default.yaml"}', '-p', 'horizon:=7'], env)
+    try:
+        assert c.wait_for('6 drones, box, H = 7', timeout=60), c.output
+    finally:
+        c.stop()
+    params = tmp_path / 'coord.yaml'
+    params.write_text(textwrap.dedent('''
+        coordinator:
+          ros__parameters:
+            num_drones: 2
+            radius: 1.0
+            goals: [1.0, 1.0, 1.0, 4.0, 4.0, 4.0]
+            domain_type: cube
+            domain_side: 5.0
+            solver: fast
+            horizon: 4
+    '''))
+    c = Proc([exe('coordinator'), '--ros-args', '--params-file', str(params)], env)
+    try:
+        assert c.wait_for('2 drones, box, H = 4', timeout=60), c.output
+        probe = Probe('goal_probe')
+        from geometry_msgs.msg import PoseStamped
+
+        from drone_density_ros.nodes.common import LATCHED
+        probe.collect(PoseStamped, '/drone_1/goal', LATCHED)
+        assert probe.wait(lambda: probe.msgs['/drone_1/goal'], timeout=20)
+        g = probe.msgs['/drone_1/goal'][0]
+        assert (g.pose.position.x, g.pose.position.y, g.header.frame_id) == (4.0, 4.0, 'world')
+        probe.close()
+    finally:
+        c.stop()
+
+
+@pytest.mark.parametrize('arg,name', [('horizon:=500', "'horizon'"), ('stale_timeout_s:=-1.0', "'stale_timeout_s'"),
+                                      ('solver:=magic', "'solver'")])
+def test_out_of_range_parameter_is_refused_by_name(arg, name):
+    env = isolated_env()
+    out = subprocess.run([exe('coordinator'), '--ros-args', '-p', f'scenario:={CONFIG / "default.yaml"}', '-p', arg],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert name in out.stderr and 'Traceback' not in out.stderr
+
+
+def test_drone_sim_ignores_and_counts_bad_commands():
+    env = isolated_env()
+    sim = Proc([exe('drone_sim'), '--ros-args', '-r', '__ns:=/drone_0', '-p', 'drone_id:=0', '-p', 'start:=[1.0,2.0,3.0]',
+                '-p', 'physics_dt:=0.05', '-p', 'cmd_timeout_s:=5.0'], env)
+    probe = Probe('cmd_probe')
+    try:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import AccelStamped
+        from nav_msgs.msg import Odometry
+
+        from drone_density_ros.nodes.common import RELIABLE
+        probe.collect(Odometry, '/drone_0/odom', RELIABLE)
+        probe.collect(DiagnosticArray, '/diagnostics')
+        assert probe.wait(lambda: len(probe.msgs['/drone_0/odom']) > 3, timeout=60), sim.output
+        pub = probe.node.create_publisher(AccelStamped, '/drone_0/cmd_accel', RELIABLE)
+        probe.wait(lambda: pub.get_subscription_count() > 0, timeout=20)
+        for frame, value in (('world', float('nan')), ('map', 1.0), ('world', float('inf'))):
+            m = AccelStamped()
+            m.header.frame_id = frame
+            m.header.stamp = probe.node.get_clock().now().to_msg()
+            m.accel.linear.x = value
+            pub.publish(m)
+
+        def rejected():
+            for arr in probe.msgs['/diagnostics']:
+                for st in arr.status:
+                    kv = {v.key: v.value for v in st.values}
+                    if st.name == 'drone_0/sim' and kv.get('rejected_commands') == '3':
+                        return True
+            return False
+        assert probe.wait(rejected, timeout=20), sim.output
+        last = probe.msgs['/drone_0/odom'][-1]
+        assert (last.pose.pose.position.x, last.pose.pose.position.y, last.pose.pose.position.z) == (1.0, 2.0, 3.0)
+        assert last.twist.twist.linear.x == 0.0
+        assert 'ignored command' in sim.output
+    finally:
+        probe.close()
+        sim.stop()
+
+
+def test_killed_drone_is_reported_within_a_second_and_the_others_stay_separated(tmp_path):
+    from std_msgs.msg import String
+
+    from drone_density_ros.nodes.swarm import ProcessGraph, build_parser, node_specs
+    env = isolated_env()
+    scenario = CONFIG / 'paper_cube5_n4.yaml'
+    sc = load_scenario(scenario)
+    args = build_parser().parse_args([str(scenario), '--clock', 'lockstep', '--no-record'])
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    graph = ProcessGraph(node_specs(str(scenario), sc, args), tmp_path)
+    probe = Probe('fault_probe', use_sim_time=True)
+    try:
+        probe.collect(String, '/coordinator/stats', 200)
+        probe.collect(String, '/monitor/summary', 200)
+        from nav_msgs.msg import Odometry
+
+        from drone_density_ros.nodes.common import RELIABLE
+        probe.collect(Odometry, '/drone_0/odom', RELIABLE)       # the clock starts once the listeners are there
+
+        def stats():
+            return [json.loads(m.data) for m in probe.msgs['/coordinator/stats']]
+        assert probe.wait(lambda: len(stats()) >= 20, timeout=120), (tmp_path / 'coordinator.log').read_text()
+        victim = graph.procs['drone_2/drone_sim']
+        victim.kill()
+        victim.wait()
+        t_kill = stats()[-1]['t']
+        assert probe.wait(lambda: any(2 in s['stale'] for s in stats()), timeout=60)
+        first_stale = min(s['t'] for s in stats() if 2 in s['stale'])
+        assert first_stale - t_kill <= 1.0 + 1e-6, (t_kill, first_stale)
+
+        def monitor_reports():
+            return [json.loads(m.data) for m in probe.msgs['/monitor/summary'] if 2 in json.loads(m.data)['stale']]
+        assert probe.wait(lambda: monitor_reports(), timeout=30)
+        assert min(s['t'] for s in monitor_reports()) - t_kill <= 1.0 + 1e-6
+        # Let the others fly on around the frozen drone for 3 s of ROS time.
+        assert probe.wait(lambda: stats()[-1]['t'] >= first_stale + 3.0, timeout=120)
+        last = json.loads(probe.msgs['/monitor/summary'][-1].data)
+        assert last['violations'] == 0, last['violation_events']
+        assert all(s['verified'] for s in stats())
+    finally:
+        probe.close()
+        codes = graph.stop()
+    assert all(code in (0, -2, -9) for code in codes.values()), codes
+
+
+def test_malformed_scenario_stops_bring_up_before_any_node(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('domain: {type: cube, side: 5}\nv_max: 2.5\nu_max: 3\ndrones: {count: 3, radius: -1}\n')
+    out = tmp_path / 'run'
+    res = subprocess.run([exe('swarm'), str(bad), '--out', str(out)], env=isolated_env(), capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 2
+    assert 'drones.radius: must be positive' in res.stderr and 'Traceback' not in res.stderr
+    assert not out.exists()
+
+
+def test_every_node_answers_help():
+    for name in ('drone_sim', 'coordinator', 'monitor', 'sim_clock', 'swarm'):
+        res = subprocess.run([exe(name), '--help'], capture_output=True, text=True, timeout=60)
+        assert res.returncode == 0 and 'usage' in res.stdout, name
