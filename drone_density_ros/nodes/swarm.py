@@ -230,7 +230,12 @@ class Supervisor:
         on_time = sum(1 for k, s in enumerate(stats) if s['solve_time_ms'] <= sc.dt * 1000.0 / rate
                       and (k == 0 or gaps[k - 1] <= 1.5 * sc.dt))
         expected = max(1, int(round((tick_times[-2] - t0) / sc.dt)) + 1) if len(stats) else 1
+        span = tick_times[-1] - t0
+        rates = [sum(1 for k in self.odom[i] if t0 * 1e6 - 1 <= k <= t_end * 1e6 + 1) / span for i in range(sc.n)] \
+            if span > 0 else [0.0]
         extra = {'ticks_on_time_fraction': on_time / expected, 'ticks': len(stats),
+                 'odom_rate_hz_median': float(np.median(rates)), 'odom_rate_hz_min': float(np.min(rates)),
+                 'sim_seconds_per_wall_second': span / wall_s if wall_s > 0 else 0.0,
                  'stale_drones': sorted({i for s in stats for i in s.get('stale', [])})}
         if self.last_summary:
             extra['bounds_live'] = {k: self.last_summary.get(k) for k in (

@@ -1,0 +1,84 @@
+"""``ros2 run drone_density_ros bench_graph``: performance of the ROS graph (prints numbers).
+
+Two measurements, each a real bring-up of the graph (``swarm``):
+
+* real time: N = 25 in [0,8]^3, composed, real-time factor 1, odometry at 50 Hz, for 60 s
+  of simulated time: the fraction of coordinator ticks on time (target >= 99 %) and the
+  odometry rate against the declared one;
+* lock-step: N = 7 in [0,5]^3, separate processes: simulated seconds per wall second
+  (target >= 5).
+
+``--quick`` shortens both (N = 10 for 10 s; N = 7 for 10 s). The machine is shared: the
+numbers are medians of one run each, compare them only with runs on the same machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+
+from ..core.scenario import scenario_from_dict
+from .common import cli_main, dump_json
+
+
+def _scenario_file(folder: Path, name: str, side: float, n: int, limit: float) -> str:
+    import yaml
+
+    sc = scenario_from_dict({'name': name, 'domain': {'type': 'cube', 'side': side}, 'v_max': 2.5, 'u_max': 3.0,
+                             'drones': {'count': n, 'radius': 1.0, 'generator': 'antipodal', 'seed': 0},
+                             'run': {'time_limit_s': limit, 'deadlock_window_s': 2 * limit}})
+    path = folder / f'{name}.yaml'
+    path.write_text(yaml.safe_dump(sc.to_dict(), sort_keys=False))
+    return str(path)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line options of ``bench_graph``."""
+    p = argparse.ArgumentParser(prog='bench_graph', description=__doc__.split('\n\n')[0].replace('``', ''))
+    p.add_argument('--quick', action='store_true', help='N = 10 / 7 for 10 s of simulated time each')
+    p.add_argument('--json', metavar='FILE', help='write both summaries to FILE')
+    p.add_argument('--only', choices=('realtime', 'lockstep'), help='run one of the two measurements')
+    return p
+
+
+@cli_main
+def main(argv) -> int:
+    """Run ``bench_graph`` with ``argv``; returns the exit status."""
+    from ..nodes.swarm import build_parser as swarm_parser
+    from ..nodes.swarm import run_swarm
+
+    args = build_parser().parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix='bench_graph_'))
+    limit = 10.0 if args.quick else 60.0
+    results = {}
+    if args.only in (None, 'realtime'):
+        n = 10 if args.quick else 25
+        path = _scenario_file(tmp, f'rt_cube8_n{n}', 8.0, n, limit)
+        run_swarm(swarm_parser().parse_args([path, '--composed', '--clock', 'realtime', '--rate', '1', '--odom-rate', '50',
+                                             '--no-record', '--out', str(tmp / 'realtime'), '--json']))
+        s = json.loads((tmp / 'realtime' / 'summary.json').read_text())
+        results['realtime'] = s
+        print(f"real time, N = {n} composed, {s['sim_time_s']:.1f} s simulated: ticks on time "
+              f"{100 * s['ticks_on_time_fraction']:.1f} % (target >= 99 %), solve median {s['step_ms_median']:.1f} ms "
+              f"p95 {s['step_ms_p95']:.1f} ms; odometry median {s['odom_rate_hz_median']:.1f} Hz, "
+              f"min {s['odom_rate_hz_min']:.1f} Hz (declared 50 Hz); outcome {s['outcome']}")
+    if args.only in (None, 'lockstep'):
+        path = _scenario_file(tmp, 'ls_cube5_n7', 5.0, 7, limit if args.quick else 40.0)
+        run_swarm(swarm_parser().parse_args([path, '--clock', 'lockstep', '--no-record', '--out', str(tmp / 'lockstep'),
+                                             '--json']))
+        s = json.loads((tmp / 'lockstep' / 'summary.json').read_text())
+        results['lockstep'] = s
+        print(f"lock-step, N = 7 separate processes: {s['sim_seconds_per_wall_second']:.2f} simulated s per wall s "
+              f"(target >= 5); {s['steps']} steps, solve median {s['step_ms_median']:.1f} ms; outcome {s['outcome']}")
+    if args.json:
+        with open(args.json, 'w') as fp:
+            dump_json(results, fp)
+    return 0
+
+
+entry = main.entry
+
+if __name__ == '__main__':
+    entry()
