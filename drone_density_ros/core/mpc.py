@@ -159,8 +159,6 @@ class JointMPC:
         rng = np.random.default_rng(settings.seed)
         w = rng.normal(size=(len(i), 3))
         self._tilt_dirs = w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-12)
-        self._nudge_dirs = rng.normal(size=(self.n, 3))
-        self._nudge_dirs /= np.maximum(np.linalg.norm(self._nudge_dirs, axis=1, keepdims=True), 1e-12)
         self.backend = self._make_backend(settings.solver)
         self._brake_qp = None
         self.prev_plan: np.ndarray | None = None
@@ -182,8 +180,11 @@ class JointMPC:
                             s.q_velocity, s.r_input, s.q_terminal, terminal_rest=s.terminal == 'rest')
         if name == 'exact':
             from .mpc_exact import ExactNLP
+            # The exact back-end breaks symmetry in its cost (a seeded per-pair tie-break near contact), scaled so that
+            # symmetry_break = 0 turns it off for both back-ends.
             return ExactNLP(self.radii, self.domain, self.horizon, self.dt, self.v_max, self.u_max, s.q_position,
-                            s.q_velocity, s.r_input, s.q_terminal, terminal_rest=s.terminal == 'rest')
+                            s.q_velocity, s.r_input, s.q_terminal, terminal_rest=s.terminal == 'rest',
+                            symmetry_bias=5.0 * s.symmetry_break, seed=s.seed)
         raise ValueError(f"mpc.solver: must be 'fast' or 'exact', got {name!r}")
 
     def reset(self) -> None:
@@ -358,8 +359,7 @@ class JointMPC:
         """Candidate plans from the back-end, newest first: [(inputs, solved_exactly)], status, iterations."""
         s = self.settings
         if s.solver == 'exact':
-            nudge = guess + s.symmetry_break * self._nudge_dirs[:, None, :]
-            sol = self.backend.solve(x, g, nudge, self._pairs_all, pair_idx)
+            sol = self.backend.solve(x, g, guess, self._pairs_all, pair_idx)
             cands = [(sol.inputs, sol.status == 'Solve_Succeeded')] if sol.inputs is not None else []
             return cands, sol.status, sol.iterations, 1
         lin = rollout(x, guess, self.dt)[:, 1:, :3]

@@ -76,10 +76,11 @@ class MPCSettings:
     max_sqp_iterations : int
         Re-linearisations per tick for the fast solver.
     symmetry_break : float
-        Largest tilt [rad] of the linearised separation normals toward a seeded, fixed
-        direction per pair (``fast``), and the magnitude [m/s^2] of the seeded lateral
-        nudge added to the warm start (``exact``); breaks the saddle of symmetric swaps
-        deterministically (the paper's code adds an unseeded random 0.05 m/s^2 nudge).
+        Breaks the saddle of symmetric swaps deterministically (the paper's code adds an
+        unseeded random 0.05 m/s^2 nudge instead): the largest tilt [rad] of the linearised
+        separation normals toward a seeded direction per pair (``fast``), and, times 5, the
+        weight of the seeded per-pair tie-break term near contact in the cost (``exact``,
+        see :mod:`.mpc_exact`). 0 turns both off.
     seed : int
         Seed of the symmetry break.
     safety_filter : bool
