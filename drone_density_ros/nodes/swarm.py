@@ -44,7 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     rec = p.add_mutually_exclusive_group()
     rec.add_argument('--record', dest='record', action='store_true', default=True, help='record an MCAP bag (default)')
     rec.add_argument('--no-record', dest='record', action='store_false', help='do not record')
-    p.add_argument('--out', metavar='DIR', help='output folder: bag/, summary.json, trajectory.npz, logs/')
+    p.add_argument('--out', metavar='DIR', help='output folder: bag/, summary.json, trajectory.npz, logs/ '
+                   '(default runs/<scenario>_<date-time>)')
     p.add_argument('--solver', choices=SOLVERS, help="override the scenario's MPC back-end")
     p.add_argument('--time-limit', type=float, help='override run.time_limit_s [s of simulated time]')
     p.add_argument('--odom-rate', type=float, help='odometry rate [Hz] in realtime mode (physics step 1/rate)')
@@ -66,9 +67,15 @@ def node_specs(scenario_path: str, sc, args) -> list[dict]:
         extra['solver'] = args.solver
     specs.append({'exe': 'coordinator', 'name': 'coordinator', 'ns': '/', 'params': {**common, **extra, 'lockstep': lock}})
     specs.append({'exe': 'monitor', 'name': 'monitor', 'ns': '/', 'params': {**common, **extra, 'lockstep': lock}})
-    # Start the clock when the monitor, this supervisor (and the recorder) listen to the first tick.
-    listeners = 2 + int(bool(getattr(args, 'record', False)))
-    waits = [f'/coordinator/stats:{listeners}', f'/drone_0/odom:{listeners + 2}']
+    # Start the clock only when every node listens (the monitor, this supervisor, the recorder when recording),
+    # so that the first tick is seen and recorded like every other.
+    rec = int(bool(getattr(args, 'record', False)))
+    waits = [f'/coordinator/stats:{2 + rec}', f'/monitor/summary:{1 + rec}', f'/monitor/outcome:{1 + rec}']
+    waits += [f'/drone_{i}/odom:{4 + rec}' for i in range(sc.n)] + [f'/drone_{i}/cmd_accel:{1 + rec}' for i in range(sc.n)]
+    if rec:
+        from .monitor import FLOAT_TOPICS
+        waits += ['/monitor/markers:1', '/tf:1', '/coordinator/solve_time_ms:1', '/coordinator/status:1']
+        waits += [f'/drone_{i}/plan:1' for i in range(sc.n)] + [f'/monitor/{k}:1' for k in FLOAT_TOPICS]
     specs.append({'exe': 'sim_clock', 'name': 'sim_clock', 'ns': '/',
                   'params': {'scenario': scenario_path, 'use_sim_time': False, 'mode': args.clock, 'rate': args.rate,
                              'wait_for_subscribers': waits}})
@@ -108,18 +115,25 @@ class ProcessGraph:
         return {k: p.returncode for k, p in self.procs.items() if p.poll() is not None}
 
     def stop(self, grace_s: float = 8.0) -> dict:
-        """SIGINT every process, then SIGTERM and SIGKILL what does not stop; returns the exit codes."""
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + grace_s
-        for sig in (signal.SIGTERM, signal.SIGKILL):
-            for p in self.procs.values():
-                try:
-                    p.wait(timeout=max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    p.send_signal(sig)
-            deadline = time.monotonic() + 3.0
+        """Stop every process: the publishers first, the recorder last (after a moment to drain), each by
+        SIGINT, then SIGTERM and SIGKILL if it does not stop; returns the exit codes.
+        """
+        first = {k: p for k, p in self.procs.items() if not k.endswith('recorder')}
+        last = {k: p for k, p in self.procs.items() if k.endswith('recorder')}
+        for group in (first, last):
+            if group is last and last:
+                time.sleep(0.5)
+            for p in group.values():
+                if p.poll() is None:
+                    p.send_signal(signal.SIGINT)
+            deadline = time.monotonic() + grace_s
+            for sig in (signal.SIGTERM, signal.SIGKILL):
+                for p in group.values():
+                    try:
+                        p.wait(timeout=max(0.0, deadline - time.monotonic()))
+                    except subprocess.TimeoutExpired:
+                        p.send_signal(sig)
+                deadline = time.monotonic() + 3.0
         for log in self.logs:
             log.close()
         return {k: p.wait() for k, p in self.procs.items()}
@@ -267,12 +281,18 @@ def run_swarm(args) -> int:
         sc = load_scenario(scenario_path)
     if not args.rate > 0:
         raise ConfigError('--rate', f'must be positive, got {args.rate}')
-    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix='swarm_'))
-    (out / 'logs').mkdir(parents=True, exist_ok=True)
+    out = Path(args.out) if args.out else Path('runs') / f"{sc.name}_{time.strftime('%Y%m%d-%H%M%S')}"
+    if args.record and (out / 'bag').exists() and any((out / 'bag').iterdir()):
+        raise ConfigError('--out', f'{out / "bag"} already holds a bag; choose another output folder')
+    try:
+        (out / 'logs').mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError('--out', f'cannot create {out}: {exc.strerror or exc}') from None
     specs = node_specs(scenario_path, sc, args)
     if args.record:
         specs.append({'exe': 'recorder', 'name': 'recorder', 'ns': '/',
-                      'params': {'use_sim_time': True, 'output_dir': str(out), 'bag_name': 'bag'}})
+                      'params': {'use_sim_time': True, 'output_dir': str(out.resolve()), 'bag_name': 'bag',
+                                 'scenario': scenario_path}})
     rclpy.init(args=['swarm'])
     executor = SingleThreadedExecutor()
     sup = Supervisor(sc)
