@@ -22,6 +22,15 @@ if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c 'import sys; sys.exit(
 fi
 mkdir -p "$STAMPS"
 
+# 1b. Debian packages: Chromium for the browser test of the rerun web viewer (test/test_rerun_browser.py).
+if [ ! -x /usr/bin/chromium ] && command -v apt-get >/dev/null; then
+  say "installing Debian's chromium (headless browser test)"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null 2>&1 \
+    || { $SUDO apt-get update -qq >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null; } \
+    || say "warning: could not install chromium; the browser test will fail"
+fi
+
 # 2. The pinned dependencies.
 req_hash="$(sha256sum scripts/requirements.txt | cut -c1-32)"
 if [ "$(cat "$STAMPS/requirements" 2>/dev/null)" != "$req_hash" ]; then

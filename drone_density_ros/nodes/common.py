@@ -17,7 +17,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 __all__ = [
-    'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'goal_topic', 'plan_topic', 'base_frame', 'RELIABLE',
+    'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'goal_topic', 'plan_topic', 'base_frame', 'RELIABLE', 'RELIABLE_DEEP',
     'LATCHED', 'SENSOR', 'CLOCK_SUB', 'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
     's_to_stamp', 'odom_to_state', 'fill_odom', 'run_node', 'json_default',
 ]
@@ -27,6 +27,9 @@ WORLD_FRAME = 'world'
 #: Reliable, keep last 10: commands, odometry for the controller (lock-step must not lose a sample).
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+#: Reliable, keep last 100: subscribers that must not drop samples when they fall behind (monitor, replay).
+RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
 #: Latched (transient local, depth 1): goals, outcome -- late joiners get the last value.
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -200,7 +203,10 @@ def run_node(make_node, argv=None, prog: str = '', summary: str = '', params: li
     argv = sys.argv if argv is None else argv
     user = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
     if '-h' in user or '--help' in user:
-        print(help_text(prog, summary, params or [], example))
+        try:
+            print(help_text(prog, summary, params or [], example))
+        except BrokenPipeError:          # `--help | head`
+            pass
         return 0
     rclpy.init(args=argv)
     node = None
@@ -214,6 +220,8 @@ def run_node(make_node, argv=None, prog: str = '', summary: str = '', params: li
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        import signal
+        signal.signal(signal.SIGINT, signal.SIG_IGN)    # a late Ctrl-C must not cut the cleanup short
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:

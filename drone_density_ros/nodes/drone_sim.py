@@ -198,6 +198,7 @@ class DroneSim(Node):
         st.message = 'commands rejected or limits clamped' if bad else 'ok'
         st.values = [KeyValue(key=k, value=str(v)) for k, v in self.counts.items()]
         st.values.append(KeyValue(key='speed_mps', value=f'{np.linalg.norm(self.state[3:]):.4f}'))
+        st.values.append(KeyValue(key='radius', value=repr(float(self.radius))))
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = Time(seconds=self.now_s()).to_msg()
         self.diag_pub.publish(arr)

@@ -35,7 +35,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..core import bounds as B
 from ..core.metrics import ProgressTracker, classify
 from ..core.safety import SEPARATION_TOL_M
-from .common import (LATCHED, RELIABLE, WORLD_FRAME, Param, declare_parameters, goal_topic, json_default, odom_to_state,
+from .common import (LATCHED, RELIABLE_DEEP, WORLD_FRAME, Param, declare_parameters, goal_topic, json_default, odom_to_state,
                      odom_topic, run_node, s_to_stamp, stamp_to_s)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
@@ -84,15 +84,15 @@ class Monitor(Node):
         self.t0: float | None = None
         self.outcome = 'running'
         self.last_eval_t: float | None = None
-        self.pubs = {k: self.create_publisher(Float64, f'/monitor/{k}', 10) for k in FLOAT_TOPICS}
-        self.summary_pub = self.create_publisher(String, '/monitor/summary', 10)
+        self.pubs = {k: self.create_publisher(Float64, f'/monitor/{k}', 100) for k in FLOAT_TOPICS}
+        self.summary_pub = self.create_publisher(String, '/monitor/summary', 100)
         self.outcome_pub = self.create_publisher(String, '/monitor/outcome', LATCHED)
-        self.marker_pub = self.create_publisher(MarkerArray, '/monitor/markers', 10)
+        self.marker_pub = self.create_publisher(MarkerArray, '/monitor/markers', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         for i in range(self.n):
-            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE)
+            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE_DEEP)
             self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
-        self.create_subscription(String, '/coordinator/stats', self.on_stats, 50)
+        self.create_subscription(String, '/coordinator/stats', self.on_stats, 100)
         self.missing: set[int] = set()
         self.create_subscription(String, '/sim_clock/missing', self.on_missing, LATCHED)
         if not self.lockstep:

@@ -26,6 +26,8 @@ import importlib
 import json
 import os
 import re
+import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -353,14 +355,14 @@ class Recorder(Node):
         """Our own view of /clock: the first message releases the held-back messages at its time."""
         t = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         first = self._clock_ns is None
-        self._clock_ns = t if first else max(self._clock_ns, t)
+        self._clock_ns = t                         # the latest, not the largest: a replayed clock may jump back
         if first and self._held:
             held, self._held = self._held, []
             for topic, data in held:
                 self._write(self.topics[topic], data, t)
 
     def log_time_ns(self) -> int:
-        """The log time of a message received now: the ROS clock [ns] (never behind the last /clock seen).
+        """The log time of a message received now: the ROS clock [ns] (never behind the latest /clock seen).
 
         Returns
         -------
@@ -456,6 +458,13 @@ class Recorder(Node):
         except Exception as exc:  # the context may already be shut down (closing after a signal)
             self.get_logger().debug(f'status not published: {exc}')
 
+    def _close_writer(self) -> None:
+        try:
+            self.writer.close()
+        except BagWriteError as exc:
+            self.error = str(exc)
+            self.get_logger().error(self.error)
+
     def close(self) -> None:
         """Write the held-back messages, finish the bag (summary, metadata) and publish the final status."""
         if self.closed:
@@ -466,14 +475,22 @@ class Recorder(Node):
                 self._write(self.topics[topic], data, self.log_time_ns())
         self.closed = True
         if self.writer is not None:
-            try:
-                self.writer.close()
-            except BagWriteError as exc:
-                self.error = str(exc)
-                self.get_logger().error(self.error)
+            # Finish in a worker thread: a SIGINT delivered late (KeyboardInterrupt, main thread only) must
+            # not cut the summary short; the main thread just keeps waiting for it.
+            worker = threading.Thread(target=self._close_writer, name='recorder-close')
+            worker.start()
+            while worker.is_alive():
+                try:
+                    worker.join()
+                except KeyboardInterrupt:
+                    pass
         st = self.status()
         if self.writer is not None and self.error is None:
-            self.get_logger().info(f'bag {self.writer.path}: {st["messages_written"]} messages on {len(self.topics)} topics')
+            text = f'bag {self.writer.path}: {st["messages_written"]} messages on {len(self.topics)} topics'
+            if self.context.ok():
+                self.get_logger().info(text)
+            else:                                  # after a signal: the logger's /rosout publisher is gone
+                print(f'[recorder] {text}', file=sys.stderr)
         self.publish_status()
 
 
