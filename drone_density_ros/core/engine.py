@@ -152,12 +152,13 @@ class Engine:
         return u_over, v_over
 
 
-def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None) -> RunResult:
+def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, controller: JointMPC | None = None) -> RunResult:
     """Run ``scenario`` in lock-step until its outcome is decided (simulated time only).
 
-    ``on_tick(engine, result)`` is called after every controller call (progress display).
+    ``on_tick(engine, result)`` is called after every controller call (progress display);
+    ``controller`` replaces the scenario's own :class:`.mpc.JointMPC` (e.g. another back-end).
     """
-    eng = Engine(scenario)
+    eng = Engine(scenario, controller)
     sc = scenario
     states, inputs, step_s, statuses, fallbacks, iters, kept, plans = [eng.state.copy()], [], [], [], [], [], [], []
     viol, clamps = [], Counter(accel=0, speed=0)

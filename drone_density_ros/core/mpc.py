@@ -10,9 +10,11 @@ Problem (paper, Section 3.2): minimise sum_k sum_h ||p_k(h) - goal_k||^2_Qp + ||
 + ||u_k(h)||^2_R subject to the double integrator, ||p_k(h) - p_l(h)|| >= r_k + r_l,
 ||u|| <= u_max, ||v|| <= v_max (2-norms) and B_{r_k}(p_k(h)) inside the airspace.
 
-Back-ends (``MPCSettings.solver``): ``fast`` (:mod:`.mpc_fast`, the problem convexified
-around the shifted previous plan, one to a few re-linearisations per tick) and ``exact``
-(:mod:`.mpc_exact`, the nonconvex problem with CasADi + IPOPT).
+Back-ends (``MPCSettings.solver``): ``fast`` (the problem convexified around the shifted
+previous plan, one to a few re-linearisations per tick; formulated in :mod:`.mpc_fast`, whose
+Clarabel solver is the reference, and solved by the structure-exploiting interior point of
+:mod:`.qp_structured`) and ``exact`` (:mod:`.mpc_exact`, the nonconvex problem with CasADi +
+IPOPT).
 
 Safety, which the paper's controller lacks:
 
@@ -175,9 +177,9 @@ class JointMPC:
     def _make_backend(self, name: str):
         s = self.settings
         if name == 'fast':
-            from .mpc_fast import ConvexQP
-            return ConvexQP(self.radii, self.domain, self.horizon, self.dt, self.v_max, self.u_max, s.q_position,
-                            s.q_velocity, s.r_input, s.q_terminal, terminal_rest=s.terminal == 'rest')
+            from .qp_structured import StructuredQP
+            return StructuredQP(self.radii, self.domain, self.horizon, self.dt, self.v_max, self.u_max, s.q_position,
+                                s.q_velocity, s.r_input, s.q_terminal, terminal_rest=s.terminal == 'rest')
         if name == 'exact':
             from .mpc_exact import ExactNLP
             # The exact back-end breaks symmetry in its cost (a seeded per-pair tie-break near contact), scaled so that
@@ -191,6 +193,9 @@ class JointMPC:
         """Forget the previous plan (warm start) and the counters."""
         self.prev_plan = None
         self.backup = None
+        for qp in (self.backend, self._brake_qp):
+            if qp is not None and hasattr(qp, 'reset'):
+                qp.reset()
         self.counters.clear()
         self.infeasible_streak = 0
         self.ticks = 0
@@ -349,9 +354,17 @@ class JointMPC:
         if not self.settings.safety_filter or self.settings.terminal == 'rest':
             return inputs
         x1 = chk.trajectory[:, 1]
-        for tail in (braking_plan(x1, self.brake_horizon, self.u_max, self.dt), self._brake_plan(x1)):
+        # Cheapest first: brake straight from x1; follow the rest of the plan, then brake straight; solve the
+        # braking QP (the only candidate that costs a solve).
+        xe = chk.trajectory[:, -1]
+        candidates = (lambda: braking_plan(x1, self.brake_horizon, self.u_max, self.dt),
+                      lambda: np.concatenate([inputs[:, 1:], braking_plan(xe, self.brake_horizon, self.u_max, self.dt)], axis=1),
+                      lambda: self._brake_plan(x1))
+        for kind, make in zip(('straight', 'plan_then_straight', 'brake_qp'), candidates):
+            tail = make()
             tail = None if tail is None else self._freeze(tail)
             if tail is not None and self._check(x1, tail).ok:
+                self.counters['certified_' + kind] += 1
                 return np.concatenate([inputs[:, :1], tail], axis=1)
         return None
 
@@ -406,15 +419,17 @@ class JointMPC:
     def _brake_plan(self, x):
         """Solve the braking problem from states x: minimum speed, rest at the brake horizon, safe.
 
-        The convexified QP (:mod:`.mpc_fast`) with zero position weight, velocity weight 1,
-        terminal rest, linearised around straight braking; None when it has no solution.
+        The convexified QP (:mod:`.qp_structured`) with zero position weight, velocity weight
+        1, terminal rest, linearised around straight braking; None when it has no solution.
+        (A coarser time grid with inflated radii was tried: cheaper per solve, but it certifies
+        too few plans and the 7-drone swap then deadlocks.)
         """
-        from .mpc_fast import ConvexQP
+        from .qp_structured import StructuredQP
 
         hb = self.brake_horizon
         if self._brake_qp is None:
-            self._brake_qp = ConvexQP(self.radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0, 0.01,
-                                      terminal_rest=True)
+            self._brake_qp = StructuredQP(self.radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0, 0.01,
+                                          terminal_rest=True)
         lin = rollout(x, braking_plan(x, hb, self.u_max, self.dt), self.dt)[:, 1:, :3]
         p = x[:, :3]
         dist = np.linalg.norm(p[self._pairs_all[:, 0]] - p[self._pairs_all[:, 1]], axis=1)

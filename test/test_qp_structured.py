@@ -1,0 +1,262 @@
+"""The structured interior-point QP solves the same convexified joint-MPC problem as ConvexQP (Clarabel).
+
+Random problems (N 2..12, H 3..10, cube and sphere, with and without terminal rest, random
+weights, states within the limits, pairs and normals from ``JointMPC.kept_pairs`` /
+``JointMPC.normals``): same optimum as a tightly converged Clarabel, every constraint
+satisfied, infeasible problems reported ``PrimalInfeasible``, and closed loops on
+``config/paper_cube5_n4.yaml`` with the solver as ``JointMPC.backend`` reach the goal safely.
+"""
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG
+from drone_density_ros.core.domain import Sphere, cube
+from drone_density_ros.core.engine import Engine
+from drone_density_ros.core.mpc import JointMPC
+from drone_density_ros.core.mpc_fast import SEP_MARGIN_M, ConvexQP
+from drone_density_ros.core.prediction import rollout
+from drone_density_ros.core.qp_structured import StructuredQP
+from drone_density_ros.core.safety import violations
+from drone_density_ros.core.scenario import MPCSettings, generate_drones, load_scenario
+
+REL_COST, ABS_INPUT, CONE_REL = 1e-5, 1e-4, 1e-7
+
+
+class reference:
+    """ConvexQP (Clarabel) converged below its defaults (1e-10), so that it is the reference optimum.
+
+    Clarabel's default 1e-8 leaves input errors up to ~1e-4 m/s^2 on these problems (the
+    structured solver lands ~1e-6 from the tight optimum); when the tight run stops short
+    (``AlmostSolved``), the default run is the reference.
+    """
+
+    def __init__(self, *args, **kw):
+        self.tight, self.default = ConvexQP(*args, **kw), ConvexQP(*args, **kw)
+        for name in ('tol_gap_abs', 'tol_gap_rel', 'tol_feas', 'tol_ktratio'):
+            setattr(self.tight.settings, name, 1e-10)
+        self.tight.settings.max_iter = 200
+
+    def solve(self, *problem):
+        sol = self.tight.solve(*problem)
+        return sol if sol.status in ('Solved', 'PrimalInfeasible') else self.default.solve(*problem)
+
+
+def cost(weights, dt, x0, goals, u):
+    """The MPC cost of Section 3.2 of a plan u (N, H, 3) (the QP objective up to a constant)."""
+    qp, qv, r, qt = weights
+    traj = rollout(x0, u, dt)
+    w = np.full(u.shape[1], qp)
+    w[-1] += qt
+    return float(np.sum(w[None, :, None] * (traj[:, 1:, :3] - goals[:, None, :]) ** 2)
+                 + qv * np.sum(traj[:, 1:, 3:] ** 2) + r * np.sum(u ** 2))
+
+
+def random_problem(seed):
+    """A random but realistic instance: (solver arguments, solve arguments)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 13))
+    h = int(rng.integers(3, 11))
+    sphere = seed % 3 == 2
+    rest = seed % 2 == 1
+    r = float(rng.uniform(0.4, 0.8))
+    if sphere:
+        dom = Sphere((1.0, -2.0, 0.5), float(rng.uniform(3.5, 5.0)))
+    else:
+        dom = cube(float(rng.uniform(5.0, 8.0)), origin=(0.0, 1.0, -1.0))
+    radii = np.full(n, r) * rng.uniform(0.8, 1.0, n)
+    starts, goals = generate_drones('random', dom, radii, seed=seed, margin_m=0.05)
+    v_max, u_max, dt = float(rng.uniform(1.5, 4.0)), float(rng.uniform(1.5, 5.0)), 0.1
+    speed = v_max * rng.uniform(0.0, 0.6 if rest else 0.9, n)
+    d = rng.normal(size=(n, 3))
+    x0 = np.hstack([starts, d / np.linalg.norm(d, axis=1, keepdims=True) * speed[:, None]])
+    weights = (float(rng.uniform(1, 10)), float(rng.uniform(0.1, 2)), float(rng.uniform(0.2, 2)),
+               float(rng.uniform(0, 5)) * (seed % 4 == 0))
+    mpc = JointMPC(radii, dom, v_max, u_max, dt, MPCSettings(horizon=h, terminal='rest' if rest else 'none'))
+    guess = rng.uniform(-1, 1, (n, h, 3)) * u_max / np.sqrt(3)
+    pair_idx = mpc.kept_pairs(x0)
+    normals = mpc.normals(rollout(x0, guess, dt)[:, 1:, :3], pair_idx)
+    args = (radii, dom, h, dt, v_max, u_max, *weights)
+    return args, dict(terminal_rest=rest), (x0, goals, mpc._pairs_all[pair_idx], normals)
+
+
+def check_feasible(args, rest, problem, u, need=None):
+    """Every constraint of the QP holds for the plan u (relative 1e-7 on the cones)."""
+    radii, dom, h, dt, v_max, u_max = args[:6]
+    x0, goals, pairs, normals = problem
+    traj = rollout(x0, u, dt)
+    assert np.all(np.linalg.norm(u, axis=-1) <= u_max * (1 + CONE_REL))
+    speed = np.linalg.norm(traj[:, 1:, 3:], axis=-1)
+    assert np.all(speed <= v_max * (1 + CONE_REL))
+    if rest:
+        assert np.all(speed[:, -1] <= v_max * CONE_REL)
+    pos = traj[:, 1:, :3]
+    scale = dom.radius if isinstance(dom, Sphere) else 1.0
+    assert np.all(dom.clearance(pos) >= radii[:, None] - CONE_REL * scale)
+    if len(pairs):
+        k, l = pairs[:, 0], pairs[:, 1]
+        dist = radii[k] + radii[l] if need is None else need
+        lhs = np.sum(normals * (pos[k] - pos[l]), axis=-1)
+        assert np.all(lhs >= dist[:, None] + SEP_MARGIN_M - 1e-8)
+
+
+@pytest.mark.parametrize('seed', range(48))
+def test_same_optimum_as_clarabel(seed):
+    args, kw, problem = random_problem(seed)
+    ref = reference(*args, **kw).solve(*problem)
+    sol = StructuredQP(*args, **kw).solve(*problem)
+    if ref.status == 'PrimalInfeasible':
+        assert sol.status == 'PrimalInfeasible' and sol.inputs is None
+        return
+    assert ref.status == 'Solved', ref.status
+    assert sol.status == 'Solved', sol.status
+    check_feasible(args, kw['terminal_rest'], problem, sol.inputs)
+    weights, dt, (x0, goals) = args[6:10], args[3], problem[:2]
+    c_ref, c_sol = cost(weights, dt, x0, goals, ref.inputs), cost(weights, dt, x0, goals, sol.inputs)
+    assert abs(c_sol - c_ref) <= REL_COST * (abs(c_ref) + 1.0)
+    assert np.max(np.abs(sol.inputs - ref.inputs)) <= ABS_INPUT * max(1.0, args[5])
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_warm_resolve_with_new_normals_matches_clarabel(seed):
+    # the second convexification of a tick: same state and pairs, normals tilted a little; the structured
+    # solver then starts from its previous solution (active-set path, else warm interior point)
+    args, kw, problem = random_problem(seed)
+    solver = StructuredQP(*args, **kw)
+    first = solver.solve(*problem)
+    if first.status != 'Solved':
+        return
+    x0, goals, pairs, normals = problem
+    rng = np.random.default_rng(seed)
+    tilted = normals + 0.05 * rng.normal(size=normals.shape)
+    tilted /= np.linalg.norm(tilted, axis=-1, keepdims=True)
+    problem2 = (x0, goals, pairs, tilted)
+    ref = reference(*args, **kw).solve(*problem2)
+    sol = solver.solve(*problem2)
+    assert sol.status == ref.status
+    if ref.status == 'Solved':
+        check_feasible(args, kw['terminal_rest'], problem2, sol.inputs)
+        assert np.max(np.abs(sol.inputs - ref.inputs)) <= ABS_INPUT * max(1.0, args[5])
+
+
+@pytest.mark.parametrize('config, terminal', [('paper_cube5_n4.yaml', 'none'), ('paper_sphere_n6.yaml', 'rest')])
+def test_warm_start_sequence_matches_cold_solves(config, terminal):
+    """Solving a closed-loop sequence warm (the default: active-set path, else warm IPM) gives the cold optima."""
+    sc = load_scenario(CONFIG / config).replace(mpc={'terminal': terminal})
+    mpc = JointMPC.from_scenario(sc)
+    args = (sc.radii, sc.domain, sc.mpc.horizon, sc.dt, sc.v_max, sc.u_max, sc.mpc.q_position, sc.mpc.q_velocity,
+            sc.mpc.r_input, sc.mpc.q_terminal)
+    kw = dict(terminal_rest=terminal == 'rest')
+    warm, cold = StructuredQP(*args, **kw), StructuredQP(*args, warm_start=False, **kw)
+    eng = Engine(sc, mpc)
+    for _ in range(10):
+        x = eng.state
+        pair_idx = mpc.kept_pairs(x)
+        problem = (x, eng.goals, mpc._pairs_all[pair_idx], mpc.normals(rollout(x, mpc._guess(x), sc.dt)[:, 1:, :3], pair_idx))
+        a, b = warm.solve(*problem), cold.solve(*problem)
+        assert a.status == b.status == 'Solved'
+        assert np.max(np.abs(a.inputs - b.inputs)) <= ABS_INPUT * sc.u_max
+        again = warm.solve(*problem)                   # the same problem once more (the active-set path)
+        assert again.status == 'Solved'
+        if terminal == 'none':                         # there it settles at once
+            assert again.iterations <= 2
+        assert np.max(np.abs(again.inputs - b.inputs)) <= ABS_INPUT * sc.u_max
+        eng.plant_step(eng.control().u0)
+    ref = reference(*args, **kw).solve(*problem)
+    assert np.max(np.abs(again.inputs - ref.inputs)) <= ABS_INPUT * sc.u_max
+
+
+def test_need_and_frozen_as_in_convexqp():
+    args, kw, problem = random_problem(5)
+    x0, goals, pairs, normals = (np.array(p, dtype=float) for p in problem)
+    pairs = pairs.astype(int)
+    radii = args[0]
+    frozen = np.zeros(len(radii), bool)
+    frozen[1] = True
+    x0[frozen, 3:] = 0.0
+    goals[frozen] = x0[frozen, :3]
+    need = (radii[pairs[:, 0]] + radii[pairs[:, 1]]) * np.linspace(0.9, 1.0, len(pairs))
+    ref = reference(*args, **kw).solve(x0, goals, pairs, normals, need, frozen)
+    sol = StructuredQP(*args, **kw).solve(x0, goals, pairs, normals, need, frozen)
+    assert ref.status == sol.status == 'Solved'
+    assert np.all(sol.inputs[frozen] == 0.0)
+    check_feasible(args, kw['terminal_rest'], (x0, goals, pairs, normals), sol.inputs, need=need)
+    assert np.max(np.abs(sol.inputs - ref.inputs)) <= ABS_INPUT * max(1.0, args[5])
+
+
+def two_drone_args(h=10, rest=True):
+    return (np.array([1.0, 1.0]), cube(10.0), h, 0.1, 2.5, 3.0, 6.0, 1.0, 1.0), dict(terminal_rest=rest)
+
+
+@pytest.mark.parametrize('rest', [True, False])
+def test_head_on_too_fast_to_separate_is_infeasible(rest):
+    # 2.5 m apart (0.5 m of slack), closing at 2 x 2.5 m/s: each needs ~1 m to stop along the normal.
+    args, kw = two_drone_args(rest=rest)
+    x0 = np.array([[3.75, 5.0, 5.0, 2.5, 0.0, 0.0], [6.25, 5.0, 5.0, -2.5, 0.0, 0.0]])
+    goals = x0[::-1, :3].copy()
+    normals = np.tile([-1.0, 0.0, 0.0], (1, 10, 1))
+    problem = (x0, goals, np.array([[0, 1]]), normals)
+    assert reference(*args, **kw).solve(*problem).status == 'PrimalInfeasible'
+    sol = StructuredQP(*args, **kw).solve(*problem)
+    assert sol.status == 'PrimalInfeasible' and sol.inputs is None
+    # slower, they can stop in time: feasible; and a warm solver (active-set path tried first) still finds
+    # the fast case infeasible, then the slow one solved
+    slow = x0.copy()
+    slow[:, 3] *= 0.3
+    warm = StructuredQP(*args, **kw)
+    for states, status in ((slow, 'Solved'), (slow, 'Solved'), (x0, 'PrimalInfeasible'), (slow, 'Solved')):
+        sol = warm.solve(states, goals, np.array([[0, 1]]), normals)
+        assert sol.status == status
+
+
+def test_contradictory_half_spaces_are_infeasible():
+    args, kw = two_drone_args(h=5, rest=False)
+    x0 = np.array([[3.0, 5.0, 5.0, 0.0, 0.0, 0.0], [7.0, 5.0, 5.0, 0.0, 0.0, 0.0]])
+    n = np.tile([1.0, 0.0, 0.0], (5, 1))
+    # the same pair twice, once as (1, 0): n.(p0 - p1) >= 2 and n.(p0 - p1) <= -2
+    pairs, normals = np.array([[0, 1], [1, 0]]), np.stack([n, n])
+    problem = (x0, x0[:, :3], pairs, normals)
+    assert reference(*args, **kw).solve(*problem).status == 'PrimalInfeasible'
+    sol = StructuredQP(*args, **kw).solve(*problem)
+    assert sol.status == 'PrimalInfeasible' and sol.inputs is None
+
+
+def test_speed_above_the_limit_that_cannot_be_braked_is_infeasible():
+    args, kw = two_drone_args(h=4, rest=False)
+    x0 = np.array([[3.0, 5.0, 5.0, 3.0, 0.0, 0.0], [7.0, 5.0, 5.0, 0.0, 0.0, 0.0]])   # 3 m/s > 2.5 + 0.3
+    problem = (x0, x0[:, :3], np.zeros((0, 2), int), np.zeros((0, 4, 3)))
+    assert reference(*args, **kw).solve(*problem).status == 'PrimalInfeasible'
+    assert StructuredQP(*args, **kw).solve(*problem).status == 'PrimalInfeasible'
+
+
+def run_closed_loop(sc, backend_kw=None):
+    """The loop of engine.simulate, with a JointMPC whose ``backend`` is the structured solver.
+
+    ``simulate(scenario)`` builds its own controller, so the same loop runs here on
+    ``Engine(scenario, controller)``, its building block.
+    """
+    mpc = JointMPC.from_scenario(sc)
+    s = sc.mpc
+    mpc.backend = StructuredQP(sc.radii, sc.domain, s.horizon, sc.dt, sc.v_max, sc.u_max, s.q_position, s.q_velocity,
+                               s.r_input, s.q_terminal, terminal_rest=s.terminal == 'rest', **(backend_kw or {}))
+    eng = Engine(sc, mpc)
+    viol, clamps, statuses = [], 0, []
+    outcome = eng.outcome()
+    while outcome is None:
+        res = eng.control()
+        statuses.append(res.solver_status)
+        u_over, v_over = eng.plant_step(res.u0)
+        clamps += int(u_over.sum() + v_over.sum())
+        viol += violations(eng.state[:, :3], sc.radii)
+        outcome = eng.outcome()
+    return outcome, eng, viol, clamps, statuses
+
+
+@pytest.mark.parametrize('terminal', ['none', 'rest'])
+def test_closed_loop_paper_cube5_n4_reaches_the_goal(terminal):
+    sc = load_scenario(CONFIG / 'paper_cube5_n4.yaml').replace(mpc={'terminal': terminal})
+    outcome, eng, viol, clamps, statuses = run_closed_loop(sc)
+    assert outcome == 'reached'
+    assert viol == [] and clamps == 0
+    assert np.all(np.linalg.norm(eng.state[:, :3] - sc.goals, axis=1) <= sc.run.goal_tolerance_m)
+    assert statuses.count('Solved') >= 0.95 * len(statuses)
