@@ -204,7 +204,7 @@ def test_killed_drone_is_reported_within_a_second_and_the_others_stay_separated(
     finally:
         probe.close()
         codes = graph.stop()
-    assert all(code in (0, -2, -9) for code in codes.values()), codes
+    assert all(code in (0, -2, -9) for code in codes.values()), sorted(codes.items())
 
 
 def test_malformed_scenario_stops_bring_up_before_any_node(tmp_path):

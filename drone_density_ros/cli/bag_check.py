@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from ..io import BagReadError, BagWriteError, CheckReport, check_bag, recover_bag
-from ..io.bag_files import bag_files, read_metadata_yaml
+from ..io.bag_files import bag_files, metadata_or_none
 from ..io.mcap_scan import McapScanner
 from .common import cli_main, dump_json
 
@@ -73,12 +73,7 @@ def lost_report(path: str | Path, report: CheckReport) -> list[str]:
                      'with the recorder at most its max_chunk_age_s of data')
     elif last is not None:
         lines.append(f'readable data ends at log time {last * 1e-9:.3f} s')
-    meta = None
-    if Path(path).is_dir():
-        try:
-            meta = read_metadata_yaml(path)
-        except BagReadError:
-            meta = None
+    meta = metadata_or_none(path)
     if meta and report.truncated:
         claimed = {t['topic_metadata']['name']: int(t['message_count']) for t in meta.get('topics_with_message_count') or []}
         parts = [f'{topic} {n}' for topic, n in sorted(claimed.items())]

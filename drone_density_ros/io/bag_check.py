@@ -9,7 +9,7 @@ from typing import Any
 
 import yaml
 
-from .bag_files import bag_files, read_metadata_yaml
+from .bag_files import bag_files, metadata_or_none, read_metadata_yaml
 from .bag_writer import DEFAULT_CHUNK_SIZE, BagWriter
 from .decoding import decoder_cache
 from .errors import BagReadError
@@ -239,12 +239,7 @@ def recover_bag(path: str | os.PathLike, out_path: str | os.PathLike, *, chunk_s
         If the output cannot be written.
     """
     files = bag_files(path)
-    meta = None
-    if Path(path).is_dir():
-        try:
-            meta = read_metadata_yaml(path)
-        except BagReadError:
-            meta = None
+    meta = metadata_or_none(path)
     custom = (meta or {}).get('custom_data') or None
     distro = (meta or {}).get('ros_distro') or 'jazzy'
     with BagWriter(out_path, chunk_size=chunk_size, custom_data=custom, ros_distro=str(distro)) as out:

@@ -12,9 +12,19 @@ import yaml
 from .errors import BagReadError, describe_os_error
 from .mcap_scan import MAGIC
 
-__all__ = ['bag_files', 'read_metadata_yaml', 'has_footer']
+__all__ = ['bag_files', 'read_metadata_yaml', 'metadata_or_none', 'has_footer']
 
 _FOOTER_LENGTH = 20  # summary_start (8) + summary_offset_start (8) + summary_crc (4)
+
+
+def metadata_or_none(path: str | os.PathLike) -> dict[str, Any] | None:
+    """The metadata.yaml mapping when ``path`` is a bag folder with a readable one, else None (never raises)."""
+    if not Path(path).is_dir():
+        return None
+    try:
+        return read_metadata_yaml(path)
+    except BagReadError:
+        return None
 
 
 def read_metadata_yaml(folder: str | os.PathLike) -> dict[str, Any] | None:
