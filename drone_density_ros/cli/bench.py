@@ -5,7 +5,9 @@ the median and p95 wall time of the whole controller call per 0.1 s step, the ou
 steps, the minimum separation margin and the fallbacks. Targets on a 2-core machine:
 N = 7, H = 5 in [0,5]^3 median <= 10 ms (the paper's SLSQP controller: about 1.1 s);
 N = 25, H = 5 in [0,8]^3 p95 <= 100 ms (real time at 10 Hz); zero separation violations.
-The machine is shared and noisy: compare medians and ratios from the same run.
+The machine is shared and noisy: compare medians and ratios from the same run. The
+``filter`` column says whether the safety filter (a verified stop from the next state,
+checked or solved every tick) was on; off is the paper's problem exactly.
 """
 
 from __future__ import annotations
@@ -22,14 +24,21 @@ PAPER_SLSQP_MS = {(6, 4): 360.0, (7, 5): 1100.0}
 
 
 def bench_cases(quick: bool) -> list[dict]:
-    """The benchmark matrix: (side, N, H, generator, time limit) records."""
+    """The benchmark matrix: (side, N, H, generator, time limit, safety filter) records.
+
+    Every case runs with the safety filter (the default controller); the headline cases also
+    run without it, which is the paper's problem exactly (no certified stop per tick).
+    """
+    def case(side, n, h, gen='antipodal', limit=60.0, sf=True):
+        return dict(side=side, n=n, h=h, gen=gen, limit=limit, filter=sf)
+
     if quick:
-        return [dict(side=5.0, n=2, h=5, gen='antipodal', limit=40.0), dict(side=5.0, n=7, h=5, gen='antipodal', limit=40.0),
-                dict(side=8.0, n=25, h=5, gen='antipodal', limit=6.0)]
-    cases = [dict(side=5.0, n=n, h=h, gen=g, limit=60.0) for g in ('antipodal', 'random') for n in (2, 4, 6, 7, 8)
-             for h in (4, 5, 10)]
-    cases += [dict(side=8.0, n=n, h=5, gen='antipodal', limit=60.0) for n in (10, 16, 25)]
-    cases += [dict(side=10.0, n=50, h=5, gen='antipodal', limit=30.0)]
+        return [case(5.0, 2, 5, limit=40.0), case(5.0, 7, 5, limit=40.0), case(5.0, 7, 5, limit=40.0, sf=False),
+                case(8.0, 25, 5, limit=6.0), case(8.0, 25, 5, limit=6.0, sf=False)]
+    cases = [case(5.0, n, h, g) for g in ('antipodal', 'random') for n in (2, 4, 6, 7, 8) for h in (4, 5, 10)]
+    cases += [case(8.0, n, 5) for n in (10, 16, 25)] + [case(10.0, 50, 5, limit=30.0)]
+    cases += [case(5.0, 7, 5, sf=False), case(5.0, 6, 4, sf=False), case(8.0, 25, 5, sf=False),
+              case(10.0, 50, 5, limit=30.0, sf=False)]
     return cases
 
 
@@ -39,7 +48,8 @@ def case_scenario(case: dict, solver: str, seed: int = 0):
         'name': f"cube{case['side']:g}_{case['gen']}_n{case['n']}_h{case['h']}",
         'domain': {'type': 'cube', 'side': case['side']}, 'v_max': 2.5, 'u_max': 3.0, 'dt': 0.1,
         'drones': {'count': case['n'], 'radius': 1.0, 'generator': case['gen'], 'seed': seed},
-        'mpc': {'horizon': case['h'], 'solver': solver}, 'run': {'time_limit_s': case['limit']}})
+        'mpc': {'horizon': case['h'], 'solver': solver, 'safety_filter': case['filter']},
+        'run': {'time_limit_s': case['limit']}})
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,7 +67,7 @@ def main(argv) -> int:
     """Run ``bench`` with ``argv``; returns the exit status."""
     args = build_parser().parse_args(argv)
     records = []
-    head = f"{'domain':<8} {'N':>3} {'H':>3} {'scenario':<10} {'median ms':>10} {'p95 ms':>8} {'outcome':<11} {'steps':>5} " \
+    head = f"{'domain':<8} {'N':>3} {'H':>3} {'scenario':<10} {'filter':>6} {'median ms':>10} {'p95 ms':>8} {'outcome':<11} {'steps':>5} " \
            f"{'min margin m':>13} {'fallbacks':>9} {'viol':>4}"
     print(head)
     print('-' * len(head))
@@ -67,13 +77,14 @@ def main(argv) -> int:
         sc = case_scenario(case, args.solver)
         s = simulate(sc).summary()
         rec = {'domain': f"[0,{case['side']:g}]^3", 'n_drones': case['n'], 'horizon': case['h'], 'solver': args.solver,
-               'scenario': case['gen'], 'step_ms_median': s['step_ms_median'], 'step_ms_p95': s['step_ms_p95'],
+               'scenario': case['gen'], 'safety_filter': case['filter'], 'step_ms_median': s['step_ms_median'], 'step_ms_p95': s['step_ms_p95'],
                'outcome': s['outcome'], 'steps': s['steps'], 'min_separation_margin_m': s['min_separation_margin_m'],
                'fallbacks': s['fallbacks'], 'violations': s['violations'], 'sim_time_s': s['sim_time_s'],
                'paper_slsqp_ms': PAPER_SLSQP_MS.get((case['n'], case['h']))}
         records.append(rec)
         margin = rec['min_separation_margin_m']
-        print(f"{rec['domain']:<8} {case['n']:>3} {case['h']:>3} {case['gen']:<10} {rec['step_ms_median']:>10.2f} "
+        print(f"{rec['domain']:<8} {case['n']:>3} {case['h']:>3} {case['gen']:<10} {'on' if case['filter'] else 'off':>6} "
+              f"{rec['step_ms_median']:>10.2f} "
               f"{rec['step_ms_p95']:>8.2f} {rec['outcome']:<11} {rec['steps']:>5} "
               f"{(margin if margin is not None else float('nan')):>13.2e} {rec['fallbacks']:>9} {rec['violations']:>4}",
               flush=True)

@@ -429,7 +429,7 @@ class JointMPC:
         hb = self.brake_horizon
         if self._brake_qp is None:
             self._brake_qp = StructuredQP(self.radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0, 0.01,
-                                          terminal_rest=True)
+                                          terminal_rest=True, tol_gap=1e-3, max_iter=30, active_set_max_vars=0)
         lin = rollout(x, braking_plan(x, hb, self.u_max, self.dt), self.dt)[:, 1:, :3]
         p = x[:, :3]
         dist = np.linalg.norm(p[self._pairs_all[:, 0]] - p[self._pairs_all[:, 1]], axis=1)
