@@ -67,8 +67,8 @@ def main(argv) -> int:
     """Run ``bench`` with ``argv``; returns the exit status."""
     args = build_parser().parse_args(argv)
     records = []
-    head = f"{'domain':<8} {'N':>3} {'H':>3} {'scenario':<10} {'filter':>6} {'median ms':>10} {'p95 ms':>8} {'outcome':<11} {'steps':>5} " \
-           f"{'min margin m':>13} {'fallbacks':>9} {'viol':>4}"
+    head = (f"{'domain':<8} {'N':>3} {'H':>3} {'scenario':<10} {'filter':>6} {'median ms':>10} {'p95 ms':>8} "
+            f"{'outcome':<11} {'steps':>5} {'min margin m':>13} {'fallbacks':>9} {'viol':>4}")
     print(head)
     print('-' * len(head))
     for case in bench_cases(args.quick):
@@ -77,7 +77,8 @@ def main(argv) -> int:
         sc = case_scenario(case, args.solver)
         s = simulate(sc).summary()
         rec = {'domain': f"[0,{case['side']:g}]^3", 'n_drones': case['n'], 'horizon': case['h'], 'solver': args.solver,
-               'scenario': case['gen'], 'safety_filter': case['filter'], 'step_ms_median': s['step_ms_median'], 'step_ms_p95': s['step_ms_p95'],
+               'scenario': case['gen'], 'safety_filter': case['filter'], 'step_ms_median': s['step_ms_median'],
+               'step_ms_p95': s['step_ms_p95'],
                'outcome': s['outcome'], 'steps': s['steps'], 'min_separation_margin_m': s['min_separation_margin_m'],
                'fallbacks': s['fallbacks'], 'violations': s['violations'], 'sim_time_s': s['sim_time_s'],
                'paper_slsqp_ms': PAPER_SLSQP_MS.get((case['n'], case['h']))}
