@@ -260,3 +260,27 @@ def test_closed_loop_paper_cube5_n4_reaches_the_goal(terminal):
     assert viol == [] and clamps == 0
     assert np.all(np.linalg.norm(eng.state[:, :3] - sc.goals, axis=1) <= sc.run.goal_tolerance_m)
     assert statuses.count('Solved') >= 0.95 * len(statuses)
+
+
+@pytest.mark.parametrize('seed', [4, 5, 7, 9])     # solvable instances with an acceptable iterate before the optimum
+def test_accept_stops_at_the_first_iterate_that_passes(seed):
+    """``accept`` (the safety filter's true-constraint check) ends the interior point early, and only then."""
+    args, kw, problem = random_problem(seed)
+    full = StructuredQP(*args, **kw).solve(*problem)
+    assert full.status == 'Solved'
+    asked = []
+
+    def accept(u):
+        asked.append(u.copy())
+        try:
+            check_feasible(args, kw['terminal_rest'], problem, u)
+        except AssertionError:
+            return False
+        return True
+
+    early = StructuredQP(*args, **kw).solve(*problem, accept=accept)
+    assert early.status == 'Accepted' and early.iterations < full.iterations
+    assert np.array_equal(early.inputs, asked[-1])        # the plan returned is the one that was accepted
+    check_feasible(args, kw['terminal_rest'], problem, early.inputs)
+    never = StructuredQP(*args, **kw).solve(*problem, accept=lambda u: False)
+    assert never.status == 'Solved' and np.allclose(never.inputs, full.inputs)

@@ -81,6 +81,17 @@ def test_dense_antipodal_falls_back_to_a_lattice():
     assert len(s) == 8
 
 
+@pytest.mark.parametrize('seed', range(4))
+def test_tight_antipodal_swap_is_found(seed):
+    # r = 1.5 m in [0,5]^3: admissible centres [1.5,3.5]^3, so two drones fit only near opposite corners
+    from drone_density_ros.core.scenario import DroneSpec
+    s, g = generate_drones('antipodal', cube(5.0), np.full(2, 1.5), seed)
+    validate_drones(cube(5.0), tuple(DroneSpec(1.5, tuple(a), tuple(b)) for a, b in zip(s, g)))
+    assert np.linalg.norm(s[0] - s[1]) >= 3.0 and np.allclose(g, 2 * 2.5 - s)
+    with pytest.raises(ConfigError, match='drones.count'):
+        generate_drones('antipodal', cube(5.0), np.full(3, 1.5), seed)
+
+
 # ---- bad input: one test per kind, each checking the message names the field and the problem.
 
 def err(data):

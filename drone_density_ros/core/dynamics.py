@@ -47,7 +47,10 @@ def step(state: np.ndarray, accel: np.ndarray, dt: float = DEFAULT_DT) -> np.nda
     x = np.asarray(state, dtype=float)
     u = np.asarray(accel, dtype=float)
     p, v = x[..., :3], x[..., 3:]
-    return np.concatenate([p + dt * v + 0.5 * dt * dt * u, v + dt * u], axis=-1)
+    out = np.empty(np.broadcast_shapes(x.shape, u.shape[:-1] + (6,)))
+    out[..., :3] = p + dt * v + 0.5 * dt * dt * u
+    out[..., 3:] = v + dt * u
+    return out
 
 
 def clamp_norm(vectors: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:

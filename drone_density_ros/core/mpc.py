@@ -162,7 +162,7 @@ class JointMPC:
         w = rng.normal(size=(len(i), 3))
         self._tilt_dirs = w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-12)
         self.backend = self._make_backend(settings.solver)
-        self._brake_qp = None
+        self._brake_qp: dict = {}      # braking QPs by horizon [steps]
         self.prev_plan: np.ndarray | None = None
         self.counters: Counter = Counter()
         self.infeasible_streak = 0
@@ -193,7 +193,7 @@ class JointMPC:
         """Forget the previous plan (warm start) and the counters."""
         self.prev_plan = None
         self.backup = None
-        for qp in (self.backend, self._brake_qp):
+        for qp in (self.backend, *self._brake_qp.values()):
             if qp is not None and hasattr(qp, 'reset'):
                 qp.reset()
         self.counters.clear()
@@ -359,7 +359,7 @@ class JointMPC:
         xe = chk.trajectory[:, -1]
         candidates = (lambda: braking_plan(x1, self.brake_horizon, self.u_max, self.dt),
                       lambda: np.concatenate([inputs[:, 1:], braking_plan(xe, self.brake_horizon, self.u_max, self.dt)], axis=1),
-                      lambda: self._brake_plan(x1))
+                      lambda: self._brake_plan(x1, accept=lambda u: self._check(x1, self._freeze(u)).ok))
         for kind, make in zip(('straight', 'plan_then_straight', 'brake_qp'), candidates):
             tail = make()
             tail = None if tail is None else self._freeze(tail)
@@ -404,7 +404,7 @@ class JointMPC:
             if chk.ok:
                 self.backup = shifted
                 return (shifted, chk, 'shifted_plan'), 'fallback'
-        plan = self._brake_plan(x)
+        plan = self._brake_plan(x, accept=lambda u: self._check(x, self._freeze(u)).ok)
         if plan is not None:
             plan = self._freeze(plan)
             chk = self._check(x, plan)
@@ -416,20 +416,36 @@ class JointMPC:
         self.backup = brake if chk.ok else None
         return (brake, chk, 'brake'), ('fallback' if chk.ok else failed)
 
-    def _brake_plan(self, x):
+    def brake_steps(self, x: np.ndarray) -> int:
+        """Horizon of the braking problem from states x [steps]: the straight stopping time of
+        the fastest drone, ceil(max |v| / (u_max dt)), plus 2 steps of room to steer while
+        stopping; at most :attr:`brake_horizon` (the stop from v_max), at least 3.
+
+        The braking QP's cost grows with the square of its horizon, and in dense traffic
+        drones are mostly slower than v_max, so sizing it by the current speeds is the
+        largest saving of the safety filter.
+        """
+        speed = float(np.linalg.norm(x[:, 3:], axis=1).max()) if len(x) else 0.0
+        return int(min(self.brake_horizon, max(3, math.ceil(speed / (self.u_max * self.dt) - 1e-9) + 2)))
+
+    def _brake_plan(self, x, accept=None):
         """Solve the braking problem from states x: minimum speed, rest at the brake horizon, safe.
 
         The convexified QP (:mod:`.qp_structured`) with zero position weight, velocity weight
         1, terminal rest, linearised around straight braking; None when it has no solution.
+        ``accept`` (inputs -> bool, the true constraint check) ends the interior point early at
+        the first iterate that passes it: the filter needs a safe stop, not the slowest one.
         (A coarser time grid with inflated radii was tried: cheaper per solve, but it certifies
         too few plans and the 7-drone swap then deadlocks.)
         """
         from .qp_structured import StructuredQP
 
-        hb = self.brake_horizon
-        if self._brake_qp is None:
-            self._brake_qp = StructuredQP(self.radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0, 0.01,
-                                          terminal_rest=True, tol_gap=1e-3, max_iter=30, active_set_max_vars=0)
+        hb = self.brake_steps(x)
+        qp = self._brake_qp.get(hb)
+        if qp is None:
+            qp = self._brake_qp[hb] = StructuredQP(self.radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0,
+                                                   0.01, terminal_rest=True, tol_gap=1e-3, max_iter=30,
+                                                   active_set_max_vars=0)
         lin = rollout(x, braking_plan(x, hb, self.u_max, self.dt), self.dt)[:, 1:, :3]
         p = x[:, :3]
         dist = np.linalg.norm(p[self._pairs_all[:, 0]] - p[self._pairs_all[:, 1]], axis=1)
@@ -437,8 +453,9 @@ class JointMPC:
         dp = lin[self._pairs_all[pr, 0]] - lin[self._pairs_all[pr, 1]]
         nrm = np.linalg.norm(dp, axis=-1, keepdims=True)
         normals = np.where(nrm > 1e-9, dp / np.maximum(nrm, 1e-12), self._tilt_dirs[pr][:, None, :])
-        sol = self._brake_qp.solve(x, x[:, :3], self._pairs_all[pr], normals, self._pair_need(pr),
-                                   self._frozen if self._frozen is not None and self._frozen.any() else None)
+        sol = qp.solve(x, x[:, :3], self._pairs_all[pr], normals, self._pair_need(pr),
+                                   self._frozen if self._frozen is not None and self._frozen.any() else None,
+                                   accept=accept)
         return sol.inputs
 
     def _active_counts(self, traj, inputs):

@@ -45,8 +45,11 @@ def rollout(states: np.ndarray, inputs: np.ndarray, dt: float) -> np.ndarray:
     u = np.asarray(inputs, float)
     out = np.empty((x.shape[0], u.shape[1] + 1, 6))
     out[:, 0] = x
-    for h in range(u.shape[1]):
-        out[:, h + 1] = step(out[:, h], u[:, h], dt)
+    half = 0.5 * dt * dt
+    for h in range(u.shape[1]):                  # :func:`.dynamics.step` in place, the same arithmetic
+        p, v, a = out[:, h, :3], out[:, h, 3:], u[:, h]
+        out[:, h + 1, :3] = p + dt * v + half * a
+        out[:, h + 1, 3:] = v + dt * a
     return out
 
 

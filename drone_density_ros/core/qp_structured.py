@@ -514,7 +514,7 @@ class StructuredQP:
 
     # -- solve -----------------------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, pairs: np.ndarray, normals: np.ndarray,
-              need: np.ndarray | None = None, frozen: np.ndarray | None = None) -> QPSolution:
+              need: np.ndarray | None = None, frozen: np.ndarray | None = None, accept=None) -> QPSolution:
         """Solve for states (N, 6), goals (N, 3), kept pairs (P, 2) with unit normals (P, H, 3).
 
         Parameters
@@ -531,6 +531,12 @@ class StructuredQP:
             Required distances d_kl [m] replacing r_k + r_l (as in ``ConvexQP.solve``).
         frozen : array (N,) of bool, optional
             Drones whose inputs are fixed to zero (``ConvexQP`` sets their input bound to 0).
+        accept : callable, optional
+            ``accept(inputs (N, H, 3)) -> bool``, asked at every interior-point iterate (from
+            the third on): when it returns True the solve stops there with status
+            ``Accepted``. For feasibility problems such as the safety filter's braking
+            problem, where any plan that passes the true constraints will do and optimality
+            is not needed.
 
         Returns
         -------
@@ -558,6 +564,7 @@ class StructuredQP:
             nr = np.where(swap[:, None, None], -nr, nr)
         self._setup(x0, goals, pr, nr, d_in, fz)
         self._duals = None
+        self._accept = accept
         if self.hw == 0:
             w, status, iters = self._trivial()
         else:
@@ -571,7 +578,7 @@ class StructuredQP:
                 if w is None:
                     w, status, it2 = self._ipm(guess)
                     iters += it2
-                    if guess is not None and status not in ('Solved', 'PrimalInfeasible'):
+                    if guess is not None and status not in ('Solved', 'Accepted', 'PrimalInfeasible'):
                         w2, status2, it3 = self._ipm(None)     # the warm start did not work out: start cold
                         iters += it3
                         if w2 is not None or w is None:
@@ -835,6 +842,8 @@ class StructuredQP:
                         best = (score, x / tau)
             if hz < 0 and self._certificate(z, hz, Gtz):
                 return None, 'PrimalInfeasible', it
+            if self._accept is not None and it >= 2 and self._accept(self.T @ (x / tau).reshape(shp) + self.c):
+                return x / tau, 'Accepted', it
             if it == self.max_iter:
                 break
             # -- Nesterov-Todd scaling

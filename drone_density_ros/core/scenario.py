@@ -400,6 +400,8 @@ def generate_drones(kind: str, domain: Domain, radii: np.ndarray, seed: int, mar
         else:
             raise ConfigError('drones.generator', f"must be one of {', '.join(GENERATORS)}, got {kind!r}")
     placed = _lattice_subset(kind, region, radii, rng, margin_m, min_travel_m, centre)
+    if placed is None and kind == 'antipodal':
+        placed = _antipodal_pairs(region, radii, rng, margin_m, min_travel_m, centre, attempts)
     if placed is not None:
         return placed
     raise ConfigError('drones.count', (
@@ -430,6 +432,37 @@ def _lattice_subset(kind, region, radii, rng, margin, min_travel, centre):
         goals = pts[rng.permutation(len(pts))[:n]]
         if np.all(np.linalg.norm(goals - starts, axis=1) >= min_travel):
             return starts, goals
+    return None
+
+
+def _antipodal_pairs(region, radii, rng, margin, min_travel, centre, attempts, tries_per_pair: int = 4000):
+    """Last resort of ``antipodal`` in tight domains: starts in point-symmetric pairs p, 2c - p,
+    so each pair swaps places (the paper's symmetric swap). With an odd count one drone is
+    placed alone. Finds e.g. the only placement of two r = 1.5 m drones in [0,5]^3 (opposite
+    corners of the admissible cube), which independent random starts almost never hit.
+    """
+    n = len(radii)
+    for _ in range(attempts):
+        pts = np.zeros((0, 3))
+        for i in range(0, n, 2):
+            pair = i + 1 < n
+            r_a = radii[i]
+            r_b = radii[i + 1] if pair else 0.0
+            cand = region.sample_uniform(rng, tries_per_pair)
+            twin = 2 * centre - cand
+            ok = 2 * np.linalg.norm(cand - centre, axis=1) >= max(min_travel, (r_a + r_b + margin) if pair else 0.0)
+            if len(pts):
+                placed_r = radii[:len(pts)]
+                ok &= np.all(np.linalg.norm(cand[:, None] - pts[None], axis=-1) >= placed_r + r_a + margin, axis=1)
+                if pair:
+                    ok &= np.all(np.linalg.norm(twin[:, None] - pts[None], axis=-1) >= placed_r + r_b + margin, axis=1)
+            idx = np.flatnonzero(ok)
+            if not len(idx):
+                break
+            k = idx[0]
+            pts = np.vstack([pts, cand[k:k + 1]] + ([twin[k:k + 1]] if pair else []))
+        if len(pts) == n:
+            return pts, 2 * centre - pts
     return None
 
 

@@ -1,0 +1,269 @@
+"""The `experiment` executable: real quick sweeps (no mocks), resume from the cache, Dask, bad input.
+
+The quick sweeps run once per module (fixtures) and several tests read their report folders.
+Budget: about a minute and a half on 2 cores.
+"""
+
+import json
+import re
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+from drone_density_ros.experiments.aggregate import simulated
+from drone_density_ros.experiments.progress import Progress
+from drone_density_ros.experiments.report import load_runs
+from drone_density_ros.experiments.spec import RunSpec, run_key, scenario_spec, spread_subset
+from drone_density_ros.experiments.validation import level_verdict
+
+REPORT = ('runs.csv', 'summary.md', 'findings.md')
+
+
+def experiment(*args, timeout=300):
+    return subprocess.run([sys.executable, '-m', 'drone_density_ros.cli.experiment', *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def snapshot(folder):
+    return {name: (folder / name).read_bytes() for name in REPORT}
+
+
+def session(folder):
+    return json.loads((folder / 'session.json').read_text())
+
+
+def same_core(first, second):
+    """Skip when core/*.py changed between two invocations (the cache is then rightly invalidated)."""
+    if first['code_version'] != second['code_version']:
+        pytest.skip('drone_density_ros/core changed between the two invocations (new code version, new keys)')
+
+
+def line(findings, prefix):
+    hits = [x for x in findings.splitlines() if x.startswith(prefix)]
+    assert len(hits) == 1, (prefix, findings)
+    return hits[0]
+
+
+def outcome_line(rows):
+    counts = {k: 0 for k in ('reached', 'deadlock', 'infeasible', 'time_limit', 'not_placeable', 'error')}
+    for r in rows:
+        counts[r['outcome']] += 1
+    return (f'- Outcomes: {len(rows)} runs: reached {counts["reached"]}, deadlock {counts["deadlock"]}, infeasible '
+            f'{counts["infeasible"]}, time_limit {counts["time_limit"]}, not placeable {counts["not_placeable"]}, '
+            f'error {counts["error"]}.')
+
+
+@pytest.fixture(scope='module')
+def sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp('exp') / 'horizon'
+    res = experiment('horizon-sweep', '--quick', '--workers', '2', '--out', str(out))
+    assert res.returncode == 0, res.stderr
+    return out, res, snapshot(out), session(out)
+
+
+@pytest.fixture(scope='module')
+def validation(tmp_path_factory):
+    out = tmp_path_factory.mktemp('exp') / 'validation'
+    res = experiment('validation', '--quick', '--workers', '2', '--out', str(out))
+    assert res.returncode == 0, res.stderr
+    return out, res, snapshot(out), session(out)
+
+
+# --- small pieces -------------------------------------------------------------------------------
+
+
+def test_keys_are_stable_and_distinguish_runs():
+    sc = scenario_spec('a', {'type': 'cube', 'side': 5.0}, 3, 1.0, 2.5, 3.0, seed=0)
+    assert run_key('simulate', sc, 0) == run_key('simulate', json.loads(json.dumps(sc)), 0)
+    other = scenario_spec('a', {'type': 'cube', 'side': 5.0}, 3, 1.0, 2.5, 3.0, seed=1)
+    assert len({run_key('simulate', sc, 0), run_key('simulate', other, 1), run_key('probe', sc, 0),
+                run_key('simulate', sc, 0, version='x')}) == 4
+    assert RunSpec('simulate', sc, 0, {'label': 1}).key == RunSpec('simulate', sc, 0, {'label': 2}).key
+
+
+def test_subset_and_verdict_rules():
+    assert spread_subset(list(range(10)), 3) == [0, 3, 6] and spread_subset([1, 2], None) == [1, 2]
+    assert level_verdict(['reached', 'reached', 'deadlock']) == 'resolved'
+    assert level_verdict(['reached', 'time_limit']) == 'unresolved'
+    assert level_verdict(['not_placeable', 'reached']) == 'resolved'
+    assert level_verdict(['not_placeable']) == 'not placeable'
+
+
+def test_progress_line_counts_and_eta(tmp_path):
+    with open(tmp_path / 'log', 'w') as fp:
+        p = Progress('x', stream=fp, log_interval_s=0.0)
+        p.add(4)
+        p.update('reached', cached=True)
+        p.update('deadlock', cached=False)
+        text = p.line()
+        p.close()
+    assert '2/4 runs, 1 cached' in text and 'reached 1, failed 1' in text and 'ETA' in text
+    assert p.eta_s() is not None and p.eta_s() >= 0
+
+
+# --- tables ---------------------------------------------------------------------------------------
+
+
+def test_tables_report(tmp_path):
+    res = experiment('tables', '--out', str(tmp_path))
+    assert res.returncode == 0, res.stderr
+    for name in REPORT + ('tables_match.png',):
+        assert (tmp_path / name).stat().st_size > 0
+    rows = load_runs(tmp_path / 'runs.csv')
+    findings = (tmp_path / 'findings.md').read_text()
+    for source, count in (('Table 1', 24), ('Table 2', 72)):
+        sel = [r for r in rows if r['source'] == source and r['match'] is not None]
+        ok = sum(1 for r in sel if r['match'])
+        assert len(sel) == count
+        assert line(findings, f'- {source}:') == f'- {source}: {ok}/{len(sel)} printed values reproduced to the digit.'
+    assert '- Mismatches: 0.' in findings
+    worked = {r['quantity']: r for r in rows if r['source'] == 'Section 5.2'}
+    assert worked['n_dyn_jam_tables']['computed_text'] == '6.28'
+    assert f'gives {worked["n_dyn_jam_definition2"]["computed"]:.3f}' in findings
+    summary = (tmp_path / 'summary.md').read_text()
+    assert '| [0,5]^3 | 1.0 | 22.10 | 22 | 22 | yes | 14 |' in summary
+
+
+# --- horizon sweep --------------------------------------------------------------------------------
+
+
+def test_horizon_sweep_quick_writes_tables_and_figures(sweep):
+    out, res = sweep[:2]
+    for name in REPORT + ('fig2_horizon_sweep.png', 'fig3_time_jerk_vs_horizon.png'):
+        assert (out / name).stat().st_size > 0, name
+    assert (out / 'fig2_horizon_sweep.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    rows = load_runs(out / 'runs.csv')
+    assert len(rows) == 4 and {(r['n_drones'], r['horizon']) for r in rows} == {(2, 3), (2, 5), (3, 3), (3, 5)}
+    assert len(list((out / 'cache').glob('*.json'))) >= 4
+    summary = (out / 'summary.md').read_text()
+    assert '## Success (reached / simulated runs)' in summary and '| N \\ H | 3 | 5 |' in summary
+    assert 'runs' in res.stderr and 'ETA' in res.stderr
+
+
+def test_horizon_findings_come_from_runs_csv(sweep):
+    out = sweep[0]
+    rows = load_runs(out / 'runs.csv')
+    findings = (out / 'findings.md').read_text()
+    assert line(findings, '- Outcomes:') == outcome_line(rows)
+    sim = simulated(rows)
+    parts = []
+    for n in sorted({r['n_drones'] for r in sim}):
+        sel = [r for r in sim if r['n_drones'] == n]
+        ok = sum(r['outcome'] == 'reached' for r in sel)
+        parts.append(f'N={n}: {ok}/{len(sel)} ({100 * ok / len(sel):.0f}%)')
+    assert line(findings, '- Success rate by N') == ('- Success rate by N (simulated runs, all configurations and horizons): '
+                                                      + '; '.join(parts) + '.')
+    k0 = [r for r in sim if r['kappa'] == 0]
+    conflicted = [r for r in k0 if r['conflict_degree_t0'] > 0]
+    text = line(findings, '- Horizon budget:')
+    assert 'kappa(H) = floor(H dt / h_min) = 0 for H <= 16' in text
+    assert (f'kappa = 0 in {len(k0)} of {len(sim)} simulated runs' in text
+            and f'{len(conflicted)} of them start with a conflict' in text
+            and f'{sum(r["outcome"] == "reached" for r in conflicted)} of those reached' in text)
+    margin = min(r['min_separation_margin_m'] for r in sim)
+    assert f'over all runs: {margin:.4f} m' in line(findings, '- Separation:')
+
+
+def test_horizon_sweep_resumes_from_cache(sweep):
+    out, _, before, first = sweep
+    res = experiment('horizon-sweep', '--quick', '--workers', '2', '--out', str(out))
+    assert res.returncode == 0, res.stderr
+    s = session(out)
+    same_core(first, s)
+    assert s['new_runs'] == 0 and s['cache_hits'] == 4
+    assert snapshot(out) == before
+
+
+def test_dask_cluster_runs_the_same_runs(sweep, tmp_path):
+    distributed = pytest.importorskip('dask.distributed')
+    local = {r['key']: r for r in load_runs(sweep[0] / 'runs.csv')}
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=':0') as cluster:
+        res = experiment('horizon-sweep', '--quick', '--limit', '1', '--scheduler', cluster.scheduler_address,
+                         '--out', str(tmp_path))
+    assert res.returncode == 0, res.stderr
+    s = session(tmp_path)
+    assert s['executor'].startswith('Dask cluster at tcp://') and s['new_runs'] == 1
+    (row,) = load_runs(tmp_path / 'runs.csv')
+    same_core(sweep[3], s)
+    # The engine is deterministic: the same key gives the same closed loop on either executor.
+    assert row['key'] in local
+    for field in ('outcome', 'steps', 'min_separation_m', 'jerk_integral_m2ps5'):
+        assert row[field] == local[row['key']][field], field
+
+
+# --- validation -----------------------------------------------------------------------------------
+
+
+def test_validation_quick_writes_report_and_figure(validation):
+    out = validation[0]
+    for name in REPORT + ('fig7_validation.png',):
+        assert (out / name).stat().st_size > 0, name
+    rows = load_runs(out / 'runs.csv')
+    assert {r['config'] for r in rows} == {'[0,9]^3 r2 U3 V5', '[0,8]^3 U1 V5'}
+    assert max(r['n_drones'] for r in rows) <= 3 and all(r['time_limit_s'] == 20.0 for r in rows)
+    summary = (out / 'summary.md').read_text()
+    assert '| configuration | Qp/R |' in summary and '[0,8]^3 U1 V5' in summary
+
+
+def test_validation_findings_come_from_runs_csv(validation):
+    out = validation[0]
+    rows = load_runs(out / 'runs.csv')
+    findings = (out / 'findings.md').read_text()
+    assert line(findings, '- Outcomes:') == outcome_line(rows)
+    text = line(findings, '- Resolved per configuration:')
+    for cfg in sorted({r['config'] for r in rows}):
+        sel = [r for r in rows if r['config'] == cfg]
+        resolved = 0
+        for n in sorted({r['n_drones'] for r in sel}):
+            placed = [r for r in sel if r['n_drones'] == n and r['outcome'] != 'not_placeable']
+            if placed and 2 * sum(r['outcome'] == 'reached' for r in placed) > len(placed):
+                resolved = n
+        m = re.search(re.escape(cfg) + r': ours (\d+)\+?, paper (\d+)', text)
+        assert m and int(m.group(1)) == resolved and int(m.group(2)) == sel[0]['paper_resolved'], (cfg, text)
+    single = [r for r in rows if r['config'] == '[0,8]^3 U1 V5' and r['n_drones'] == 1]
+    ok = sum(r['outcome'] == 'reached' for r in single)
+    assert f'reached the goal in {ok}/{len(single)}' in line(findings, '- [0,8]^3 U1 V5')
+    assert 'seven' in findings or '7 configurations' in findings
+
+
+def test_validation_resumes_from_cache(validation):
+    out, _, before, first = validation
+    n = len(load_runs(out / 'runs.csv'))
+    res = experiment('validation', '--quick', '--workers', '1', '--out', str(out))
+    assert res.returncode == 0, res.stderr
+    s = session(out)
+    same_core(first, s)
+    assert s['new_runs'] == 0 and s['cache_hits'] == n
+    assert snapshot(out) == before
+
+
+# --- bad input ------------------------------------------------------------------------------------
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize('args, needle', [
+    (('nonsense',), "unknown experiment 'nonsense'"),
+    (('horizon-sweep', '--quick', '--workers', '0'), '--workers: must be >= 1'),
+    (('horizon-sweep', '--quick', '--workers', 'two'), 'invalid int value'),
+    (('validation', '--quick', '--seeds', '0'), '--seeds: must be >= 1'),
+    (('validation', '--n-max', 'many'), '--n-max: expected an integer or "packing"'),
+    (('validation', '--only', '[0,7]^3'), "--only: no configuration label contains '[0,7]^3'"),
+    (('horizon-sweep', '--only', 'r2'), '--only: only the validation experiment'),
+    (('horizon-sweep', '--quick', '--scheduler', 'tcp://127.0.0.1:{port}', '--connect-timeout', '2'),
+     'cannot connect to the Dask scheduler'),
+])
+def test_bad_input_is_one_line_and_exit_2(args, needle, tmp_path):
+    args = [a.format(port=_free_port()) for a in args]
+    res = experiment(*args, '--out', str(tmp_path / 'out'), timeout=60)
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('error: ') and needle in lines[0], res.stderr
+    assert 'Traceback' not in res.stderr
