@@ -56,20 +56,22 @@ def outcome_line(rows):
             f'error {counts["error"]}.')
 
 
-@pytest.fixture(scope='module')
-def sweep(tmp_path_factory):
-    out = tmp_path_factory.mktemp('exp') / 'horizon'
-    res = experiment('horizon-sweep', '--quick', '--workers', '2', '--out', str(out))
+def quick_report(tmp_path_factory, name):
+    """Run ``experiment NAME --quick`` once; (folder, process result, file snapshot, session.json)."""
+    out = tmp_path_factory.mktemp('exp') / name
+    res = experiment(name, '--quick', '--workers', '2', '--out', str(out))
     assert res.returncode == 0, res.stderr
     return out, res, snapshot(out), session(out)
+
+
+@pytest.fixture(scope='module')
+def sweep(tmp_path_factory):
+    return quick_report(tmp_path_factory, 'horizon-sweep')
 
 
 @pytest.fixture(scope='module')
 def validation(tmp_path_factory):
-    out = tmp_path_factory.mktemp('exp') / 'validation'
-    res = experiment('validation', '--quick', '--workers', '2', '--out', str(out))
-    assert res.returncode == 0, res.stderr
-    return out, res, snapshot(out), session(out)
+    return quick_report(tmp_path_factory, 'validation')
 
 
 # --- small pieces -------------------------------------------------------------------------------

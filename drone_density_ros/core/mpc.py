@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .domain import Domain
+from .dynamics import clamp_norm
 from .prediction import braking_inputs, braking_plan, rollout, shift_plan
 from .safety import SEPARATION_TOL_M, check_plan, pairwise_distances
 from .scenario import MPCSettings, Scenario
@@ -308,7 +309,8 @@ class JointMPC:
         candidates, raw_status, iters, sqp = self._nominal(x, g, self._guess(x), pair_idx)
         accepted, status = None, 'solver_error'
         for inputs, exact_ok in candidates:
-            inputs = self._freeze(inputs)
+            # solvers meet ||u|| <= u_max to their tolerance (~1e-7 relative): command exactly within it
+            inputs = self._freeze(clamp_norm(inputs, self.u_max)[0])
             chk = self._check(x, inputs)
             if not chk.ok:
                 continue
@@ -386,7 +388,11 @@ class JointMPC:
             if sol.inputs is None:
                 break
             cands.insert(0, (sol.inputs, sol.status == 'Solved'))
-            lin = rollout(x, sol.inputs, self.dt)[:, 1:, :3]
+            new_lin = rollout(x, sol.inputs, self.dt)[:, 1:, :3]
+            moved = float(np.abs(new_lin - lin).max()) if new_lin.size else 0.0
+            lin = new_lin
+            if moved <= s.sqp_tolerance_m:      # converged: linearising again would change the plan by O(moved^2)
+                break
         # Only the newest solution counts as exact; older ones are inexact fall-backs of the SQP.
         cands = [(u, ok and i == 0) for i, (u, ok) in enumerate(cands)]
         return cands, status, iters, sqp
@@ -453,10 +459,13 @@ class JointMPC:
         dp = lin[self._pairs_all[pr, 0]] - lin[self._pairs_all[pr, 1]]
         nrm = np.linalg.norm(dp, axis=-1, keepdims=True)
         normals = np.where(nrm > 1e-9, dp / np.maximum(nrm, 1e-12), self._tilt_dirs[pr][:, None, :])
+        def within(u):                                          # exactly ||u|| <= u_max, as the plant enforces it
+            return clamp_norm(u, self.u_max)[0]
+
         sol = qp.solve(x, x[:, :3], self._pairs_all[pr], normals, self._pair_need(pr),
-                                   self._frozen if self._frozen is not None and self._frozen.any() else None,
-                                   accept=accept)
-        return sol.inputs
+                       self._frozen if self._frozen is not None and self._frozen.any() else None,
+                       accept=None if accept is None else (lambda u: accept(within(u))))
+        return None if sol.inputs is None else within(sol.inputs)
 
     def _active_counts(self, traj, inputs):
         tol = 1e-4

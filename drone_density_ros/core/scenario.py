@@ -74,7 +74,13 @@ class MPCSettings:
         ``'fast'`` (convexified QP, separation linearised around the previous plan) or
         ``'exact'`` (nonconvex problem through CasADi + IPOPT).
     max_sqp_iterations : int
-        Re-linearisations per tick for the fast solver.
+        Re-linearisations per tick for the fast solver (at most).
+    sqp_tolerance_m : float
+        The fast solver stops re-linearising once the planned positions moved less than this
+        [m] from the points the separation was linearised at (0 = always
+        ``max_sqp_iterations``). The tangent half-spaces then differ from the converged ones
+        by O(tolerance^2 / (r_k + r_l)); safety does not depend on it (every plan is checked
+        against the true constraints).
     symmetry_break : float
         Breaks the saddle of symmetric swaps deterministically (the paper's code adds an
         unseeded random 0.05 m/s^2 nudge instead): the largest tilt [rad] of the linearised
@@ -98,6 +104,7 @@ class MPCSettings:
     terminal: str = 'none'
     solver: str = 'fast'
     max_sqp_iterations: int = 2
+    sqp_tolerance_m: float = 0.05
     symmetry_break: float = 0.1
     seed: int = 0
     safety_filter: bool = True
@@ -232,6 +239,7 @@ _MPC_CHECKS = {
     'terminal': lambda v, f: expect_choice(v, f, TERMINALS),
     'solver': lambda v, f: expect_choice(v, f, SOLVERS),
     'max_sqp_iterations': lambda v, f: expect_int(v, f, minimum=1, maximum=50),
+    'sqp_tolerance_m': lambda v, f: expect_number(v, f, nonnegative=True),
     'symmetry_break': lambda v, f: expect_number(v, f, nonnegative=True),
     'seed': lambda v, f: expect_int(v, f, minimum=0),
     'safety_filter': lambda v, f: expect_bool(v, f),
