@@ -6,9 +6,11 @@ Two measurements, each a real bring-up of the graph (``swarm``):
   of simulated time: the fraction of coordinator ticks on time (target >= 99 %) and the
   odometry rate against the declared one;
 * lock-step: N = 7 in [0,5]^3, separate processes: simulated seconds per wall second
-  (target >= 5).
+  (target >= 5);
+* recording: the real-time set-up again with the recorder on: messages in the bag per
+  odometry topic against the number each drone published (no loss means equal).
 
-``--quick`` shortens both (N = 10 for 10 s; N = 7 for 10 s). The machine is shared: the
+``--quick`` shortens them (N = 10 for 10 s; N = 7 for 10 s). The machine is shared: the
 numbers are medians of one run each, compare them only with runs on the same machine.
 """
 
@@ -39,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='bench_graph', description=__doc__.split('\n\n')[0].replace('``', ''))
     p.add_argument('--quick', action='store_true', help='N = 10 / 7 for 10 s of simulated time each')
     p.add_argument('--json', metavar='FILE', help='write both summaries to FILE')
-    p.add_argument('--only', choices=('realtime', 'lockstep'), help='run one of the two measurements')
+    p.add_argument('--only', choices=('realtime', 'lockstep', 'recording'), help='run one of the measurements')
     return p
 
 
@@ -72,10 +74,31 @@ def main(argv) -> int:
         results['lockstep'] = s
         print(f"lock-step, N = 7 separate processes: {s['sim_seconds_per_wall_second']:.2f} simulated s per wall s "
               f"(target >= 5); {s['steps']} steps, solve median {s['step_ms_median']:.1f} ms; outcome {s['outcome']}")
+    if args.only in (None, 'recording'):
+        results['recording'] = _recording(tmp, 10 if args.quick else 25, limit, swarm_parser, run_swarm)
     if args.json:
         with open(args.json, 'w') as fp:
             dump_json(results, fp)
     return 0
+
+
+def _recording(tmp: Path, n: int, limit: float, swarm_parser, run_swarm) -> dict:
+    """The real-time graph with the recorder on: recorded against published odometry per drone."""
+    from ..io.bag_reader import topic_summary
+
+    path = _scenario_file(tmp, f'rec_cube8_n{n}', 8.0, n, limit)
+    run_swarm(swarm_parser().parse_args([path, '--composed', '--clock', 'realtime', '--rate', '1', '--odom-rate', '50',
+                                         '--out', str(tmp / 'recording'), '--json']))
+    s = json.loads((tmp / 'recording' / 'summary.json').read_text())
+    published = s.get('odom_published', {})
+    recorded = {t: c for t, (_, c) in topic_summary(tmp / 'recording' / 'bag').items()}
+    lost = {t: p - recorded.get(t, 0) for t, p in published.items() if recorded.get(t, 0) != p}
+    total = sum(recorded.values())
+    print(f"recording, N = {n} composed, odometry 50 Hz, {s['sim_time_s']:.1f} s simulated: {len(published) - len(lost)} "
+          f"of {len(published)} odometry topics recorded completely ({sum(published.values())} published, "
+          f"{sum(recorded.get(t, 0) for t in published)} recorded); {total} messages on {len(recorded)} topics in the bag; "
+          f"ticks on time {100 * s['ticks_on_time_fraction']:.1f} %" + (f'; missing {lost}' if lost else ''))
+    return {'summary': s, 'published_odom': published, 'recorded': recorded, 'odom_lost': lost}
 
 
 entry = main.entry

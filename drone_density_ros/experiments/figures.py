@@ -61,9 +61,7 @@ def _cell_text(v: float) -> str:
     if not math.isfinite(v):
         return ''
     a = abs(v)
-    if a >= 1000:
-        return f'{v:.0f}'
-    if a >= 100:
+    if a >= 100 or (v == int(v) and a >= 1):             # counts and large values without decimals
         return f'{v:.0f}'
     if a >= 10:
         return f'{v:.1f}'

@@ -78,7 +78,7 @@ class DroneSim(Node):
         self.t_state: float | None = None            # ROS time of self.state [s]
         self.u = np.zeros(3)
         self.counts = {'accel_clamps': 0, 'speed_clamps': 0, 'rejected_commands': 0, 'late_commands': 0,
-                       'braking_timeouts': 0}
+                       'braking_timeouts': 0, 'odom_published': 0}
         self.queue: list = []                       # (stamp [s], u) of pending commands, real time
         self.child = base_frame(self.i)
         ns = f'/drone_{self.i}'
@@ -93,7 +93,11 @@ class DroneSim(Node):
         self.create_timer(1.0, self.publish_diagnostics)
         self.odom_msg = Odometry()
         t0 = self.now_s()
-        self._publish(round(t0 / self.plant.dt) * self.plant.dt if not self.lockstep else t0)
+        self.t_state = round(t0 / self.plant.dt) * self.plant.dt if not self.lockstep else t0
+        # The initial state goes out with the first clock message (lock-step) or physics step (real time), not
+        # now: the clock starts only when every listener, the recorder included, has matched, so nothing is
+        # published that the bag does not get.
+        self.announced = False
         self.get_logger().info(f'drone {self.i} at {np.round(start, 3).tolist()} m, '
                                f'{"lock-step" if self.lockstep else f"physics every {self.plant.dt:g} s"}')
 
@@ -104,8 +108,10 @@ class DroneSim(Node):
 
     def _publish(self, t: float) -> None:
         self.t_state = t
+        self.announced = True
         stamp = s_to_stamp(t)
         self.odom_pub.publish(fill_odom(self.odom_msg, self.state, stamp, self.child))
+        self.counts['odom_published'] += 1
         if self.publish_tf:
             tf = TransformStamped()
             tf.header.stamp = stamp
@@ -167,7 +173,7 @@ class DroneSim(Node):
     def on_clock(self, msg: Clock) -> None:
         """Lock-step: repeat our state while waiting for a command (lost-message insurance)."""
         t = stamp_to_s(msg.clock)
-        if self.t_state is not None and abs(self.t_state - t) < 1e-6:
+        if not self.announced or (self.t_state is not None and abs(self.t_state - t) < 1e-6):
             self._publish(self.t_state)
 
     def on_physics(self) -> None:
@@ -175,6 +181,8 @@ class DroneSim(Node):
         now = self.now_s()
         if self.t_state is None or now < self.t_state - 1.0:           # first call, or the clock jumped back
             self.t_state = round(now / self.plant.dt) * self.plant.dt
+        if not self.announced:                                        # the initial state, held back at start-up
+            self._publish(self.t_state)
         advanced = False
         while self.t_state + self.plant.dt <= now + 1e-9:
             u = self.active_command(self.t_state)

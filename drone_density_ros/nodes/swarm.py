@@ -163,6 +163,35 @@ def _make_composed(specs, executor):
     return nodes
 
 
+def _stop_composed(nodes, executor, drain_s: float = 1.0) -> dict:
+    """Stop composed nodes, the recorder last, after it has taken what the others published.
+
+    Returns the odometry messages each drone published, ``{'/drone_<i>/odom': count}``
+    (what a complete recording must hold).
+    """
+    recorders = [n for n in nodes if n.get_name() == 'recorder']
+    published = {}
+    for n in nodes:
+        if n in recorders:
+            continue
+        counts = getattr(n, 'counts', None)
+        if isinstance(counts, dict) and 'odom_published' in counts:
+            published[f'{n.get_namespace().rstrip("/")}/odom'] = int(counts['odom_published'])
+        close = getattr(n, 'close', None)
+        if close is not None:
+            close()
+        executor.remove_node(n)
+        n.destroy_node()
+    deadline = time.monotonic() + (drain_s if recorders else 0.0)
+    while time.monotonic() < deadline:                 # the recorder takes what is still queued for it
+        executor.spin_once(timeout_sec=0.05)
+    for n in recorders:
+        n.close()
+        executor.remove_node(n)
+        n.destroy_node()
+    return published
+
+
 class Supervisor:
     """Collects what the summary needs and waits for the monitor's outcome (a node of its own)."""
 
@@ -324,18 +353,15 @@ def run_swarm(args) -> int:
         wall = time.monotonic() - t_start
     finally:
         codes = graph.stop() if graph is not None else {}
-        for n in nodes:
-            close = getattr(n, 'close', None)
-            if close is not None:
-                close()
-            executor.remove_node(n)
-            n.destroy_node()
+        published = _stop_composed(nodes, executor)
     result, extra = sup.result(wall, args.rate if args.clock == 'realtime' else 1.0)
     sup.node.destroy_node()
     rclpy.try_shutdown()
     summary = result.summary()
     summary.update(extra, clock=args.clock, composed=bool(args.composed), rate=args.rate,
                    bag=str(out / 'bag') if args.record else None, exit_codes=codes, error=error)
+    if published:
+        summary['odom_published'] = published
     (out / 'summary.json').write_text(dump_json(summary) + '\n')
     result.save_npz(out / 'trajectory.npz')
     if args.json:
