@@ -220,18 +220,6 @@ def summary_markdown(rows: list[dict], plan: SweepPlan) -> str:
     out += [md_table(['domain', 'r [m]', 'V [m/s]', 'U [m/s^2]', 'N_dyn_jam (delta3)', 'Def. 2 (theta3)']
                      + [f'N={n}' for n in ns], body), '',
             'n.p. = not placeable by the generator (or only errors); empty = no run (--limit).', '']
-    never = []
-    for (d, rad, n), cell in group_by([r for r in sim if r['horizon'] >= 2], 'domain', 'radius_m', 'n_drones').items():
-        if cell and not success(cell)[0]:
-            kinds = group_by(cell, 'outcome')
-            never.append(f'{d} r={rad:g} N={n} ({len(cell)} runs: '
-                         + ', '.join(f'{k[0]} {len(v)}' for k, v in sorted(kinds.items())) + ')')
-    text = '- (domain, r, N) never resolved at any H >= 2: ' + ('; '.join(never) if never else 'none') + '.'
-    if any(x.startswith('[0,5]^3 r=1.5 N=2 ') for x in never):
-        text += (' That swap is impossible by geometry alone: two r = 1.5 m centres live in a 2 m cube, so their '
-                 'difference d lies in [-2,2]^3 with |d| >= 3, a set of 8 disconnected corner regions, and a swap needs '
-                 'd -> -d; the controller reports deadlock, correctly.')
-    out.append(text)
     np_rows = [r for r in rows if r['outcome'] == NOT_PLACEABLE]
     if np_rows:
         out += ['## Not placeable', '']
