@@ -12,6 +12,8 @@ step instead, and is what every plan is checked with.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .dynamics import step
@@ -107,15 +109,20 @@ def propagate(state: np.ndarray, t_from: float, t_to: float, schedule: list, dt:
               validity_s: float) -> np.ndarray:
     """State of one drone at ``t_to`` from ``state`` at ``t_from`` under a command schedule.
 
-    Integrated in whole steps of ``dt`` [s], each with the command in force at its start
-    (:func:`command_in_force`), straight braking when none is: exactly what the simulator
-    does, so a controller can predict where a drone will be when its next command takes
-    effect.
+    Commands take effect on the control grid t = k dt, so the span is cut at the grid points
+    (and at ``t_to``): each piece is integrated exactly with the command in force at its start
+    (:func:`command_in_force`), straight braking over the piece when none is. This is what the
+    simulator does for any physics step that divides ``dt`` (e.g. odometry at 50 Hz with a
+    10 Hz controller, where ``t_from`` lies between grid points), so a controller can predict
+    where a drone will be when its next command takes effect.
     """
     x = np.asarray(state, float).copy()
     t = float(t_from)
-    while t + 0.5 * dt <= t_to:
+    eps = 1e-9
+    while t < t_to - eps:
+        nxt = min(t_to, (math.floor(t / dt + eps) + 1) * dt)
+        h = nxt - t
         u = command_in_force(schedule, t, validity_s)
-        x = step(x, braking_inputs(x[3:], u_max, dt)[0] if u is None else np.asarray(u, float), dt)
-        t += dt
+        x = step(x, braking_inputs(x[3:], u_max, h)[0] if u is None else np.asarray(u, float), h)
+        t = nxt
     return x

@@ -93,11 +93,7 @@ class DroneSim(Node):
         self.create_timer(1.0, self.publish_diagnostics)
         self.odom_msg = Odometry()
         t0 = self.now_s()
-        self.t_state = round(t0 / self.plant.dt) * self.plant.dt if not self.lockstep else t0
-        # The initial state goes out with the first clock message (lock-step) or physics step (real time), not
-        # now: the clock starts only when every listener, the recorder included, has matched, so nothing is
-        # published that the bag does not get.
-        self.announced = False
+        self._publish(round(t0 / self.plant.dt) * self.plant.dt if not self.lockstep else t0)
         self.get_logger().info(f'drone {self.i} at {np.round(start, 3).tolist()} m, '
                                f'{"lock-step" if self.lockstep else f"physics every {self.plant.dt:g} s"}')
 
@@ -108,7 +104,6 @@ class DroneSim(Node):
 
     def _publish(self, t: float) -> None:
         self.t_state = t
-        self.announced = True
         stamp = s_to_stamp(t)
         self.odom_pub.publish(fill_odom(self.odom_msg, self.state, stamp, self.child))
         self.counts['odom_published'] += 1
@@ -173,7 +168,7 @@ class DroneSim(Node):
     def on_clock(self, msg: Clock) -> None:
         """Lock-step: repeat our state while waiting for a command (lost-message insurance)."""
         t = stamp_to_s(msg.clock)
-        if not self.announced or (self.t_state is not None and abs(self.t_state - t) < 1e-6):
+        if self.t_state is not None and abs(self.t_state - t) < 1e-6:
             self._publish(self.t_state)
 
     def on_physics(self) -> None:
@@ -181,8 +176,6 @@ class DroneSim(Node):
         now = self.now_s()
         if self.t_state is None or now < self.t_state - 1.0:           # first call, or the clock jumped back
             self.t_state = round(now / self.plant.dt) * self.plant.dt
-        if not self.announced:                                        # the initial state, held back at start-up
-            self._publish(self.t_state)
         advanced = False
         while self.t_state + self.plant.dt <= now + 1e-9:
             u = self.active_command(self.t_state)
