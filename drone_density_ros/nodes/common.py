@@ -18,7 +18,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 __all__ = [
     'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'goal_topic', 'plan_topic', 'base_frame', 'RELIABLE', 'RELIABLE_DEEP',
-    'LATCHED', 'SENSOR', 'CLOCK_SUB', 'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
+    'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
+    'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
     's_to_stamp', 'odom_to_state', 'fill_odom', 'run_node', 'json_default',
 ]
 
@@ -33,6 +34,18 @@ RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliabili
 #: Latched (transient local, depth 1): goals, outcome -- late joiners get the last value.
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Run-record topics as published (odometry, the coordinator's per-tick statistics): reliable,
+#: transient local with a history of ``START_HISTORY`` samples, so a subscriber that matches late
+#: (the recorder, the bring-up's supervisor, the monitor, any tool started after the swarm) still
+#: receives the first ones, the initial state included. Discovery is per pair of participants:
+#: "the subscriber is in the graph" does not mean "this writer has matched it yet".
+#: Volatile and best-effort subscribers are compatible with it and simply get no history.
+START_HISTORY = 100
+HISTORY_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=START_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Subscribing to a run-record topic with its start-up history (reliable, transient local, deep queue).
+HISTORY_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Sensor data (best effort): monitoring subscriptions where losing one sample is fine.
 SENSOR = qos_profile_sensor_data
 #: Subscribing to /clock ourselves (lock-step triggers); best effort, matches any publisher.

@@ -28,7 +28,7 @@ from std_msgs.msg import Float64, Header, String
 
 from ..core.mpc import JointMPC
 from ..core.prediction import propagate
-from .common import (CLOCK_SUB, LATCHED, RELIABLE, WORLD_FRAME, Param, cmd_topic, declare_parameters, goal_topic,
+from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, Param, cmd_topic, declare_parameters, goal_topic,
                      json_default, odom_to_state, odom_topic, plan_topic, run_node, s_to_stamp, stamp_to_s)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
@@ -72,7 +72,7 @@ class Coordinator(Node):
         self.cmd_pubs = [self.create_publisher(AccelStamped, cmd_topic(i), RELIABLE) for i in range(self.n)]
         self.plan_pubs = [self.create_publisher(Path, plan_topic(i), 10) for i in range(self.n)]
         self.goal_pubs = [self.create_publisher(PoseStamped, goal_topic(i), LATCHED) for i in range(self.n)]
-        self.stats_pub = self.create_publisher(String, '/coordinator/stats', 50)
+        self.stats_pub = self.create_publisher(String, '/coordinator/stats', HISTORY_PUB)
         self.status_pub = self.create_publisher(String, '/coordinator/status', 10)
         self.time_pub = self.create_publisher(Float64, '/coordinator/solve_time_ms', 10)
         self.tick_pub = self.create_publisher(Header, '/coordinator/tick', RELIABLE)

@@ -31,7 +31,7 @@ from tf2_msgs.msg import TFMessage
 from ..core.dynamics import DoubleIntegrator
 from ..core.prediction import braking_inputs, command_in_force
 from ..core.scenario import load_scenario
-from .common import (CLOCK_SUB, RELIABLE, WORLD_FRAME, Param, ParameterError, base_frame, declare_parameters,
+from .common import (CLOCK_SUB, HISTORY_PUB, RELIABLE, WORLD_FRAME, Param, ParameterError, base_frame, declare_parameters,
                      fill_odom, run_node, s_to_stamp, stamp_to_s)
 
 PARAMS = [
@@ -82,7 +82,7 @@ class DroneSim(Node):
         self.queue: list = []                       # (stamp [s], u) of pending commands, real time
         self.child = base_frame(self.i)
         ns = f'/drone_{self.i}'
-        self.odom_pub = self.create_publisher(Odometry, f'{ns}/odom', RELIABLE)
+        self.odom_pub = self.create_publisher(Odometry, f'{ns}/odom', HISTORY_PUB)
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(AccelStamped, f'{ns}/cmd_accel', self.on_cmd, RELIABLE)

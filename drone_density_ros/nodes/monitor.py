@@ -35,7 +35,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..core import bounds as B
 from ..core.metrics import ProgressTracker, classify
 from ..core.safety import SEPARATION_TOL_M
-from .common import (LATCHED, RELIABLE_DEEP, WORLD_FRAME, Param, declare_parameters, goal_topic, json_default, odom_to_state,
+from .common import (LATCHED, HISTORY_SUB, WORLD_FRAME, Param, declare_parameters, goal_topic, json_default, odom_to_state,
                      odom_topic, run_node, s_to_stamp, stamp_to_s)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
@@ -49,6 +49,15 @@ PARAMS = SWARM_PARAMS + [
     Param('finite_packing', True, 'compute the verified finite-domain packing at start (about a second)'),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
+
+HISTORY_TICKS = 100
+"""States kept per drone (by stamp) for pairing and lock-step evaluation (at least 2 s at 50 Hz)."""
+
+
+def _key(t: float) -> int:
+    """A ROS time [s] as integer microseconds (stamps on the tick grid compare exactly)."""
+    return int(round(t * 1e6))
+
 
 FLOAT_TOPICS = ('min_separation_m', 'min_margin_m', 'boundary_clearance_m', 'packing_ratio', 'packing_finite_ratio',
                 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r', 'coverage_rho_dyn', 'coverage_rho_dyn_jam',
@@ -75,7 +84,10 @@ class Monitor(Node):
         cut = p['cut_position']
         self.cut_pos = float(sc.domain.center[self.cut_axis]) if not math.isfinite(cut) else float(cut)
         self.goals = sc.goals.copy()
-        self.states = [None] * self.n
+        self.states = [None] * self.n                       # latest (stamp [s], state) per drone
+        self.history: list[dict[int, np.ndarray]] = [{} for _ in range(self.n)]   # stamp [us] -> state
+        self.verified_at: dict[int, bool] = {}             # lock-step: tick [us] -> controller verified
+        self.dt_us = _key(sc.dt)
         self.period = 1.0 / p['rate_hz'] if not self.lockstep else sc.dt
         self.tracker = ProgressTracker(self.goals, sc.run, self.period)
         self.violation_events: list[dict] = []
@@ -90,9 +102,9 @@ class Monitor(Node):
         self.marker_pub = self.create_publisher(MarkerArray, '/monitor/markers', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         for i in range(self.n):
-            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE_DEEP)
+            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), HISTORY_SUB)
             self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
-        self.create_subscription(String, '/coordinator/stats', self.on_stats, 100)
+        self.create_subscription(String, '/coordinator/stats', self.on_stats, HISTORY_SUB)
         self.missing: set[int] = set()
         self.create_subscription(String, '/sim_clock/missing', self.on_missing, LATCHED)
         if not self.lockstep:
@@ -108,42 +120,86 @@ class Monitor(Node):
 
     # -- inputs ----------------------------------------------------------------------------------
     def on_odom(self, i: int, msg: Odometry) -> None:
-        """Store the state and check drone i's separation to every other drone at once."""
+        """Store the state and check drone i's separation to every other drone at the same stamp.
+
+        Messages of different drones arrive in any order (one DDS reader each), so states are
+        kept per stamp for ``HISTORY_S`` of ROS time: a pair is checked by whichever of its two
+        states arrives second, and a lock-step tick is evaluated once all of its states are in.
+        """
         x = odom_to_state(msg)
         if not np.all(np.isfinite(x)):
             return
         t = stamp_to_s(msg.header.stamp)
-        self.states[i] = (t, x)
-        for j, s in enumerate(self.states):
-            if j == i or s is None:
+        key = _key(t)
+        hist = self.history[i]
+        hist[key] = x
+        if len(hist) > 2 * HISTORY_TICKS:
+            for k in sorted(hist)[:-HISTORY_TICKS]:
+                del hist[k]
+        if self.states[i] is None or t >= self.states[i][0]:
+            self.states[i] = (t, x)
+        for j in range(self.n):
+            if j == i:
                 continue
-            depth = float(self.r[i] + self.r[j] - np.linalg.norm(x[:3] - s[1][:3]))
-            pair = (min(i, j), max(i, j))
-            if depth > SEPARATION_TOL_M and abs(s[0] - t) < 0.5 * self.scenario.dt:
-                if pair not in self.in_violation:
-                    self.in_violation.add(pair)
-                    self.violation_events.append({'pair': pair, 't': t, 'depth_m': depth})
-                    self.get_logger().error(f'separation violated: drones {pair} at t = {t:.2f} s, {depth:.4f} m deep')
-                else:
-                    ev = [e for e in self.violation_events if e['pair'] == pair][-1]
-                    ev['depth_m'] = max(ev['depth_m'], depth)
-            elif pair in self.in_violation and depth <= 0:
-                self.in_violation.discard(pair)
-        self._maybe_lockstep_eval(t)
+            other = self.history[j].get(key)
+            if other is None:
+                s = self.states[j]
+                if s is None or abs(s[0] - t) >= 0.5 * self.scenario.dt:
+                    continue
+                other = s[1]
+            self._check_pair(i, j, x, other, t)
+        if self.lockstep:
+            self._lockstep_eval()
 
-    def _maybe_lockstep_eval(self, t: float) -> None:
-        """Lock-step: evaluate once per tick, when every drone not declared missing has reported it."""
-        if self.lockstep and all(s is not None and (abs(s[0] - t) < 1e-6 or (j in self.missing and s[0] < t))
-                                 for j, s in enumerate(self.states)) and \
-                (self.last_eval_t is None or t > self.last_eval_t + 1e-6):
-            self.evaluate(t)
+    def _check_pair(self, i: int, j: int, xi: np.ndarray, xj: np.ndarray, t: float) -> None:
+        depth = float(self.r[i] + self.r[j] - np.linalg.norm(xi[:3] - xj[:3]))
+        pair = (min(i, j), max(i, j))
+        if depth > SEPARATION_TOL_M:
+            if pair not in self.in_violation:
+                self.in_violation.add(pair)
+                self.violation_events.append({'pair': pair, 't': t, 'depth_m': depth})
+                self.get_logger().error(f'separation violated: drones {pair} at t = {t:.2f} s, {depth:.4f} m deep')
+            else:
+                ev = [e for e in self.violation_events if e['pair'] == pair][-1]
+                ev['depth_m'] = max(ev['depth_m'], depth)
+        elif pair in self.in_violation and depth <= 0:
+            self.in_violation.discard(pair)
+
+    def _tick_complete(self, key: int) -> bool:
+        """Lock-step: every drone not declared missing has its state at this stamp, and the
+        controller's verdict on the previous tick is in (once a controller is running).
+        """
+        for j in range(self.n):
+            if key in self.history[j]:
+                continue
+            s = self.states[j]
+            if not (j in self.missing and s is not None and _key(s[0]) < key):
+                return False
+        prev = key - self.dt_us
+        return self.t0 is None or prev < _key(self.t0) or prev in self.verified_at
+
+    def _lockstep_eval(self) -> None:
+        """Lock-step: evaluate, in tick order, every complete tick not evaluated yet."""
+        last = _key(self.last_eval_t) if self.last_eval_t is not None else None
+        live = [j for j in range(self.n) if j not in self.missing]
+        if not live:
+            return
+        for k in sorted(k for k in self.history[live[0]] if last is None or k > last):   # a tick has every live state
+            if not self._tick_complete(k):
+                continue
+            if self.t0 is not None and k - self.dt_us >= _key(self.t0):
+                self.no_plan_streak = 0 if self.verified_at.get(k - self.dt_us, True) else self.no_plan_streak + 1
+            self.evaluate(k * 1e-6, [(k * 1e-6, self.history[j][k]) if k in self.history[j] else self.states[j]
+                                     for j in range(self.n)])
 
     def on_missing(self, msg: String) -> None:
         """Drones the lock-step clock no longer waits for."""
         try:
             self.missing = {int(i) for i in json.loads(msg.data)}
         except (ValueError, TypeError):
-            pass
+            return
+        if self.lockstep:
+            self._lockstep_eval()
 
     def on_goal(self, i: int, msg: PoseStamped) -> None:
         """A new goal restarts the progress window."""
@@ -160,6 +216,13 @@ class Monitor(Node):
             return
         if self.t0 is None:
             self.t0 = float(st.get('t_start', st.get('t', 0.0)))
+        if self.lockstep:                 # counted in tick order when the tick is evaluated
+            self.verified_at[_key(float(st.get('t', 0.0)))] = bool(st.get('verified', True))
+            if len(self.verified_at) > 2 * HISTORY_TICKS:
+                for k in sorted(self.verified_at)[:-HISTORY_TICKS]:
+                    del self.verified_at[k]
+            self._lockstep_eval()
+            return
         self.no_plan_streak = 0 if st.get('verified', True) else self.no_plan_streak + 1
 
     def on_timer(self) -> None:
@@ -168,13 +231,17 @@ class Monitor(Node):
             self.evaluate(self.now_s())
 
     # -- evaluation ------------------------------------------------------------------------------------
-    def evaluate(self, t: float) -> dict:
-        """Compute every live margin for the configuration at ROS time t and publish it."""
+    def evaluate(self, t: float, states: list | None = None) -> dict:
+        """Compute every live margin for the configuration at ROS time t and publish it.
+
+        ``states``: (stamp [s], state) per drone; default the latest of each.
+        """
         self.last_eval_t = t
+        states = self.states if states is None else states
         sc, rep = self.scenario, self.report
-        x = np.array([s[1] for s in self.states])
+        x = np.array([s[1] for s in states])
         p = x[:, :3]
-        stale = [i for i, s in enumerate(self.states) if t - s[0] > self.stale_timeout or (i in self.missing and s[0] < t)]
+        stale = [i for i, s in enumerate(states) if t - s[0] > self.stale_timeout or (i in self.missing and s[0] < t)]
         out = {'t': t, 'n_drones': self.n, 'stale': stale}
         if self.n > 1:
             i, j = np.triu_indices(self.n, 1)

@@ -71,7 +71,8 @@ def node_specs(scenario_path: str, sc, args) -> list[dict]:
     # so that the first tick is seen and recorded like every other.
     rec = int(bool(getattr(args, 'record', False)))
     waits = [f'/coordinator/stats:{2 + rec}', f'/monitor/summary:{1 + rec}', f'/monitor/outcome:{1 + rec}']
-    waits += [f'/drone_{i}/odom:{4 + rec}' for i in range(sc.n)] + [f'/drone_{i}/cmd_accel:{1 + rec}' for i in range(sc.n)]
+    odom_listeners = 3 + int(lock) + rec      # coordinator, monitor, supervisor (+ sim_clock in lock-step, recorder)
+    waits += [f'/drone_{i}/odom:{odom_listeners}' for i in range(sc.n)] + [f'/drone_{i}/cmd_accel:{1 + rec}' for i in range(sc.n)]
     if rec:
         from .monitor import FLOAT_TOPICS
         waits += ['/monitor/markers:1', '/tf:1', '/coordinator/solve_time_ms:1', '/coordinator/status:1']
@@ -201,7 +202,7 @@ class Supervisor:
         from rclpy.parameter import Parameter
         from std_msgs.msg import String
 
-        from .common import LATCHED, RELIABLE, odom_to_state, odom_topic, stamp_to_s
+        from .common import LATCHED, HISTORY_SUB, odom_to_state, odom_topic, stamp_to_s
 
         self.sc = sc
         self.node = Node('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
@@ -216,8 +217,8 @@ class Supervisor:
             self.odom[i][int(round(stamp_to_s(m.header.stamp) * 1e6))] = odom_to_state(m)
 
         for i in range(sc.n):
-            self.node.create_subscription(Odometry, odom_topic(i), lambda m, i=i: on_odom(i, m), RELIABLE)
-        self.node.create_subscription(String, '/coordinator/stats', self._on_stats, 100)
+            self.node.create_subscription(Odometry, odom_topic(i), lambda m, i=i: on_odom(i, m), HISTORY_SUB)
+        self.node.create_subscription(String, '/coordinator/stats', self._on_stats, HISTORY_SUB)
         self.node.create_subscription(String, '/monitor/summary', self._on_summary, 50)
         self.node.create_subscription(String, '/monitor/outcome', self._on_outcome, LATCHED)
 
@@ -240,6 +241,15 @@ class Supervisor:
     def _on_outcome(self, m):
         if m.data != 'running' and self.outcome is None:
             self.outcome = m.data
+
+    def has_final_states(self) -> bool:
+        """Whether the monitor's deciding summary and every drone's state at its time have arrived
+        (the latched outcome can overtake the summary: they are separate topics).
+        """
+        if not self.outcome_summary:
+            return False
+        key = int(round(float(self.outcome_summary['t']) * 1e6))
+        return all(any(k >= key - 1 for k in self.odom[i]) for i in range(self.sc.n))
 
     def result(self, wall_s: float, rate: float = 1.0) -> tuple[RunResult, dict]:
         """The run as a :class:`RunResult` (same summary code as ``simulate``) plus graph extras."""
@@ -346,7 +356,8 @@ def run_swarm(args) -> int:
                     error = f'node process(es) exited: {dead} (see {out / "logs"})'
                     break
         wall = time.monotonic() - t_start
-        for _ in range(10):                       # let the last messages of the deciding tick arrive
+        drain_until = time.monotonic() + 2.0       # let the last messages of the deciding tick arrive
+        while not sup.has_final_states() and time.monotonic() < drain_until:
             executor.spin_once(timeout_sec=0.01)
     except KeyboardInterrupt:
         error = 'interrupted'
