@@ -101,17 +101,18 @@ def test_propagate_predicts_the_simulator_for_any_physics_step(physics_dt, t_fro
     (With 50 Hz odometry and whole 0.1 s steps from a stamp like 0.34 s the prediction overshot to 0.54 s, and the
     real-time graph lost separation.) Stamps lie on the simulator's physics grid, as drone_sim snaps them.
     """
-    from drone_density_ros.core.prediction import braking_inputs, command_in_force, propagate
+    from drone_density_ros.core.prediction import brake_straight, command_in_force, propagate
 
     rng = np.random.default_rng(int(t_from * 100) + int(1 / physics_dt))
-    dt, u_max, validity = 0.1, 3.0, 0.1
+    dt, u_max, validity = 0.1, 3.0, 0.1             # commands take effect on the control grid
     x0 = np.concatenate([rng.uniform(0, 5, 3), rng.uniform(-2, 2, 3)])
-    schedule = [(round(k * dt, 10), rng.uniform(-1.5, 1.5, 3)) for k in range(4, 9) if k != 6]   # a gap: braking
-    t_to = 0.9
+    schedule = [(round(k * dt, 10), rng.uniform(-1.5, 1.5, (1, 3)), validity) for k in range(4, 9) if k != 6]  # gap: brake
+    schedule.append((1.0, rng.uniform(-1.5, 1.5, (3, 3)), dt))                        # a plan: three inputs, then brake
+    t_to = 1.5
     sim, t = x0.copy(), t_from
     while t < t_to - 1e-9:                       # drone_sim: each physics step with the command in force at its start
-        u = command_in_force(schedule, t, validity)
-        sim = step(sim, braking_inputs(sim[3:], u_max, physics_dt)[0] if u is None else u, physics_dt)
+        u = command_in_force(schedule, t)
+        sim = brake_straight(sim, physics_dt, u_max) if u is None else step(sim, u, physics_dt)
         t += physics_dt
-    pred = propagate(x0, t_from, t_to, schedule, dt, u_max, validity)
+    pred = propagate(x0, t_from, t_to, schedule, dt, u_max)
     assert np.allclose(pred, sim, atol=1e-9)

@@ -97,6 +97,11 @@ class MPCResult:
         Pairs given to the solver after pruning, and all pairs N(N-1)/2.
     message : str
         Human-readable summary.
+    backup_inputs : array (N, K, 3)
+        What every drone should do from now on if no newer command arrives: ``u0`` followed
+        by the verified way to rest (the safety filter's certified stop, or the plan itself
+        when it ends at rest) [m/s^2; world frame, one input per control period]. Its first
+        input is ``u0``. Followed by all drones together, it is as safe as the plan.
     """
 
     u0: np.ndarray
@@ -115,6 +120,7 @@ class MPCResult:
     pairs_kept: int = 0
     pairs_total: int = 0
     message: str = ''
+    backup_inputs: np.ndarray | None = None
 
     @property
     def success(self) -> bool:
@@ -341,7 +347,8 @@ class JointMPC:
                          verified=chk.ok, solver_status=raw_status, solve_time_s=time.perf_counter() - t0,
                          iterations=iters, sqp_iterations=sqp, min_predicted_separation_m=min_dist,
                          min_predicted_margin_m=chk.min_separation_margin_m, active=active,
-                         pairs_kept=int(len(pair_idx)), pairs_total=int(len(self._pairs_all)), message=msg)
+                         pairs_kept=int(len(pair_idx)), pairs_total=int(len(self._pairs_all)), message=msg,
+                         backup_inputs=(self.backup if self.backup is not None else inputs).copy())
 
     backup: np.ndarray | None = None
 

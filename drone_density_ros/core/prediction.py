@@ -19,7 +19,7 @@ import numpy as np
 from .dynamics import step
 
 __all__ = ['condensed_matrices', 'free_response', 'rollout', 'braking_inputs', 'braking_plan', 'shift_plan',
-           'command_in_force', 'propagate']
+           'brake_straight', 'command_in_force', 'propagate']
 
 
 def condensed_matrices(horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -93,25 +93,57 @@ def shift_plan(states: np.ndarray, inputs: np.ndarray, steps: int, horizon: int,
     return out
 
 
-def command_in_force(schedule: list, t: float, validity_s: float):
-    """The command of ``schedule`` (sorted (t_effective [s], u)) in force at time t, or None.
+def brake_straight(state: np.ndarray, duration: float, u_max: float) -> np.ndarray:
+    """State (6,) after braking straight at full deceleration u_max for ``duration`` [s], in
+    continuous time: u = -u_max v / ||v|| until rest (at ||v|| / u_max), then at rest.
 
-    A command is in force from its effective time for ``validity_s`` seconds (then the drone
-    brakes) or until a newer one takes effect.
+    What a drone does when no input is in force. Exact for any split of the duration into
+    steps (up to rounding), so a simulator with any physics step and a controller predicting
+    it agree.
     """
-    due = [c for c in schedule if c[0] <= t + 1e-9]
-    if not due or t - due[-1][0] >= validity_s - 1e-9:
+    x = np.array(state, dtype=float, copy=True).reshape(6)
+    v = x[3:]
+    speed = float(np.linalg.norm(v))
+    if speed == 0.0 or duration <= 0.0:
+        return x
+    t_stop = speed / u_max
+    h = min(float(duration), t_stop)
+    a = -u_max * v / speed
+    x[:3] += v * h + 0.5 * a * h * h
+    x[3:] = 0.0 if h >= t_stop else v + a * h
+    return x
+
+
+def command_in_force(schedule: list, t: float):
+    """The input of ``schedule`` in force at time t [s], or None (then the drone brakes straight).
+
+    ``schedule`` is a list of commands sorted by effective time, each ``(t_effective [s],
+    inputs (K, 3) [m/s^2], step_s [s])``: input k is in force over
+    [t_effective + k step_s, t_effective + (k+1) step_s). The newest command that has taken
+    effect rules; once its K inputs are used up, none is in force. A single acceleration
+    command is K = 1 with step_s = its validity; a certified plan (the MPC's first input
+    followed by its verified stop) is K > 1 with step_s = dt, which lets every drone carry
+    on along the joint backup when newer commands do not arrive.
+    """
+    due = None
+    for c in schedule:
+        if c[0] <= t + 1e-9:
+            due = c
+        else:
+            break
+    if due is None:
         return None
-    return due[-1][1]
+    t0, inputs, step_s = due
+    k = int(math.floor((t - t0) / step_s + 1e-9))
+    return inputs[k] if k < len(inputs) else None
 
 
-def propagate(state: np.ndarray, t_from: float, t_to: float, schedule: list, dt: float, u_max: float,
-              validity_s: float) -> np.ndarray:
+def propagate(state: np.ndarray, t_from: float, t_to: float, schedule: list, dt: float, u_max: float) -> np.ndarray:
     """State of one drone at ``t_to`` from ``state`` at ``t_from`` under a command schedule.
 
     Commands take effect on the control grid t = k dt, so the span is cut at the grid points
-    (and at ``t_to``): each piece is integrated exactly with the command in force at its start
-    (:func:`command_in_force`), straight braking over the piece when none is. This is what the
+    (and at ``t_to``): each piece is integrated exactly with the input in force at its start
+    (:func:`command_in_force`), or with :func:`brake_straight` when none is. This is what the
     simulator does for any physics step that divides ``dt`` (e.g. odometry at 50 Hz with a
     10 Hz controller, where ``t_from`` lies between grid points), so a controller can predict
     where a drone will be when its next command takes effect.
@@ -122,7 +154,7 @@ def propagate(state: np.ndarray, t_from: float, t_to: float, schedule: list, dt:
     while t < t_to - eps:
         nxt = min(t_to, (math.floor(t / dt + eps) + 1) * dt)
         h = nxt - t
-        u = command_in_force(schedule, t, validity_s)
-        x = step(x, braking_inputs(x[3:], u_max, h)[0] if u is None else np.asarray(u, float), h)
+        u = command_in_force(schedule, t)
+        x = brake_straight(x, h, u_max) if u is None else step(x, np.asarray(u, float), h)
         t = nxt
     return x

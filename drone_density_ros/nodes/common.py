@@ -17,10 +17,11 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 __all__ = [
-    'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'goal_topic', 'plan_topic', 'base_frame', 'RELIABLE', 'RELIABLE_DEEP',
+    'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic', 'base_frame',
+    'RELIABLE', 'RELIABLE_DEEP',
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
-    's_to_stamp', 'odom_to_state', 'fill_odom', 'run_node', 'json_default',
+    's_to_stamp', 'odom_to_state', 'fill_odom', 'input_plan_msg', 'input_plan_from_msg', 'run_node', 'json_default',
 ]
 
 WORLD_FRAME = 'world'
@@ -70,6 +71,11 @@ def cmd_topic(i: int) -> str:
 def goal_topic(i: int) -> str:
     """``/drone_<i>/goal`` (geometry_msgs/PoseStamped)."""
     return f'/{drone_ns(i)}/goal'
+
+
+def cmd_plan_topic(i: int) -> str:
+    """``/drone_<i>/cmd_plan`` (trajectory_msgs/MultiDOFJointTrajectory): the certified input sequence."""
+    return f'/{drone_ns(i)}/cmd_plan'
 
 
 def plan_topic(i: int) -> str:
@@ -192,6 +198,54 @@ def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):
     return msg
 
 
+def input_plan_msg(stamp_s: float, inputs: np.ndarray, step_s: float, child_frame: str):
+    """A certified input sequence as trajectory_msgs/MultiDOFJointTrajectory.
+
+    Header: stamp = when input 0 takes effect [s of ROS time], frame ``world``; one joint,
+    the drone's ``drone_<i>/base_link``; point k: ``time_from_start`` = k step_s and
+    ``accelerations[0].linear`` = input k [m/s^2; world] (no transforms or velocities: it is
+    an input plan, held constant over each step).
+    """
+    from builtin_interfaces.msg import Duration
+    from geometry_msgs.msg import Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = s_to_stamp(stamp_s)
+    msg.header.frame_id = WORLD_FRAME
+    msg.joint_names = [child_frame]
+    for k, u in enumerate(np.asarray(inputs, float).reshape(-1, 3)):
+        ns = int(round(k * step_s * 1e9))
+        acc = Twist()
+        acc.linear.x, acc.linear.y, acc.linear.z = (float(v) for v in u)
+        msg.points.append(MultiDOFJointTrajectoryPoint(accelerations=[acc], time_from_start=Duration(
+            sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
+    return msg
+
+
+def input_plan_from_msg(msg) -> tuple[float, np.ndarray, float]:
+    """(stamp [s], inputs (K, 3) [m/s^2], step [s]) of an input plan (:func:`input_plan_msg`).
+
+    Raises ValueError naming the problem: wrong frame, no points, a point without exactly one
+    acceleration, non-finite values, or points not evenly spaced from 0.
+    """
+    if msg.header.frame_id != WORLD_FRAME:
+        raise ValueError(f"frame '{msg.header.frame_id}' (expected '{WORLD_FRAME}')")
+    if not msg.points:
+        raise ValueError('no points')
+    if any(len(pt.accelerations) != 1 for pt in msg.points):
+        raise ValueError('every point needs exactly one acceleration')
+    u = np.array([[pt.accelerations[0].linear.x, pt.accelerations[0].linear.y, pt.accelerations[0].linear.z]
+                  for pt in msg.points], dtype=float)
+    if not np.all(np.isfinite(u)):
+        raise ValueError('non-finite accelerations')
+    t = np.array([pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in msg.points])
+    step = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    if abs(t[0]) > 1e-9 or (len(t) > 1 and (step <= 0 or np.abs(np.diff(t) - step).max() > 1e-6)):
+        raise ValueError('points must start at time_from_start 0 and be evenly spaced')
+    return stamp_to_s(msg.header.stamp), u, step
+
+
 def json_default(obj):
     """json.dumps default for numpy values."""
     if isinstance(obj, np.generic):
@@ -232,6 +286,12 @@ def run_node(make_node, argv=None, prog: str = '', summary: str = '', params: li
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy under load: a SIGINT that shuts the context down while the executor is inside take_message
+        # surfaces as "RuntimeError: Unable to convert call argument '0' to Python object" (the same race as
+        # ros/joint_state_publisher#117). That is a shutdown, not a failure; anything else is re-raised.
+        if rclpy.ok():
+            raise
     finally:
         import signal
         signal.signal(signal.SIGINT, signal.SIG_IGN)    # a late Ctrl-C must not cut the cleanup short

@@ -3,7 +3,8 @@
 Subscribes every drone's ``/drone_<i>/odom`` and ``/drone_<i>/goal`` (goals may change
 while running; the scenario's goals are published there, latched, at start), solves the
 joint MPC of :mod:`..core.mpc` every control period of ROS time, and publishes each
-drone's first input on ``/drone_<i>/cmd_accel``, the predicted plans on ``/drone_<i>/plan``
+drone's first input on ``/drone_<i>/cmd_accel`` and the certified input sequence it belongs
+to (that input, then the verified stop) on ``/drone_<i>/cmd_plan``, the predicted plans on ``/drone_<i>/plan``
 (nav_msgs/Path), and its statistics: ``/coordinator/stats`` (JSON per tick),
 ``/coordinator/solve_time_ms``, ``/coordinator/status``, ``/diagnostics``.
 
@@ -25,11 +26,13 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Header, String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.mpc import JointMPC
 from ..core.prediction import propagate
-from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, Param, cmd_topic, declare_parameters, goal_topic,
-                     json_default, odom_to_state, odom_topic, plan_topic, run_node, s_to_stamp, stamp_to_s)
+from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, Param, base_frame, cmd_plan_topic, cmd_topic,
+                     declare_parameters, goal_topic, input_plan_msg, json_default, odom_to_state, odom_topic, plan_topic,
+                     run_node, s_to_stamp, stamp_to_s)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -37,8 +40,8 @@ PARAMS = SWARM_PARAMS + [
     Param('stale_timeout_s', 0.5, 'odometry older than this [s of ROS time] marks a drone stale (static obstacle)',
           1e-3, 1e6),
     Param('publish_goals', True, 'publish the scenario goals on /drone_<i>/goal (latched) at start'),
-    Param('cmd_validity_s', 0.1, 'how long the drones keep a command before braking [s] (drone_sim cmd_timeout_s)',
-          1e-3, 1e6),
+    Param('publish_margin_s', 0.02, 'real time: a tick finished later than this before its commands take effect is '
+          'not published (every drone then carries on along the previous certified plan, together) [s]', 0.0, 10.0),
     Param('command_lead_s', -1.0, 'real time: commands take effect this long after the tick [s]; the MPC starts from '
           'the state predicted for then (-1 = one control period)', -1.0, 10.0),
 ]
@@ -57,9 +60,9 @@ class Coordinator(Node):
         self.lockstep = bool(p['lockstep'])
         self.stale_timeout = p['stale_timeout_s']
         self.lead = 0.0 if self.lockstep else (self.dt if p['command_lead_s'] < 0 else p['command_lead_s'])
-        self.cmd_validity = p['cmd_validity_s']
-        self.sent: list[list] = [[] for _ in range(sc.n)]
-        self.late_ticks = 0   # (t_effective, u) per drone, for the prediction
+        self.publish_margin = p['publish_margin_s']
+        self.sent: list[list] = [[] for _ in range(sc.n)]   # (t_effective, inputs (K, 3), dt) per drone: the prediction
+        self.late_ticks = 0
         self.mpc = JointMPC.from_scenario(sc)
         self.goals = sc.goals.copy()
         self.states = [None] * self.n              # latest (stamp [s], state) per drone
@@ -70,6 +73,8 @@ class Coordinator(Node):
         self.t_start: float | None = None
         self.stale_reported: set[int] = set()
         self.cmd_pubs = [self.create_publisher(AccelStamped, cmd_topic(i), RELIABLE) for i in range(self.n)]
+        self.cmd_plan_pubs = [self.create_publisher(MultiDOFJointTrajectory, cmd_plan_topic(i), RELIABLE)
+                              for i in range(self.n)]
         self.plan_pubs = [self.create_publisher(Path, plan_topic(i), 10) for i in range(self.n)]
         self.goal_pubs = [self.create_publisher(PoseStamped, goal_topic(i), LATCHED) for i in range(self.n)]
         self.stats_pub = self.create_publisher(String, '/coordinator/stats', HISTORY_PUB)
@@ -176,8 +181,8 @@ class Coordinator(Node):
         stale = np.array([t - s[0] > self.stale_timeout or (i in self.missing and t - s[0] > 1e-6)
                           for i, s in enumerate(self.states)])
         if self.lead > 0:
-            x = np.array([s[1] if stale[i] else propagate(s[1], s[0], t_eff, self.sent[i], self.dt, self.scenario.u_max,
-                                                          self.cmd_validity) for i, s in enumerate(self.states)])
+            x = np.array([s[1] if stale[i] else propagate(s[1], s[0], t_eff, self.sent[i], self.dt, self.scenario.u_max)
+                          for i, s in enumerate(self.states)])
         else:
             x = np.array([s[1] for s in self.states])
         for i in np.flatnonzero(stale):
@@ -194,13 +199,23 @@ class Coordinator(Node):
         except ValueError as exc:
             self.get_logger().error(f'tick at t = {t:.2f} s skipped: {exc}', throttle_duration_sec=1.0)
             return
+        late = self.lead > 0 and self.now_s() > t_eff - self.publish_margin + 1e-9
+        if late:
+            # Too late to reach every drone before it takes effect: publish nothing, so that all drones carry on
+            # along the previous certified plan together (a plan some drones got and others not is no plan).
+            self.late_ticks += 1
+            self.get_logger().warning(f'tick at t = {t:.2f} s finished {self.now_s() - t:.3f} s after it started, too late '
+                                      f'for t = {t_eff:.2f} s ({self.late_ticks} late ticks); not published, the drones '
+                                      'follow the previous certified plan', throttle_duration_sec=1.0)
         stamp = s_to_stamp(t_eff)
         cmds = []
         for i in range(self.n):
-            if stale[i]:
+            if stale[i] or late:
                 cmds.append(None)
                 continue
-            self.sent[i] = [c for c in self.sent[i] if c[0] > t - 2.0] + [(t_eff, res.u0[i].copy())]
+            backup = res.backup_inputs[i]
+            self.sent[i] = [c for c in self.sent[i] if c[0] + len(c[1]) * c[2] > t - 2.0] + [(t_eff, backup.copy(), self.dt)]
+            self.cmd_plan_pubs[i].publish(input_plan_msg(t_eff, backup, self.dt, base_frame(i)))
             m = AccelStamped()
             m.header.stamp = stamp
             m.header.frame_id = WORLD_FRAME
@@ -209,18 +224,10 @@ class Coordinator(Node):
             cmds.append(m)
         self.last_cmds = cmds
         self.last_tick_t = t
-        if self.lead > 0 and self.now_s() > t_eff + 1e-9:
-            # Published after it was due: the drones drop it and brake; predict that from now on.
-            self.late_ticks += 1
-            for i in range(self.n):
-                if self.sent[i] and self.sent[i][-1][0] == t_eff:
-                    self.sent[i].pop()
-            self.get_logger().warning(f'tick at t = {t:.2f} s finished after its commands were due '
-                                      f'({self.late_ticks} late ticks); drones brake', throttle_duration_sec=1.0)
         self.tick_pub.publish(Header(stamp=s_to_stamp(t), frame_id=WORLD_FRAME))
         self.tick += 1
         self._publish_plans(res, t_eff)
-        self._publish_stats(res, t, stale)
+        self._publish_stats(res, t, stale, published=not late)
 
     def _publish_plans(self, res, t: float) -> None:
         for i in range(self.n):
@@ -236,7 +243,7 @@ class Coordinator(Node):
                 path.poses.append(ps)
             self.plan_pubs[i].publish(path)
 
-    def _publish_stats(self, res, t: float, stale) -> None:
+    def _publish_stats(self, res, t: float, stale, published: bool = True) -> None:
         if self.t_start is None:
             self.t_start = t
         stats = {'tick': self.tick, 't': t, 't_start': self.t_start, 't_effective': t + self.lead, 'status': res.status,
@@ -245,7 +252,7 @@ class Coordinator(Node):
                  'iterations': res.iterations, 'pairs_kept': res.pairs_kept,
                  'min_predicted_margin_m': res.min_predicted_margin_m,
                  'fallbacks_total': int(sum(self.mpc.counters[k] for k in ('shifted_plan', 'brake_plan', 'brake'))),
-                 'infeasible_streak': self.mpc.infeasible_streak, 'late_ticks': self.late_ticks,
+                 'infeasible_streak': self.mpc.infeasible_streak, 'late_ticks': self.late_ticks, 'published': published,
                  'stale': [int(i) for i in np.flatnonzero(stale)],
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))

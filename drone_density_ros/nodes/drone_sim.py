@@ -1,16 +1,21 @@
 """``drone_sim``: one simulated drone, the paper's double integrator (Section 3.1) as a ROS node.
 
 Namespace ``drone_<i>``. Subscribes ``cmd_accel`` (geometry_msgs/AccelStamped, frame
-``world``), publishes ``odom`` (nav_msgs/Odometry, frame ``world``, child
-``drone_<i>/base_link``, stamped with ROS time) and TF ``world -> drone_<i>/base_link``.
+``world``) and ``cmd_plan`` (trajectory_msgs/MultiDOFJointTrajectory: a certified input
+sequence, the coordinator's first input followed by its verified stop), publishes ``odom``
+(nav_msgs/Odometry, frame ``world``, child ``drone_<i>/base_link``, stamped with ROS time)
+and TF ``world -> drone_<i>/base_link``.
 It enforces its physical limits itself (clamps ||u|| to u_max and ||v|| to v_max, counting
 clamps), ignores non-finite or wrongly framed commands with a throttled error (counted),
-and brakes to rest when commands stop for longer than ``cmd_timeout_s``.
+and, when no command is in force (a single acceleration command lasts ``cmd_timeout_s``; a
+plan lasts until its last input), brakes straight to rest. A drone that gets no newer
+command thus carries on along the last certified plan, like every other drone of the
+swarm, which keeps them separated while the coordinator is late.
 
 Two stepping modes:
 
 * real time (``lockstep: false``): a ROS-time timer integrates every ``physics_dt`` with the
-  latest accepted command and publishes odometry;
+  input in force (:func:`..core.prediction.command_in_force`) and publishes odometry;
 * lock-step (``lockstep: true``, with ``sim_clock`` in lock-step): the drone integrates one
   control period when the command for its current time arrives and publishes the
   resulting state stamped t + dt, which lets the clock advance. Bit-for-bit the
@@ -27,12 +32,13 @@ from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.dynamics import DoubleIntegrator
-from ..core.prediction import braking_inputs, command_in_force
+from ..core.prediction import brake_straight, command_in_force
 from ..core.scenario import load_scenario
 from .common import (CLOCK_SUB, HISTORY_PUB, RELIABLE, WORLD_FRAME, Param, ParameterError, base_frame, declare_parameters,
-                     fill_odom, run_node, s_to_stamp, stamp_to_s)
+                     fill_odom, input_plan_from_msg, run_node, s_to_stamp, stamp_to_s)
 
 PARAMS = [
     Param('drone_id', 0, 'index i of this drone: namespace drone_<i>, frame drone_<i>/base_link', 0, 100000),
@@ -79,13 +85,14 @@ class DroneSim(Node):
         self.u = np.zeros(3)
         self.counts = {'accel_clamps': 0, 'speed_clamps': 0, 'rejected_commands': 0, 'late_commands': 0,
                        'braking_timeouts': 0, 'odom_published': 0}
-        self.queue: list = []                       # (stamp [s], u) of pending commands, real time
+        self.queue: list = []                       # (stamp [s], inputs (K, 3), step [s]) by stamp, real time
         self.child = base_frame(self.i)
         ns = f'/drone_{self.i}'
         self.odom_pub = self.create_publisher(Odometry, f'{ns}/odom', HISTORY_PUB)
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(AccelStamped, f'{ns}/cmd_accel', self.on_cmd, RELIABLE)
+        self.create_subscription(MultiDOFJointTrajectory, f'{ns}/cmd_plan', self.on_plan, RELIABLE)
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
         else:
@@ -125,21 +132,21 @@ class DroneSim(Node):
             self.counts['speed_clamps'] += int(v_over)
 
     # -- callbacks -----------------------------------------------------------------------------------
-    def on_cmd(self, msg: AccelStamped) -> None:
-        """Accept a finite, world-framed command; it takes effect at its stamp.
+    def _reject(self, why: str) -> None:
+        self.counts['rejected_commands'] += 1
+        self.get_logger().error(f'drone {self.i}: ignored command with {why} '
+                                f'({self.counts["rejected_commands"]} rejected so far)', throttle_duration_sec=1.0)
 
-        Real time: commands are queued by stamp and applied from that ROS time on (the
-        coordinator stamps them one period ahead, so they arrive before they are due); a
-        command arriving after it was due is dropped and counted.
+    def on_cmd(self, msg: AccelStamped) -> None:
+        """Accept a finite, world-framed acceleration command; it takes effect at its stamp.
+
+        Real time: in force from its stamp for ``cmd_timeout_s`` (a plan of one input).
         Lock-step: the command for our current time is applied at once, for one period.
         """
         u = np.array([msg.accel.linear.x, msg.accel.linear.y, msg.accel.linear.z])
         if msg.header.frame_id != WORLD_FRAME or not np.all(np.isfinite(u)):
-            self.counts['rejected_commands'] += 1
-            why = f"frame '{msg.header.frame_id}' (expected '{WORLD_FRAME}')" if msg.header.frame_id != WORLD_FRAME \
-                else f'non-finite values {u.tolist()}'
-            self.get_logger().error(f'drone {self.i}: ignored command with {why} '
-                                    f'({self.counts["rejected_commands"]} rejected so far)', throttle_duration_sec=1.0)
+            self._reject(f"frame '{msg.header.frame_id}' (expected '{WORLD_FRAME}')" if msg.header.frame_id != WORLD_FRAME
+                         else f'non-finite values {u.tolist()}')
             return
         t_cmd = stamp_to_s(msg.header.stamp)
         if self.lockstep:
@@ -148,18 +155,42 @@ class DroneSim(Node):
                 self._integrate(u, self.control_dt)
                 self._publish(self.t_state + self.control_dt)
             return
+        self._schedule(t_cmd, u[None, :], self.cmd_timeout)
+
+    def on_plan(self, msg: MultiDOFJointTrajectory) -> None:
+        """Accept a certified input plan (real time): input k is in force over
+        [stamp + k step, stamp + (k+1) step), then the drone brakes. Ignored in lock-step
+        (where the acceleration command of each tick is the step).
+        """
+        if self.lockstep:
+            return
+        try:
+            t_cmd, inputs, step = input_plan_from_msg(msg)
+        except ValueError as exc:
+            self._reject(f'a bad plan: {exc}')
+            return
+        self._schedule(t_cmd, inputs, step if step > 0 else self.control_dt)
+
+    def _schedule(self, t_cmd: float, inputs: np.ndarray, step_s: float) -> None:
+        """Queue a command by stamp; one that arrives after it was due is dropped and counted.
+
+        Applying a late command would follow neither its plan nor the one in force (the drone
+        already carries on along the previous certified plan). For one stamp, the longer of
+        an acceleration command and a plan is kept (a plan starts with the same input).
+        """
         if self.t_state is not None and t_cmd < self.t_state - 1e-9:
-            # Arrived after it was due: the drone is already braking along the certified backup; applying the
-            # command now would follow neither the plan nor the backup. Dropped and counted.
             self.counts['late_commands'] += 1
             self.get_logger().warning(f'drone {self.i}: command for t = {t_cmd:.2f} s arrived at {self.t_state:.2f} s, '
                                       f'dropped ({self.counts["late_commands"]} late so far)', throttle_duration_sec=1.0)
             return
-        self.queue = [c for c in self.queue if c[0] < t_cmd - 1e-9] + [(t_cmd, u)]
+        same = [c for c in self.queue if abs(c[0] - t_cmd) <= 1e-9]
+        if same and len(same[0][1]) > len(inputs):
+            return
+        self.queue = [c for c in self.queue if c[0] < t_cmd - 1e-9] + [(t_cmd, inputs, step_s)]
 
     def active_command(self, t: float) -> np.ndarray | None:
-        """The command in force at ROS time t (:func:`..core.prediction.command_in_force`), or None."""
-        u = command_in_force(self.queue, t, self.cmd_timeout)
+        """The input in force at ROS time t (:func:`..core.prediction.command_in_force`), or None."""
+        u = command_in_force(self.queue, t)
         due = [c for c in self.queue if c[0] <= t + 1e-9]
         if len(due) > 1:
             self.queue = self.queue[len(due) - 1:]
@@ -172,24 +203,23 @@ class DroneSim(Node):
             self._publish(self.t_state)
 
     def on_physics(self) -> None:
-        """Real time: integrate every whole physics step up to now, each with the command due at its start."""
+        """Real time: integrate every whole physics step up to now, each with the command due at its start,
+        and publish the state after each (a late timer catches up, the odometry keeps its declared rate in
+        ROS time: one message per physics step, stamped on the physics grid).
+        """
         now = self.now_s()
         if self.t_state is None or now < self.t_state - 1.0:           # first call, or the clock jumped back
             self.t_state = round(now / self.plant.dt) * self.plant.dt
-        advanced = False
         while self.t_state + self.plant.dt <= now + 1e-9:
             u = self.active_command(self.t_state)
             if u is None:
                 if self.queue and np.linalg.norm(self.state[3:]) > 0:
                     self.counts['braking_timeouts'] += 1
-                    self.get_logger().warning(f'drone {self.i}: no command in force (timeout {self.cmd_timeout:g} s), braking',
-                                              throttle_duration_sec=2.0)
-                u = braking_inputs(self.state[3:], self.plant.u_max, self.plant.dt)[0]
-            self._integrate(u, self.plant.dt)
-            self.t_state += self.plant.dt
-            advanced = True
-        if advanced:
-            self._publish(self.t_state)
+                    self.get_logger().warning(f'drone {self.i}: no command in force, braking', throttle_duration_sec=2.0)
+                self.state = brake_straight(self.state, self.plant.dt, self.plant.u_max)
+            else:
+                self._integrate(u, self.plant.dt)
+            self._publish(round((self.t_state + self.plant.dt) / self.plant.dt) * self.plant.dt)
 
     def publish_diagnostics(self) -> None:
         """Counts of clamps, rejected commands and braking timeouts on /diagnostics."""

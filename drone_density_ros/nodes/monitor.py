@@ -142,19 +142,26 @@ class Monitor(Node):
             if j == i:
                 continue
             other = self.history[j].get(key)
+            slack = 0.0
             if other is None:
+                # No state of j at this stamp (drones on other physics grids): j's latest, carried to t at constant
+                # velocity; the double integrator deviates from that by at most u_max dt^2 / 2, so only a violation
+                # deeper than that counts (none is invented from states of different times).
                 s = self.states[j]
                 if s is None or abs(s[0] - t) >= 0.5 * self.scenario.dt:
                     continue
-                other = s[1]
-            self._check_pair(i, j, x, other, t)
+                gap = t - s[0]
+                other = np.concatenate([s[1][:3] + gap * s[1][3:], s[1][3:]])
+                slack = 0.5 * self.scenario.u_max * gap * gap
+            self._check_pair(i, j, x, other, t, slack)
         if self.lockstep:
             self._lockstep_eval()
 
-    def _check_pair(self, i: int, j: int, xi: np.ndarray, xj: np.ndarray, t: float) -> None:
+    def _check_pair(self, i: int, j: int, xi: np.ndarray, xj: np.ndarray, t: float, slack: float = 0.0) -> None:
+        """Record a violation event when drones i and j (states at time t) are closer than r_i + r_j."""
         depth = float(self.r[i] + self.r[j] - np.linalg.norm(xi[:3] - xj[:3]))
         pair = (min(i, j), max(i, j))
-        if depth > SEPARATION_TOL_M:
+        if depth > SEPARATION_TOL_M + slack:
             if pair not in self.in_violation:
                 self.in_violation.add(pair)
                 self.violation_events.append({'pair': pair, 't': t, 'depth_m': depth})

@@ -73,6 +73,7 @@ def node_specs(scenario_path: str, sc, args) -> list[dict]:
     waits = [f'/coordinator/stats:{2 + rec}', f'/monitor/summary:{1 + rec}', f'/monitor/outcome:{1 + rec}']
     odom_listeners = 3 + int(lock) + rec      # coordinator, monitor, supervisor (+ sim_clock in lock-step, recorder)
     waits += [f'/drone_{i}/odom:{odom_listeners}' for i in range(sc.n)] + [f'/drone_{i}/cmd_accel:{1 + rec}' for i in range(sc.n)]
+    waits += [f'/drone_{i}/cmd_plan:{1 + rec}' for i in range(sc.n)]
     if rec:
         from .monitor import FLOAT_TOPICS
         waits += ['/monitor/markers:1', '/tf:1', '/coordinator/solve_time_ms:1', '/coordinator/status:1']
