@@ -116,3 +116,18 @@ def test_propagate_predicts_the_simulator_for_any_physics_step(physics_dt, t_fro
         t += physics_dt
     pred = propagate(x0, t_from, t_to, schedule, dt, u_max)
     assert np.allclose(pred, sim, atol=1e-9)
+
+
+def test_brake_straight_stops_at_full_deceleration_for_any_split():
+    from drone_density_ros.core.prediction import brake_straight
+
+    x0 = np.array([1.0, 2.0, 3.0, 1.2, -1.6, 0.0])                    # speed 2 m/s
+    x = brake_straight(x0, 5.0, 3.0)
+    assert np.array_equal(x[3:], np.zeros(3))
+    assert np.linalg.norm(x[:3] - x0[:3]) == pytest.approx(2.0 ** 2 / (2 * 3.0))   # v^2 / (2 u)
+    y = x0.copy()
+    for h in (0.02, 0.3, 0.07, 0.2, 0.11, 4.3):
+        y = brake_straight(y, h, 3.0)
+    assert np.allclose(y, x, atol=1e-12)
+    half = brake_straight(x0, 1.0 / 3.0, 3.0)                        # half the stopping time: half the speed
+    assert np.linalg.norm(half[3:]) == pytest.approx(1.0)

@@ -164,3 +164,76 @@ def test_scenario_with_overlapping_starts_never_reaches_the_solver():
         scenario_from_dict({'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0,
                             'drones': [{'radius': 1.0, 'start': [1.5, 1.5, 1.5], 'goal': [4.0, 4.0, 4.0]},
                                        {'radius': 1.0, 'start': [2.5, 1.5, 1.5], 'goal': [1.0, 4.0, 4.0]}]})
+
+
+@pytest.mark.parametrize('name', ['default.yaml', 'paper_cube5_n7.yaml'])
+def test_every_tick_carries_a_certified_way_to_rest(name):
+    """backup_inputs (what the drones follow when newer commands do not arrive) starts with u0, stays within the
+    limits and separated on its exact roll-out, and ends at rest, on every tick of a run with the safety filter."""
+    from drone_density_ros.core.engine import Engine
+    from drone_density_ros.core.prediction import rollout
+
+    sc = load_scenario(CONFIG / name).replace(run={'time_limit_s': 4.0})
+    eng = Engine(sc)
+    for _ in range(40):
+        res = eng.control()
+        b = res.backup_inputs
+        assert np.array_equal(b[:, 0], res.u0)
+        if res.verified:
+            chk = check_plan(eng.state, b, sc.radii, sc.domain, sc.v_max, sc.u_max, sc.dt)
+            assert chk.ok
+            assert np.abs(rollout(eng.state, b, sc.dt)[:, -1, 3:]).max() <= 1e-9, 'the backup does not end at rest'
+        eng.plant_step(res.u0)
+
+
+def test_intersample_dip_bound_holds_for_random_steps():
+    """Two drones whose step ends are at least D apart never come closer than D - bound in between (sampled
+    finely), for random states and inputs within the limits; and the paper's case gives about 2.3 cm."""
+    from drone_density_ros.core.safety import intersample_dip_bound_m
+
+    v_max, u_max, dt, d = 2.5, 3.0, 0.1, 2.0
+    bound = intersample_dip_bound_m(d, v_max, u_max, dt)
+    assert bound == pytest.approx(2.0 - np.sqrt(4.0 - 0.25 ** 2) + 0.0075) and 0.02 < bound < 0.025
+    rng = np.random.default_rng(5)
+    tau = np.linspace(0.0, dt, 201)[:, None]
+    worst = 0.0
+    for _ in range(4000):
+        v = rng.normal(size=(2, 3))
+        v *= (v_max * rng.uniform(0.5, 1.0, (2, 1))) / np.linalg.norm(v, axis=1, keepdims=True)
+        a = rng.normal(size=(2, 3))
+        a *= u_max * rng.uniform(0.0, 1.0, (2, 1)) / np.linalg.norm(a, axis=1, keepdims=True)
+        if np.any(np.linalg.norm(v + a * dt, axis=1) > v_max):
+            continue
+        dv, da = v[0] - v[1], a[0] - a[1]
+        mid = rng.normal(size=3)
+        mid *= rng.uniform(d - 0.05, d + 0.05) / np.linalg.norm(mid)
+        rel = mid + dv * (tau - dt / 2) + 0.5 * da * (tau ** 2 - dt ** 2 / 4)   # relative position over the step
+        dist = np.linalg.norm(rel, axis=1)
+        ends = min(dist[0], dist[-1])
+        if ends < d:
+            continue
+        worst = max(worst, ends - dist.min())
+        assert dist.min() >= ends - intersample_dip_bound_m(ends, v_max, u_max, dt) - 1e-12
+    assert worst > 0.3 * bound                  # the sampled cases really dip (the bound is not vacuous)
+    with pytest.raises(ValueError, match='distance_m'):
+        intersample_dip_bound_m(0.1, v_max, u_max, dt)
+
+
+def test_separation_margin_keeps_pairs_apart_between_steps():
+    """With separation_margin_m = the dip bound, the closed loop of the 4-drone swap stays separated at 20 sub-steps
+    of every control step (the paper's constraint alone holds at the steps only)."""
+    from drone_density_ros.core.safety import intersample_dip_bound_m
+
+    base = load_scenario(CONFIG / 'paper_cube5_n4.yaml')
+    margin = intersample_dip_bound_m(2.0, base.v_max, base.u_max, base.dt)
+    sc = base.replace(mpc={'separation_margin_m': margin})
+    res = simulate(sc)
+    assert_closed_loop_safe(res)
+    sub = np.linspace(0.0, sc.dt, 21)[None, :, None]
+    p, v, u = res.states[:-1, :, None, :3], res.states[:-1, :, None, 3:], res.inputs[:, :, None, :]
+    fine = p + v * sub + 0.5 * u * sub ** 2                 # (T, N, 21, 3): the exact motion inside each step
+    i, j = np.triu_indices(sc.n, 1)
+    d = np.linalg.norm(fine[:, i] - fine[:, j], axis=-1)
+    assert d.min() >= 2.0 - SEPARATION_TOL_M, d.min()
+    with pytest.raises(ConfigError, match='separation_margin_m'):
+        scenario(2, 0, separation_margin_m=-0.1)

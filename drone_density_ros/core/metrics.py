@@ -24,12 +24,25 @@ import numpy as np
 
 from .scenario import RunSettings
 
-__all__ = ['OUTCOMES', 'INFEASIBLE_TICKS', 'goal_distances', 'is_reached', 'ProgressTracker', 'classify',
+__all__ = ['OUTCOMES', 'INFEASIBLE_TICKS', 'stale_drones', 'goal_distances', 'is_reached', 'ProgressTracker', 'classify',
            'jerk_series', 'trajectory_metrics']
 
 OUTCOMES = ('reached', 'deadlock', 'infeasible', 'time_limit')
 INFEASIBLE_TICKS = 10
 """Consecutive ticks without a verified plan that end a run as ``infeasible`` (1 s at 10 Hz)."""
+
+
+def stale_drones(stamps_s, timeout_s: float) -> np.ndarray:
+    """Which drones' latest states are stale: older than ``timeout_s`` [s] than the newest
+    state of any drone (stamps in ROS time [s]; a bool mask).
+
+    Relative to the newest stamp, not to the reader's clock: a consumer that falls behind
+    (a busy controller whose queued odometry is not taken yet) sees every state equally old,
+    which is its own lag, not a silent drone; a drone that stops publishing falls behind
+    the others and is caught after ``timeout_s``.
+    """
+    t = np.asarray(stamps_s, dtype=float)
+    return (t.max() - t > timeout_s) if t.size else np.zeros(0, bool)
 
 
 def goal_distances(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:

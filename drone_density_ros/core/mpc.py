@@ -157,6 +157,12 @@ class JointMPC:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'{name}: must be a positive finite number, got {value}')
         self.n = self.radii.size
+        # separation_margin_m: every pair plans (and is checked) at r_k + r_l + margin, every ball at r + margin / 2
+        # from the boundary; the results' margins are measured against these planning radii.
+        margin = float(getattr(settings, 'separation_margin_m', 0.0))
+        if not (math.isfinite(margin) and margin >= 0):
+            raise ValueError(f'mpc.separation_margin_m: must be a non-negative number, got {margin}')
+        self.radii = self.radii + 0.5 * margin
         self.domain = domain
         self.v_max, self.u_max, self.dt = float(v_max), float(u_max), float(dt)
         self.settings = settings
@@ -348,7 +354,7 @@ class JointMPC:
                          iterations=iters, sqp_iterations=sqp, min_predicted_separation_m=min_dist,
                          min_predicted_margin_m=chk.min_separation_margin_m, active=active,
                          pairs_kept=int(len(pair_idx)), pairs_total=int(len(self._pairs_all)), message=msg,
-                         backup_inputs=(self.backup if self.backup is not None else inputs).copy())
+                         backup_inputs=self._to_rest(x, self.backup if self.backup is not None else inputs))
 
     backup: np.ndarray | None = None
 
@@ -376,6 +382,19 @@ class JointMPC:
                 self.counters['certified_' + kind] += 1
                 return np.concatenate([inputs[:, :1], tail], axis=1)
         return None
+
+    def _to_rest(self, x: np.ndarray, plan: np.ndarray) -> np.ndarray:
+        """``plan`` extended with straight braking until every drone is exactly at rest, when that extension
+        passes the true-constraint check (a plan certified to rest ends at rest only to its solver's tolerance,
+        a few mm/s); else ``plan`` itself (a copy).
+        """
+        end = rollout(x, plan, self.dt)[:, -1]
+        if float(np.abs(end[:, 3:]).max(initial=0.0)) == 0.0:
+            return plan.copy()
+        tail = self._freeze(braking_plan(end, self.brake_horizon, self.u_max, self.dt))
+        moving = np.flatnonzero(np.abs(tail).max(axis=(0, 2)) > 0)
+        ext = np.concatenate([plan, tail[:, :int(moving[-1]) + 1 if moving.size else 0]], axis=1)
+        return ext if self._check(x, ext).ok else plan.copy()
 
     def _nominal(self, x, g, guess, pair_idx):
         """Candidate plans from the back-end, newest first: [(inputs, solved_exactly)], status, iterations."""

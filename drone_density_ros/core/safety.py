@@ -16,7 +16,7 @@ import numpy as np
 from .domain import Domain
 from .prediction import rollout
 
-__all__ = ['SEPARATION_TOL_M', 'pairwise_distances', 'separation_margins', 'min_separation',
+__all__ = ['SEPARATION_TOL_M', 'intersample_dip_bound_m', 'pairwise_distances', 'separation_margins', 'min_separation',
            'PlanCheck', 'check_plan', 'violations']
 
 SEPARATION_TOL_M = 1e-6
@@ -106,3 +106,23 @@ def check_plan(states: np.ndarray, inputs: np.ndarray, radii: np.ndarray, domain
     ok = (min_sep >= -tol and speed <= 1e-6 * v_max and accel <= 1e-6 * u_max and clear >= -tol
           and bool(np.all(np.isfinite(traj))))
     return PlanCheck(ok, min_sep, speed, accel, clear, traj)
+
+
+def intersample_dip_bound_m(distance_m: float, v_max: float, u_max: float, dt: float) -> float:
+    """How much closer than at the control steps two drones can come between them [m].
+
+    Two double integrators with inputs held over a step of dt [s], speeds <= v_max [m/s]
+    and inputs <= u_max [m/s^2]: the relative position over the step is a parabola whose
+    chord has length L <= 2 v_max dt and from which it deviates by at most
+    2 u_max dt^2 / 8. If both ends of the step are at least D = ``distance_m`` apart, the
+    chord stays at least sqrt(D^2 - L^2 / 4) away, so the dip below D is at most
+
+        D - sqrt(D^2 - (v_max dt)^2) + u_max dt^2 / 4.
+
+    Keeping ``separation_margin_m`` >= this bound at the steps (with D = r_k + r_l plus the
+    margin) keeps every pair separated in continuous time. Requires D > v_max dt.
+    """
+    half_chord = v_max * dt
+    if not distance_m > half_chord:
+        raise ValueError(f'distance_m: the bound needs distance_m > v_max dt = {half_chord:g} m, got {distance_m:g}')
+    return float(distance_m - np.sqrt(distance_m ** 2 - half_chord ** 2) + 0.25 * u_max * dt * dt)

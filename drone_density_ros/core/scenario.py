@@ -81,6 +81,13 @@ class MPCSettings:
         ``max_sqp_iterations``). The tangent half-spaces then differ from the converged ones
         by O(tolerance^2 / (r_k + r_l)); safety does not depend on it (every plan is checked
         against the true constraints).
+    separation_margin_m : float
+        Extra distance every planned pair keeps at the control steps, and every safety ball
+        from the airspace boundary (half of it) [m]. The paper's constraints hold at the steps
+        t = k dt only; between steps two drones can dip closer by up to
+        :func:`.safety.intersample_dip_bound_m` (about 2.3 cm for r = 1, V = 2.5, U = 3,
+        dt = 0.1 s). 0 (default) is the paper's problem; that bound makes separation hold in
+        continuous time.
     symmetry_break : float
         Breaks the saddle of symmetric swaps deterministically (the paper's code adds an
         unseeded random 0.05 m/s^2 nudge instead): the largest tilt [rad] of the linearised
@@ -105,6 +112,7 @@ class MPCSettings:
     solver: str = 'fast'
     max_sqp_iterations: int = 2
     sqp_tolerance_m: float = 0.05
+    separation_margin_m: float = 0.0
     symmetry_break: float = 0.1
     seed: int = 0
     safety_filter: bool = True
@@ -240,6 +248,7 @@ _MPC_CHECKS = {
     'solver': lambda v, f: expect_choice(v, f, SOLVERS),
     'max_sqp_iterations': lambda v, f: expect_int(v, f, minimum=1, maximum=50),
     'sqp_tolerance_m': lambda v, f: expect_number(v, f, nonnegative=True),
+    'separation_margin_m': lambda v, f: expect_number(v, f, nonnegative=True),
     'symmetry_break': lambda v, f: expect_number(v, f, nonnegative=True),
     'seed': lambda v, f: expect_int(v, f, minimum=0),
     'safety_filter': lambda v, f: expect_bool(v, f),

@@ -40,7 +40,10 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Relia
 #: (the recorder, the bring-up's supervisor, the monitor, any tool started after the swarm) still
 #: receives the first ones, the initial state included. Discovery is per pair of participants:
 #: "the subscriber is in the graph" does not mean "this writer has matched it yet".
-#: Volatile and best-effort subscribers are compatible with it and simply get no history.
+#: Volatile and best-effort subscribers are compatible with it and simply get no history; a
+#: transient-local subscriber (``HISTORY_SUB``) gets it but cannot match volatile publishers
+#: (a replay of a foreign bag, other simulators), so only the bring-up's supervisor uses it and
+#: the recorder chooses per topic from the offered QoS, as rosbag2 does.
 START_HISTORY = 100
 HISTORY_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=START_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -9,7 +9,7 @@ to (that input, then the verified stop) on ``/drone_<i>/cmd_plan``, the predicte
 ``/coordinator/solve_time_ms``, ``/coordinator/status``, ``/diagnostics``.
 
 It commands nothing before it has every drone's state. A drone whose odometry is older
-than ``stale_timeout_s`` is reported (log and diagnostics ERROR) and kept in the problem
+than the newest of the others by ``stale_timeout_s`` is reported (log and diagnostics ERROR) and kept in the problem
 as a static obstacle at its last known position, never silently dropped. In lock-step
 (``lockstep: true``, with ``sim_clock``) it solves once per clock tick, as soon as every
 live drone's state for that tick has arrived, and then announces ``/coordinator/tick``.
@@ -18,6 +18,7 @@ live drone's state for that tick has arrived, and then announces ``/coordinator/
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -28,6 +29,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Header, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from ..core.metrics import stale_drones
 from ..core.mpc import JointMPC
 from ..core.prediction import propagate
 from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, Param, base_frame, cmd_plan_topic, cmd_topic,
@@ -37,7 +39,8 @@ from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
     Param('lockstep', False, 'solve once per /clock tick when every state of that tick is in (with sim_clock lock-step)'),
-    Param('stale_timeout_s', 0.5, 'odometry older than this [s of ROS time] marks a drone stale (static obstacle)',
+    Param('stale_timeout_s', 0.5, 'odometry this much older [s of ROS time] than the newest of any drone marks a drone '
+          'stale (static obstacle)',
           1e-3, 1e6),
     Param('publish_goals', True, 'publish the scenario goals on /drone_<i>/goal (latched) at start'),
     Param('publish_margin_s', 0.02, 'real time: a tick finished later than this before its commands take effect is '
@@ -89,10 +92,14 @@ class Coordinator(Node):
             for i in range(self.n):
                 self.goal_pubs[i].publish(self._goal_msg(self.goals[i]))
         self.missing: set[int] = set()
+        self.clock_seen: list[tuple[float, float]] = []   # (wall monotonic [s], ROS time [s]) of recent /clock
+        self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
             self.create_subscription(String, '/sim_clock/missing', self.on_missing, LATCHED)
         else:
+            if self.use_sim_time:
+                self.create_subscription(Clock, '/clock', self.on_clock_seen, CLOCK_SUB)
             self.create_timer(self.dt, self.on_timer)
         self.get_logger().info(f'{self.n} drones, {sc.domain.kind}, H = {sc.mpc.horizon}, solver {sc.mpc.solver}, '
                                f'{"lock-step" if self.lockstep else f"every {self.dt:g} s"}')
@@ -109,6 +116,29 @@ class Coordinator(Node):
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in g)
         msg.pose.orientation.w = 1.0
         return msg
+
+    def on_clock_seen(self, msg: Clock) -> None:
+        """Real time on a simulated clock: remember when (wall) which ROS time arrived, for :meth:`ros_now_s`."""
+        self.clock_seen.append((time.monotonic(), stamp_to_s(msg.clock)))
+        if len(self.clock_seen) > 400:
+            del self.clock_seen[:200]
+
+    def ros_now_s(self) -> float:
+        """ROS time now, also in the middle of a long callback.
+
+        With ``use_sim_time`` the node's clock only moves when the executor takes a /clock
+        message, which it cannot do while this node is solving; so ROS time is extrapolated
+        from the last /clock seen at the clock's measured rate (ROS seconds per wall second over
+        the last second or so). This is a latency estimate for the late-tick check only, never a
+        timer: every decision stays on ROS time.
+        """
+        if not self.use_sim_time or len(self.clock_seen) < 2:
+            return self.now_s()
+        w1, t1 = self.clock_seen[-1]
+        old = [c for c in self.clock_seen if w1 - c[0] <= 1.0]
+        w0, t0 = old[0] if len(old) > 1 else self.clock_seen[-2]
+        rate = (t1 - t0) / (w1 - w0) if w1 > w0 else 1.0
+        return max(self.now_s(), t1 + max(rate, 0.0) * (time.monotonic() - w1))
 
     def on_odom(self, i: int, msg: Odometry) -> None:
         """Store drone i's state; in lock-step, try the tick."""
@@ -178,8 +208,13 @@ class Coordinator(Node):
     # -- the tick ------------------------------------------------------------------------------------
     def _control(self, t: float) -> None:
         t_eff = t + self.lead
-        stale = np.array([t - s[0] > self.stale_timeout or (i in self.missing and t - s[0] > 1e-6)
-                          for i, s in enumerate(self.states)])
+        stamps = np.array([s[0] for s in self.states])
+        stale = stale_drones(stamps, self.stale_timeout) | np.array(
+            [i in self.missing and t - s[0] > 1e-6 for i, s in enumerate(self.states)])
+        if t - stamps.max() > self.stale_timeout:
+            self.get_logger().warning(f'tick at t = {t:.2f} s: the newest odometry is {t - stamps.max():.2f} s old (this '
+                                      'node is behind, or every drone is silent); predicting along the sent plans',
+                                      throttle_duration_sec=2.0)
         if self.lead > 0:
             x = np.array([s[1] if stale[i] else propagate(s[1], s[0], t_eff, self.sent[i], self.dt, self.scenario.u_max)
                           for i, s in enumerate(self.states)])
@@ -199,12 +234,13 @@ class Coordinator(Node):
         except ValueError as exc:
             self.get_logger().error(f'tick at t = {t:.2f} s skipped: {exc}', throttle_duration_sec=1.0)
             return
-        late = self.lead > 0 and self.now_s() > t_eff - self.publish_margin + 1e-9
+        now = self.ros_now_s()
+        late = self.lead > 0 and now > t_eff - self.publish_margin + 1e-9
         if late:
             # Too late to reach every drone before it takes effect: publish nothing, so that all drones carry on
             # along the previous certified plan together (a plan some drones got and others not is no plan).
             self.late_ticks += 1
-            self.get_logger().warning(f'tick at t = {t:.2f} s finished {self.now_s() - t:.3f} s after it started, too late '
+            self.get_logger().warning(f'tick at t = {t:.2f} s finished {now - t:.3f} s after it started, too late '
                                       f'for t = {t_eff:.2f} s ({self.late_ticks} late ticks); not published, the drones '
                                       'follow the previous certified plan', throttle_duration_sec=1.0)
         stamp = s_to_stamp(t_eff)

@@ -33,16 +33,17 @@ from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core import bounds as B
-from ..core.metrics import ProgressTracker, classify
+from ..core.metrics import ProgressTracker, classify, stale_drones
 from ..core.safety import SEPARATION_TOL_M
-from .common import (LATCHED, HISTORY_SUB, WORLD_FRAME, Param, declare_parameters, goal_topic, json_default, odom_to_state,
+from .common import (LATCHED, RELIABLE_DEEP, WORLD_FRAME, Param, declare_parameters, goal_topic, json_default, odom_to_state,
                      odom_topic, run_node, s_to_stamp, stamp_to_s)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
     Param('rate_hz', 10.0, 'evaluation rate [Hz of ROS time] (real time)', 1e-3, 1000.0),
     Param('lockstep', False, 'evaluate once per complete tick (all states with the same stamp) instead of on a timer'),
-    Param('stale_timeout_s', 0.5, 'odometry older than this [s of ROS time] is reported stale', 1e-3, 1e6),
+    Param('stale_timeout_s', 0.5, 'odometry this much older [s of ROS time] than the newest of any drone is reported '
+          'stale', 1e-3, 1e6),
     Param('cut_axis', 0, 'axis of the cut-set plane (0 = x, 1 = y, 2 = z)', 0, 2),
     Param('cut_position', float('nan'), 'position of the cut-set plane along cut_axis [m]; NaN = domain centre'),
     Param('coverage_grid', 16, 'grid points per axis for the coverage fractions', 4, 64),
@@ -102,9 +103,9 @@ class Monitor(Node):
         self.marker_pub = self.create_publisher(MarkerArray, '/monitor/markers', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         for i in range(self.n):
-            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), HISTORY_SUB)
+            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE_DEEP)
             self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
-        self.create_subscription(String, '/coordinator/stats', self.on_stats, HISTORY_SUB)
+        self.create_subscription(String, '/coordinator/stats', self.on_stats, RELIABLE_DEEP)
         self.missing: set[int] = set()
         self.create_subscription(String, '/sim_clock/missing', self.on_missing, LATCHED)
         if not self.lockstep:
@@ -248,7 +249,8 @@ class Monitor(Node):
         sc, rep = self.scenario, self.report
         x = np.array([s[1] for s in states])
         p = x[:, :3]
-        stale = [i for i, s in enumerate(states) if t - s[0] > self.stale_timeout or (i in self.missing and s[0] < t)]
+        old = stale_drones([s[0] for s in states], self.stale_timeout)
+        stale = [i for i, s in enumerate(states) if old[i] or (i in self.missing and s[0] < t)]
         out = {'t': t, 'n_drones': self.n, 'stale': stale}
         if self.n > 1:
             i, j = np.triu_indices(self.n, 1)

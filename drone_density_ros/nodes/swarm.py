@@ -290,7 +290,8 @@ class Supervisor:
         extra = {'ticks_on_time_fraction': on_time / expected, 'ticks': len(stats),
                  'odom_rate_hz_median': float(np.median(rates)), 'odom_rate_hz_min': float(np.min(rates)),
                  'sim_seconds_per_wall_second': span / wall_s if wall_s > 0 else 0.0,
-                 'stale_drones': sorted({i for s in stats for i in s.get('stale', [])})}
+                 'stale_drones': sorted({i for s in stats for i in s.get('stale', [])}),
+                 'late_ticks': int(stats[-1].get('late_ticks', 0)) if stats else 0}
         if self.last_summary:
             extra['bounds_live'] = {k: self.last_summary.get(k) for k in (
                 'packing_ratio', 'packing_finite_ratio', 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r',
