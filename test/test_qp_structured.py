@@ -284,3 +284,26 @@ def test_accept_stops_at_the_first_iterate_that_passes(seed):
     check_feasible(args, kw['terminal_rest'], problem, early.inputs)
     never = StructuredQP(*args, **kw).solve(*problem, accept=lambda u: False)
     assert never.status == 'Solved' and np.allclose(never.inputs, full.inputs)
+
+
+@pytest.mark.parametrize('seed', range(16))
+def test_move_blocking_solves_the_coarser_problem_on_the_fine_constraints(seed):
+    """input_block = 2: inputs constant over pairs of steps, every constraint of the fine problem met, terminal rest
+    reached, and a cost no lower than the fine optimum (it optimises over a subset of the plans)."""
+    args, kw, problem = random_problem(seed)
+    h = args[2]
+    if kw['terminal_rest'] and h < 4:
+        with pytest.raises(ValueError, match='input_block'):
+            StructuredQP(*args, **kw, input_block=h)
+        return
+    full = StructuredQP(*args, **kw).solve(*problem)
+    blocked = StructuredQP(*args, **kw, input_block=2).solve(*problem)
+    if blocked.status == 'PrimalInfeasible':
+        return                                           # fewer plans: may be infeasible where the fine one is not
+    assert blocked.status == 'Solved', blocked.status
+    u = blocked.inputs
+    assert np.allclose(u[:, 0:h - 1:2], u[:, 1:h:2], atol=1e-12), 'inputs differ inside a block'
+    check_feasible(args, kw['terminal_rest'], problem, u)
+    if full.status == 'Solved':
+        weights, dt, (x0, goals) = args[6:10], args[3], problem[:2]
+        assert cost(weights, dt, x0, goals, u) >= cost(weights, dt, x0, goals, full.inputs) - REL_COST

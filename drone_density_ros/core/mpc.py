@@ -61,6 +61,11 @@ verified; ``solver_error``: the solver failed otherwise and no fallback verified
 
 FALLBACKS = ('shifted_plan', 'brake_plan', 'brake')
 
+BRAKE_INPUT_BLOCK = 2
+"""Steps per input of the braking QP (move blocking, :class:`.qp_structured.StructuredQP`
+``input_block``): half the variables, an eighth of the factorisation; its constraints, and the
+exact check of the plan it returns, stay on every step."""
+
 
 @dataclass
 class MPCResult:
@@ -475,9 +480,10 @@ class JointMPC:
         hb = self.brake_steps(x)
         qp = self._brake_qp.get(hb)
         if qp is None:
+            block = BRAKE_INPUT_BLOCK if hb >= 2 * BRAKE_INPUT_BLOCK else 1
             qp = self._brake_qp[hb] = StructuredQP(self.radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0,
                                                    0.01, terminal_rest=True, tol_gap=1e-3, max_iter=30,
-                                                   active_set_max_vars=0)
+                                                   active_set_max_vars=0, input_block=block)
         lin = rollout(x, braking_plan(x, hb, self.u_max, self.dt), self.dt)[:, 1:, :3]
         p = x[:, :3]
         dist = np.linalg.norm(p[self._pairs_all[:, 0]] - p[self._pairs_all[:, 1]], axis=1)

@@ -252,6 +252,11 @@ class StructuredQP:
         Central-path parameter mu0 and the interior margin of the warm start (scaled units).
     blas_threads : int or None
         OpenBLAS threads during a solve (restored afterwards; None leaves them alone).
+    input_block : int
+        Move blocking: this many consecutive steps share one input (1 = every step its own input;
+        2 halves the variables, and the dense factorisation costs an eighth). The constraints
+        stay on every step, so a solution is still feasible for the fine problem; only the
+        optimum is over the coarser inputs.
     active_set_max_vars, active_set_iter : int
         The warm active-set path is tried when N 3 H' <= ``active_set_max_vars`` (0: never),
         with at most ``active_set_iter`` Newton steps before the interior-point method takes over.
@@ -270,7 +275,10 @@ class StructuredQP:
                  terminal_rest: bool = False, max_iter: int = 80, tol_feas: float = 1e-8, tol_gap: float = 1e-8,
                  tol_feas_reduced: float = 1e-4, tol_gap_reduced: float = 5e-5, warm_start: bool = True,
                  warm_mu: float = 1e-2, warm_margin: float = 1e-3, blas_threads: int | None = 1,
-                 active_set_max_vars: int = 240, active_set_iter: int = 12):
+                 active_set_max_vars: int = 240, active_set_iter: int = 12, input_block: int = 1):
+        self.input_block = int(input_block)
+        if self.input_block < 1:
+            raise ValueError(f'input_block: must be >= 1, got {input_block}')
         self.radii = np.asarray(radii, float).reshape(-1)
         self.n = len(self.radii)
         self.h = int(horizon)
@@ -296,8 +304,20 @@ class StructuredQP:
         qp, qv, r, qt = self.weights
         Sp, Sv = condensed_matrices(H, dt)
         self.Sp, self.Sv = Sp, Sv
-        T = np.vstack([np.eye(H - 1), -np.ones((1, H - 1))]) if self.terminal_rest else np.eye(H)
+        # Move blocking: input_block consecutive steps share one input (u = M u_b); every constraint stays on every
+        # step. Terminal rest eliminates the last block: sum_b len_b u_b = -v0 / dt.
+        nb = -(-H // self.input_block)
+        M = np.zeros((H, nb))
+        M[np.arange(H), np.arange(H) // self.input_block] = 1.0
+        self.block_len = M.sum(axis=0)
+        if self.terminal_rest:
+            if nb < 2:
+                raise ValueError('input_block: terminal rest needs at least two input blocks in the horizon')
+            T = M @ np.vstack([np.eye(nb - 1), -(self.block_len[:-1] / self.block_len[-1])[None, :]])
+        else:
+            T = M
         self.T = T
+        self._c_rest = M[:, -1] / self.block_len[-1]              # u = T w + c: c = _c_rest (-v0 / dt) with rest
         hw = self.hw = T.shape[1]                              # H'
         hv = self.hv = H - 1 if self.terminal_rest else H      # with v(H) = 0 the last speed cone is void
         self.Tall = np.vstack([T, (Sv @ T)[:hv], Sp @ T])      # rows: u(0..H-1), v(1..hv), p(1..H)
@@ -396,7 +416,7 @@ class StructuredQP:
         v0 = x0[:, None, 3:]
         c = np.zeros((n, H, 3))
         if self.terminal_rest:
-            c[:, H - 1] = -x0[:, 3:] / self.dt
+            c[...] = self._c_rest[None, :, None] * (-x0[:, None, 3:] / self.dt)
         pf = x0[:, None, :3] + self._hdt * v0
         pc = pf + self.Sp @ c                                  # positions at w = 0 (N, H, 3)
         self.c, self.pc = c, pc
@@ -608,7 +628,7 @@ class StructuredQP:
         u = self._last[1]
         if not same:
             u = np.concatenate([u[:, 1:], u[:, -1:]], axis=1)
-        w = u[:, :self.hw].copy()
+        w = u[:, ::self.input_block][:, :self.hw].copy()      # one input per block
         if frozen is not None:
             w[frozen] = 0.0
         return w.ravel()
