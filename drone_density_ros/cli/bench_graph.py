@@ -94,7 +94,8 @@ def _recording(tmp: Path, n: int, limit: float, swarm_parser, run_swarm) -> dict
     recorded = {t: c for t, (_, c) in topic_summary(tmp / 'recording' / 'bag').items()}
     lost = {t: p - recorded.get(t, 0) for t, p in published.items() if recorded.get(t, 0) != p}
     total = sum(recorded.values())
-    print(f"recording, N = {n} composed, odometry 50 Hz, {s['sim_time_s']:.1f} s simulated: {len(published) - len(lost)} "
+    print(f"recording, N = {n} composed (recorder in its own process), odometry 50 Hz, {s['sim_time_s']:.1f} s simulated: "
+          f"{len(published) - len(lost)} "
           f"of {len(published)} odometry topics recorded completely ({sum(published.values())} published, "
           f"{sum(recorded.get(t, 0) for t in published)} recorded); {total} messages on {len(recorded)} topics in the bag; "
           f"ticks on time {100 * s['ticks_on_time_fraction']:.1f} %" + (f'; missing {lost}' if lost else ''))

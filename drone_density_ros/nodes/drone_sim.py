@@ -213,7 +213,7 @@ class DroneSim(Node):
         while self.t_state + self.plant.dt <= now + 1e-9:
             u = self.active_command(self.t_state)
             if u is None:
-                if self.queue and np.linalg.norm(self.state[3:]) > 0:
+                if self.queue and np.linalg.norm(self.state[3:]) > 1e-6:   # a plan that ended at rest is no timeout
                     self.counts['braking_timeouts'] += 1
                     self.get_logger().warning(f'drone {self.i}: no command in force, braking', throttle_duration_sec=2.0)
                 self.state = brake_straight(self.state, self.plant.dt, self.plant.u_max)

@@ -3,7 +3,8 @@
 Starts one ``drone_sim`` per drone, the ``coordinator``, the ``monitor``, the ``sim_clock``
 and (with recording on) the ``recorder``: by default each node in its own process (real
 DDS between them), with ``--composed`` all in this process on one executor (for large N;
-DDS discovery degrades past about 100 participants on one host). It stops on its own when
+DDS discovery degrades past about 100 participants on one host) except the recorder, which
+keeps a process of its own so that it does not compete with the controller for the executor. It stops on its own when
 the monitor decides the outcome (reached, deadlock, infeasible, time limit), shuts every
 node down cleanly and prints a summary; ``--out DIR`` puts the bag (when recording),
 ``summary.json`` (the keys of ``simulate --json`` plus ``ticks_on_time_fraction``),
@@ -151,11 +152,6 @@ def _make_composed(specs, executor):
     from .sim_clock import SimClock
 
     classes = {'drone_sim': DroneSim, 'coordinator': Coordinator, 'monitor': Monitor, 'sim_clock': SimClock}
-    try:
-        from .recorder import Recorder
-        classes['recorder'] = Recorder
-    except ImportError:  # pragma: no cover - recorder not installed
-        pass
     nodes = []
     for s in specs:
         overrides = [Parameter(k, value=v) for k, v in s['params'].items()]
@@ -165,30 +161,20 @@ def _make_composed(specs, executor):
     return nodes
 
 
-def _stop_composed(nodes, executor, drain_s: float = 1.0) -> dict:
-    """Stop composed nodes, the recorder last, after it has taken what the others published.
+def _stop_composed(nodes, executor) -> dict:
+    """Stop and destroy composed nodes.
 
     Returns the odometry messages each drone published, ``{'/drone_<i>/odom': count}``
     (what a complete recording must hold).
     """
-    recorders = [n for n in nodes if n.get_name() == 'recorder']
     published = {}
     for n in nodes:
-        if n in recorders:
-            continue
         counts = getattr(n, 'counts', None)
         if isinstance(counts, dict) and 'odom_published' in counts:
             published[f'{n.get_namespace().rstrip("/")}/odom'] = int(counts['odom_published'])
         close = getattr(n, 'close', None)
         if close is not None:
             close()
-        executor.remove_node(n)
-        n.destroy_node()
-    deadline = time.monotonic() + (drain_s if recorders else 0.0)
-    while time.monotonic() < deadline:                 # the recorder takes what is still queued for it
-        executor.spin_once(timeout_sec=0.05)
-    for n in recorders:
-        n.close()
         executor.remove_node(n)
         n.destroy_node()
     return published
@@ -343,7 +329,11 @@ def run_swarm(args) -> int:
     error = None
     try:
         if args.composed:
-            nodes = _make_composed(specs, executor)
+            # The recorder gets a process of its own even then: its takes and disk writes would otherwise compete
+            # with the controller and the simulators for the one executor (and lose messages at 50 Hz x N = 25).
+            nodes = _make_composed([s for s in specs if s['exe'] != 'recorder'], executor)
+            recorder = [s for s in specs if s['exe'] == 'recorder']
+            graph = ProcessGraph(recorder, out / 'logs') if recorder else None
         else:
             graph = ProcessGraph(specs, out / 'logs')
         wall_guard = t_start + args.startup_timeout
@@ -353,7 +343,7 @@ def run_swarm(args) -> int:
                 error = f'no coordinator tick within {args.startup_timeout:g} s of wall time (see {out / "logs"})'
                 break
             if graph is not None:
-                dead = {k: c for k, c in graph.dead().items() if not k.startswith('drone_')}
+                dead = {k: c for k, c in graph.dead().items() if not k.startswith('drone_') and k != 'recorder'}
                 if dead:
                     error = f'node process(es) exited: {dead} (see {out / "logs"})'
                     break
@@ -365,8 +355,8 @@ def run_swarm(args) -> int:
         error = 'interrupted'
         wall = time.monotonic() - t_start
     finally:
+        published = _stop_composed(nodes, executor)     # composed publishers first, then the processes (recorder last)
         codes = graph.stop() if graph is not None else {}
-        published = _stop_composed(nodes, executor)
     result, extra = sup.result(wall, args.rate if args.clock == 'realtime' else 1.0)
     sup.node.destroy_node()
     rclpy.try_shutdown()
