@@ -47,7 +47,8 @@ class RunResult:
     iterations, pairs_kept : array (T,)
         Solver iterations and pairs kept after pruning per tick.
     min_separation_m, min_margin_m : array (T+1,)
-        Smallest pairwise distance and distance minus r_k + r_l per state [m].
+        Smallest pairwise distance and distance minus r_k + r_l per state [m] (NaN where a
+        sample was not observed: the bring-up's supervisor missed a drone's state).
     goal_distance_m : array (T+1, N)
         Distance of each drone to its goal [m].
     violations : list of (tick, k, l, depth_m)
@@ -88,8 +89,8 @@ class RunResult:
             'scenario': sc.name, 'n_drones': sc.n, 'solver': sc.mpc.solver, 'horizon': sc.mpc.horizon,
             'terminal': sc.mpc.terminal, 'outcome': self.outcome, 'steps': int(len(self.inputs)),
             'sim_time_s': float(self.times[-1]), 'time_to_goal_s': reached_at,
-            'min_separation_m': float(self.min_separation_m.min()) if sc.n > 1 else None,
-            'min_separation_margin_m': float(self.min_margin_m.min()) if sc.n > 1 else None,
+            'min_separation_m': float(np.nanmin(self.min_separation_m)) if sc.n > 1 else None,   # NaN: not observed
+            'min_separation_margin_m': float(np.nanmin(self.min_margin_m)) if sc.n > 1 else None,
             'violations': len(self.violations), 'fallbacks': int(sum(fb.values())), 'fallback_kinds': dict(fb),
             'statuses': dict(counts),
             'step_ms_median': float(np.median(step_ms)) if step_ms.size else 0.0,

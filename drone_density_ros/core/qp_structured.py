@@ -258,7 +258,10 @@ class StructuredQP:
         stay on every step, so a solution is still feasible for the fine problem; only the
         optimum is over the coarser inputs.
     active_set_max_vars, active_set_iter : int
-        The warm active-set path is tried when N 3 H' <= ``active_set_max_vars`` (0: never),
+        The warm active-set path is tried when N 3 H' <= ``active_set_max_vars`` (0: never;
+        the default 800 covers N = 50, H = 5: measured at N = 25 it halves the nominal solve,
+        median 46 -> 13 ms; the braking QP, whose active set changes much from tick to tick,
+        runs it off),
         with at most ``active_set_iter`` Newton steps before the interior-point method takes over.
 
     Notes
@@ -275,7 +278,7 @@ class StructuredQP:
                  terminal_rest: bool = False, max_iter: int = 80, tol_feas: float = 1e-8, tol_gap: float = 1e-8,
                  tol_feas_reduced: float = 1e-4, tol_gap_reduced: float = 5e-5, warm_start: bool = True,
                  warm_mu: float = 1e-2, warm_margin: float = 1e-3, blas_threads: int | None = 1,
-                 active_set_max_vars: int = 240, active_set_iter: int = 12, input_block: int = 1):
+                 active_set_max_vars: int = 800, active_set_iter: int = 12, input_block: int = 1):
         self.input_block = int(input_block)
         if self.input_block < 1:
             raise ValueError(f'input_block: must be >= 1, got {input_block}')

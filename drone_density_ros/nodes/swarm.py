@@ -246,17 +246,22 @@ class Supervisor:
         t_end = self.outcome_summary['t'] if self.outcome_summary else (stats[-1]['t'] + sc.dt if stats else t0)
         stats = [s for s in stats if s['t'] < t_end - 1e-6]
         tick_times = [s['t'] for s in stats] + [t_end]
-        states = []
+        states, exact = [], []
         for t in tick_times:
-            row = []
+            row, key, hit = [], int(round(t * 1e6)), True
             for i in range(sc.n):
-                keys = [k for k in self.odom[i] if k <= int(round(t * 1e6)) + 1]
+                keys = [k for k in self.odom[i] if k <= key + 1]
                 # Before a drone's first odometry reached us it was at rest at its start (it waits for commands).
                 row.append(self.odom[i][max(keys)] if keys else sc.initial_state[i])
+                hit = hit and bool(keys) and max(keys) >= key - 1
             states.append(row)
+            exact.append(hit)
         st = np.array(states, dtype=float).reshape(-1, sc.n, 6)
-        seps = [min_separation(s[:, :3], sc.radii) for s in st]
-        viol = [(k, a, b, d) for k, s in enumerate(st) for a, b, d in violations(s[:, :3], sc.radii)]
+        # Separation only where every drone's state of that very tick arrived (an overloaded supervisor misses
+        # some; pairing states of different times would invent violations); NaN elsewhere.
+        nan = (float('nan'), float('nan'))
+        seps = [min_separation(s[:, :3], sc.radii) if ok else nan for s, ok in zip(st, exact)]
+        viol = [(k, a, b, d) for k, (s, ok) in enumerate(zip(st, exact)) if ok for a, b, d in violations(s[:, :3], sc.radii)]
         res = RunResult(
             scenario=sc, outcome=self.outcome or 'unknown', times=np.array(tick_times) - t0, states=st,
             inputs=np.array([s['u0'] for s in stats], dtype=float).reshape(-1, sc.n, 3),
@@ -277,7 +282,8 @@ class Supervisor:
                  'odom_rate_hz_median': float(np.median(rates)), 'odom_rate_hz_min': float(np.min(rates)),
                  'sim_seconds_per_wall_second': span / wall_s if wall_s > 0 else 0.0,
                  'stale_drones': sorted({i for s in stats for i in s.get('stale', [])}),
-                 'late_ticks': int(stats[-1].get('late_ticks', 0)) if stats else 0}
+                 'late_ticks': int(stats[-1].get('late_ticks', 0)) if stats else 0,
+                 'tick_states_complete_fraction': float(np.mean(exact)) if exact else 0.0}
         if self.last_summary:
             extra['bounds_live'] = {k: self.last_summary.get(k) for k in (
                 'packing_ratio', 'packing_finite_ratio', 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r',
