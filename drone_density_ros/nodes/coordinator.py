@@ -32,9 +32,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.metrics import stale_drones
 from ..core.mpc import JointMPC
 from ..core.prediction import propagate
-from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, Param, base_frame, cmd_plan_topic, cmd_topic,
-                     declare_parameters, goal_topic, input_plan_msg, json_default, odom_to_state, odom_topic, plan_topic,
-                     run_node, s_to_stamp, stamp_to_s)
+from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, Param, ParameterError, base_frame,
+                     cmd_plan_topic, cmd_topic, declare_parameters, goal_topic, input_plan_msg, json_default,
+                     odom_to_state, odom_topic, plan_topic, run_node, s_to_stamp, stamp_to_s)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -43,10 +43,11 @@ PARAMS = SWARM_PARAMS + [
           'stale (static obstacle)',
           1e-3, 1e6),
     Param('publish_goals', True, 'publish the scenario goals on /drone_<i>/goal (latched) at start'),
-    Param('publish_margin_s', 0.02, 'real time: a tick finished later than this before its commands take effect is '
-          'not published (every drone then carries on along the previous certified plan, together) [s]', 0.0, 10.0),
+    Param('publish_margin_s', -1.0, 'real time: a tick finished later than this before its commands take effect is '
+          'not published (every drone then carries on along the previous certified plan, together) [s]; the slack '
+          'the commands have to reach every drone (-1 = one control period)', -1.0, 10.0),
     Param('command_lead_s', -1.0, 'real time: commands take effect this long after the tick [s]; the MPC starts from '
-          'the state predicted for then (-1 = one control period)', -1.0, 10.0),
+          'the state predicted for then (-1 = two control periods: one to solve, one to deliver)', -1.0, 10.0),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
@@ -62,8 +63,11 @@ class Coordinator(Node):
         self.n, self.dt = sc.n, sc.dt
         self.lockstep = bool(p['lockstep'])
         self.stale_timeout = p['stale_timeout_s']
-        self.lead = 0.0 if self.lockstep else (self.dt if p['command_lead_s'] < 0 else p['command_lead_s'])
-        self.publish_margin = p['publish_margin_s']
+        self.lead = 0.0 if self.lockstep else (2 * self.dt if p['command_lead_s'] < 0 else p['command_lead_s'])
+        self.publish_margin = self.dt if p['publish_margin_s'] < 0 else p['publish_margin_s']
+        if not self.lockstep and self.publish_margin >= self.lead:
+            raise ParameterError(f"parameter 'publish_margin_s' = {self.publish_margin:g}: must be below the command lead "
+                                 f"({self.lead:g} s), or no tick could ever be published")
         self.sent: list[list] = [[] for _ in range(sc.n)]   # (t_effective, inputs (K, 3), dt) per drone: the prediction
         self.late_ticks = 0
         self.mpc = JointMPC.from_scenario(sc)
@@ -120,25 +124,32 @@ class Coordinator(Node):
     def on_clock_seen(self, msg: Clock) -> None:
         """Real time on a simulated clock: remember when (wall) which ROS time arrived, for :meth:`ros_now_s`."""
         self.clock_seen.append((time.monotonic(), stamp_to_s(msg.clock)))
-        if len(self.clock_seen) > 400:
-            del self.clock_seen[:200]
+        if len(self.clock_seen) > 2000:
+            del self.clock_seen[:1000]
 
     def ros_now_s(self) -> float:
         """ROS time now, also in the middle of a long callback.
 
         With ``use_sim_time`` the node's clock only moves when the executor takes a /clock
         message, which it cannot do while this node is solving; so ROS time is extrapolated
-        from the last /clock seen at the clock's measured rate (ROS seconds per wall second over
-        the last second or so). This is a latency estimate for the late-tick check only, never a
-        timer: every decision stays on ROS time.
+        from the /clock messages seen over the last few seconds: the clock runs at a constant
+        rate (ROS seconds per wall second, measured over that window), and the message taken
+        with the least delay fixes the offset (a message taken late only makes time look
+        earlier). A latency estimate for the late-tick check only, never a timer: every
+        decision stays on ROS time.
         """
-        if not self.use_sim_time or len(self.clock_seen) < 2:
+        seen = self.clock_seen
+        if not self.use_sim_time or len(seen) < 2:
             return self.now_s()
-        w1, t1 = self.clock_seen[-1]
-        old = [c for c in self.clock_seen if w1 - c[0] <= 1.0]
-        w0, t0 = old[0] if len(old) > 1 else self.clock_seen[-2]
-        rate = (t1 - t0) / (w1 - w0) if w1 > w0 else 1.0
-        return max(self.now_s(), t1 + max(rate, 0.0) * (time.monotonic() - w1))
+        w = np.array([c[0] for c in seen])
+        t = np.array([c[1] for c in seen])
+        keep = w >= w[-1] - 5.0
+        w, t = w[keep], t[keep]
+        if len(w) < 2 or w[-1] - w[0] <= 0 or t[-1] <= t[0]:
+            return self.now_s()
+        rate = (t[-1] - t[0]) / (w[-1] - w[0])
+        offset = float(np.max(t - rate * w))          # t = rate w + offset for the least delayed message
+        return max(self.now_s(), rate * time.monotonic() + offset)
 
     def on_odom(self, i: int, msg: Odometry) -> None:
         """Store drone i's state; in lock-step, try the tick."""

@@ -81,7 +81,10 @@ def node_specs(scenario_path: str, sc, args) -> list[dict]:
         waits += [f'/drone_{i}/plan:1' for i in range(sc.n)] + [f'/monitor/{k}:1' for k in FLOAT_TOPICS]
     specs.append({'exe': 'sim_clock', 'name': 'sim_clock', 'ns': '/',
                   'params': {'scenario': scenario_path, 'use_sim_time': False, 'mode': args.clock, 'rate': args.rate,
-                             'wait_for_subscribers': waits}})
+                             'wait_for_subscribers': waits,
+                             # /clock twice per physics step of ROS time: every node wakes for each clock message,
+                             # so a faster clock only burns the CPU the controller needs
+                             'publish_period_s': max(1e-4, min(1.0, physics_dt / (2.0 * args.rate)))}})
     return specs
 
 
