@@ -222,3 +222,28 @@ def test_every_node_answers_help():
     for name in ('drone_sim', 'coordinator', 'monitor', 'sim_clock', 'swarm'):
         res = subprocess.run([exe(name), '--help'], capture_output=True, text=True, timeout=60)
         assert res.returncode == 0 and 'usage' in res.stdout, name
+
+
+def test_input_plan_message_round_trip_and_bad_plans():
+    """cmd_plan as trajectory_msgs/MultiDOFJointTrajectory: inputs and stamps survive; bad plans name the problem."""
+    from drone_density_ros.nodes.common import input_plan_from_msg, input_plan_msg
+
+    u = np.array([[0.5, -1.0, 2.0], [0.0, 0.0, -3.0], [1e-3, 2e-3, 3e-3]])
+    msg = input_plan_msg(12.3, u, 0.1, 'drone_3/base_link')
+    assert msg.joint_names == ['drone_3/base_link'] and msg.header.frame_id == 'world'
+    t, back, step = input_plan_from_msg(msg)
+    assert t == pytest.approx(12.3) and step == pytest.approx(0.1) and np.array_equal(back, u)
+    bad = input_plan_msg(1.0, u, 0.1, 'drone_3/base_link')
+    bad.header.frame_id = 'map'
+    with pytest.raises(ValueError, match="frame 'map'"):
+        input_plan_from_msg(bad)
+    bad = input_plan_msg(1.0, u, 0.1, 'drone_3/base_link')
+    bad.points[1].accelerations[0].linear.x = float('nan')
+    with pytest.raises(ValueError, match='non-finite'):
+        input_plan_from_msg(bad)
+    bad = input_plan_msg(1.0, u, 0.1, 'drone_3/base_link')
+    bad.points[2].time_from_start.nanosec = 150_000_000
+    with pytest.raises(ValueError, match='evenly spaced'):
+        input_plan_from_msg(bad)
+    with pytest.raises(ValueError, match='no points'):
+        input_plan_from_msg(input_plan_msg(1.0, np.zeros((0, 3)), 0.1, 'x'))
