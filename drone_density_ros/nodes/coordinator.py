@@ -18,6 +18,7 @@ live drone's state for that tick has arrived, and then announces ``/coordinator/
 from __future__ import annotations
 
 import json
+import math
 import time
 
 import numpy as np
@@ -48,6 +49,8 @@ PARAMS = SWARM_PARAMS + [
           'the commands have to reach every drone (-1 = one control period)', -1.0, 10.0),
     Param('command_lead_s', -1.0, 'real time: commands take effect this long after the tick [s]; the MPC starts from '
           'the state predicted for then (-1 = two control periods: one to solve, one to deliver)', -1.0, 10.0),
+    Param('max_command_lead_s', -1.0, 'real time: when drones report commands that reached them late, the lead grows by '
+          'one period up to this [s] (-1 = five control periods)', -1.0, 10.0),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
@@ -65,6 +68,8 @@ class Coordinator(Node):
         self.stale_timeout = p['stale_timeout_s']
         self.lead = 0.0 if self.lockstep else (2 * self.dt if p['command_lead_s'] < 0 else p['command_lead_s'])
         self.publish_margin = self.dt if p['publish_margin_s'] < 0 else p['publish_margin_s']
+        self.max_lead = max(self.lead, 5 * self.dt if p['max_command_lead_s'] < 0 else p['max_command_lead_s'])
+        self.drone_late: dict[str, int] = {}       # late commands each drone reported (its /diagnostics)
         if not self.lockstep and self.publish_margin >= self.lead:
             raise ParameterError(f"parameter 'publish_margin_s' = {self.publish_margin:g}: must be below the command lead "
                                  f"({self.lead:g} s), or no tick could ever be published")
@@ -104,6 +109,7 @@ class Coordinator(Node):
         else:
             if self.use_sim_time:
                 self.create_subscription(Clock, '/clock', self.on_clock_seen, CLOCK_SUB)
+            self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 100)
             self.create_timer(self.dt, self.on_timer)
         self.get_logger().info(f'{self.n} drones, {sc.domain.kind}, H = {sc.mpc.horizon}, solver {sc.mpc.solver}, '
                                f'{"lock-step" if self.lockstep else f"every {self.dt:g} s"}')
@@ -121,9 +127,11 @@ class Coordinator(Node):
         msg.pose.orientation.w = 1.0
         return msg
 
-    def on_clock_seen(self, msg: Clock) -> None:
-        """Real time on a simulated clock: remember when (wall) which ROS time arrived, for :meth:`ros_now_s`."""
-        self.clock_seen.append((time.monotonic(), stamp_to_s(msg.clock)))
+    def on_clock_seen(self, msg: Clock, info) -> None:
+        """Real time on a simulated clock: remember when (the publisher's system time, from the DDS
+        source timestamp) which ROS time was published, for :meth:`ros_now_s`.
+        """
+        self.clock_seen.append((info['source_timestamp'] * 1e-9, stamp_to_s(msg.clock)))
         if len(self.clock_seen) > 2000:
             del self.clock_seen[:1000]
 
@@ -131,25 +139,25 @@ class Coordinator(Node):
         """ROS time now, also in the middle of a long callback.
 
         With ``use_sim_time`` the node's clock only moves when the executor takes a /clock
-        message, which it cannot do while this node is solving; so ROS time is extrapolated
-        from the /clock messages seen over the last few seconds: the clock runs at a constant
-        rate (ROS seconds per wall second, measured over that window), and the message taken
-        with the least delay fixes the offset (a message taken late only makes time look
-        earlier). A latency estimate for the late-tick check only, never a timer: every
-        decision stays on ROS time.
+        message, which it cannot do while this node is solving, and takes late when the
+        machine is busy; so ROS time is extrapolated from the /clock messages' publication
+        times (DDS source timestamps, this host's system clock) at the clock's rate measured
+        over the last few seconds. A latency estimate for the late-tick check and the tick
+        time only, never a timer: every decision stays on ROS time.
         """
         seen = self.clock_seen
         if not self.use_sim_time or len(seen) < 2:
             return self.now_s()
         w = np.array([c[0] for c in seen])
         t = np.array([c[1] for c in seen])
-        keep = w >= w[-1] - 5.0
+        keep = (w >= w[-1] - 5.0) & (t > t.min())     # not the messages of a clock held before it started
+        if keep.sum() < 2:
+            return max(self.now_s(), float(t[-1]))
         w, t = w[keep], t[keep]
         if len(w) < 2 or w[-1] - w[0] <= 0 or t[-1] <= t[0]:
-            return self.now_s()
+            return max(self.now_s(), float(t[-1]))
         rate = (t[-1] - t[0]) / (w[-1] - w[0])
-        offset = float(np.max(t - rate * w))          # t = rate w + offset for the least delayed message
-        return max(self.now_s(), rate * time.monotonic() + offset)
+        return max(self.now_s(), float(t[-1] + rate * (time.time() - w[-1])))
 
     def on_odom(self, i: int, msg: Odometry) -> None:
         """Store drone i's state; in lock-step, try the tick."""
@@ -184,6 +192,32 @@ class Coordinator(Node):
             return
         self._maybe_lockstep_tick()
 
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """Real time: a drone reporting more late commands makes the commands take effect one period later.
+
+        A command that reaches a drone after it was due is dropped there, and that drone then
+        follows an older certified plan than the others (not certified together); a longer
+        lead gives the graph more time to deliver. It only grows, up to ``max_command_lead_s``
+        (commands must keep increasing stamps), and the publish margin grows with it.
+        """
+        grew = False
+        for st in msg.status:
+            if not (st.name.startswith('drone_') and st.name.endswith('/sim')):
+                continue
+            late = next((kv.value for kv in st.values if kv.key == 'late_commands'), '0')
+            late = int(late) if late.isdigit() else 0
+            grew = grew or late > self.drone_late.get(st.name, 0)
+            self.drone_late[st.name] = max(late, self.drone_late.get(st.name, 0))
+        if grew and self.lead + self.dt <= self.max_lead + 1e-9:
+            self.lead += self.dt
+            self.publish_margin += self.dt
+            self.get_logger().warning(f'drones report {sum(self.drone_late.values())} commands that reached them late; '
+                                      f'commands now take effect {self.lead:.2f} s after the tick')
+        elif grew:
+            self.get_logger().error(f'drones report {sum(self.drone_late.values())} late commands at the longest lead '
+                                    f'({self.lead:.2f} s): they follow different plans, separation is not certified',
+                                    throttle_duration_sec=5.0)
+
     def on_missing(self, msg: String) -> None:
         """Lock-step: the drones the clock no longer waits for (they are frozen obstacles until back)."""
         try:
@@ -194,7 +228,7 @@ class Coordinator(Node):
 
     def on_timer(self) -> None:
         """Real time: one control tick every dt of ROS time, on the grid t = k dt the simulators step on."""
-        t = round(self.now_s() / self.dt) * self.dt
+        t = math.floor(self.ros_now_s() / self.dt + 1e-6) * self.dt      # the tick of now, not of the last /clock taken
         if self.last_tick_t is not None and t <= self.last_tick_t + 1e-9:
             return
         if any(s is None for s in self.states):
@@ -293,7 +327,8 @@ class Coordinator(Node):
     def _publish_stats(self, res, t: float, stale, published: bool = True) -> None:
         if self.t_start is None:
             self.t_start = t
-        stats = {'tick': self.tick, 't': t, 't_start': self.t_start, 't_effective': t + self.lead, 'status': res.status,
+        stats = {'tick': self.tick, 't': t, 't_start': self.t_start, 't_effective': t + self.lead,
+                 'command_lead_s': self.lead, 'status': res.status,
                  'fallback': res.fallback, 'verified': res.verified,
                  'solver_status': res.solver_status, 'solve_time_ms': res.solve_time_s * 1000.0,
                  'iterations': res.iterations, 'pairs_kept': res.pairs_kept,

@@ -211,6 +211,9 @@ class Supervisor:
         self.node.create_subscription(String, '/coordinator/stats', self._on_stats, HISTORY_SUB)
         self.node.create_subscription(String, '/monitor/summary', self._on_summary, 50)
         self.node.create_subscription(String, '/monitor/outcome', self._on_outcome, LATCHED)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.drone_counts: dict[str, dict[str, int]] = {}     # drone_<i>/sim -> its counters (late commands, ...)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
 
     def _on_stats(self, m):
         try:
@@ -227,6 +230,13 @@ class Supervisor:
         if s.get('outcome', 'running') != 'running' and self.outcome_summary is None:
             self.outcome_summary = s
             self.outcome = s['outcome']
+
+    def _on_diagnostics(self, m):
+        for st in m.status:
+            if st.name.startswith('drone_') and st.name.endswith('/sim'):
+                vals = {kv.key: kv.value for kv in st.values}
+                self.drone_counts[st.name] = {k: int(vals[k]) for k in ('late_commands', 'braking_timeouts',
+                                                                        'rejected_commands') if vals.get(k, '').isdigit()}
 
     def _on_outcome(self, m):
         if m.data != 'running' and self.outcome is None:
@@ -286,7 +296,10 @@ class Supervisor:
                  'sim_seconds_per_wall_second': span / wall_s if wall_s > 0 else 0.0,
                  'stale_drones': sorted({i for s in stats for i in s.get('stale', [])}),
                  'late_ticks': int(stats[-1].get('late_ticks', 0)) if stats else 0,
-                 'tick_states_complete_fraction': float(np.mean(exact)) if exact else 0.0}
+                 'tick_states_complete_fraction': float(np.mean(exact)) if exact else 0.0,
+                 # commands that reached a drone after they were due (real time): that drone then followed an older
+                 # certified plan than the others, which is not certified together (last reports, 1 Hz)
+                 'late_commands': int(sum(c.get('late_commands', 0) for c in self.drone_counts.values()))}
         if self.last_summary:
             extra['bounds_live'] = {k: self.last_summary.get(k) for k in (
                 'packing_ratio', 'packing_finite_ratio', 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r',
