@@ -101,7 +101,7 @@ class Coordinator(Node):
             for i in range(self.n):
                 self.goal_pubs[i].publish(self._goal_msg(self.goals[i]))
         self.missing: set[int] = set()
-        self.clock_seen: list[tuple[float, float]] = []   # (wall monotonic [s], ROS time [s]) of recent /clock
+        self.clock_seen: list[tuple[float, float]] = []   # (publication system time [s], ROS time [s]) of /clock
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)

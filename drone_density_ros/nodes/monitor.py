@@ -124,7 +124,7 @@ class Monitor(Node):
         """Store the state and check drone i's separation to every other drone at the same stamp.
 
         Messages of different drones arrive in any order (one DDS reader each), so states are
-        kept per stamp for ``HISTORY_S`` of ROS time: a pair is checked by whichever of its two
+        kept per stamp (the last ``HISTORY_TICKS`` of each drone): a pair is checked by whichever of its two
         states arrives second, and a lock-step tick is evaluated once all of its states are in.
         """
         x = odom_to_state(msg)
