@@ -164,7 +164,7 @@ class JointMPC:
         self.n = self.radii.size
         # separation_margin_m: every pair plans (and is checked) at r_k + r_l + margin, every ball at r + margin / 2
         # from the boundary; the results' margins are measured against these planning radii.
-        margin = float(getattr(settings, 'separation_margin_m', 0.0))
+        margin = float(settings.separation_margin_m)
         if not (math.isfinite(margin) and margin >= 0):
             raise ValueError(f'mpc.separation_margin_m: must be a non-negative number, got {margin}')
         self.radii = self.radii + 0.5 * margin

@@ -21,7 +21,8 @@ __all__ = [
     'RELIABLE', 'RELIABLE_DEEP',
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
-    's_to_stamp', 'odom_to_state', 'fill_odom', 'input_plan_msg', 'input_plan_from_msg', 'run_node', 'json_default',
+    's_to_stamp', 'odom_to_state', 'fill_odom', 'input_plan_msg', 'input_plan_from_msg', 'drone_sim_counters', 'run_node',
+    'json_default',
 ]
 
 WORLD_FRAME = 'world'
@@ -247,6 +248,17 @@ def input_plan_from_msg(msg) -> tuple[float, np.ndarray, float]:
     if abs(t[0]) > 1e-9 or (len(t) > 1 and (step <= 0 or np.abs(np.diff(t) - step).max() > 1e-6)):
         raise ValueError('points must start at time_from_start 0 and be evenly spaced')
     return stamp_to_s(msg.header.stamp), u, step
+
+
+def drone_sim_counters(msg) -> dict[str, dict[str, int]]:
+    """The integer counters (``late_commands``, ``rejected_commands``, clamps, ...) that each
+    ``drone_sim`` reports on ``/diagnostics`` (status ``drone_<i>/sim``), by status name.
+    """
+    out = {}
+    for st in msg.status:
+        if st.name.startswith('drone_') and st.name.endswith('/sim'):
+            out[st.name] = {kv.key: int(kv.value) for kv in st.values if kv.value.isdigit()}
+    return out
 
 
 def json_default(obj):

@@ -34,7 +34,7 @@ from ..core.metrics import stale_drones
 from ..core.mpc import JointMPC
 from ..core.prediction import propagate
 from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, Param, ParameterError, base_frame,
-                     cmd_plan_topic, cmd_topic, declare_parameters, goal_topic, input_plan_msg, json_default,
+                     cmd_plan_topic, cmd_topic, declare_parameters, drone_sim_counters, goal_topic, input_plan_msg, json_default,
                      odom_to_state, odom_topic, plan_topic, run_node, s_to_stamp, stamp_to_s)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
@@ -151,11 +151,9 @@ class Coordinator(Node):
         w = np.array([c[0] for c in seen])
         t = np.array([c[1] for c in seen])
         keep = (w >= w[-1] - 5.0) & (t > t.min())     # not the messages of a clock held before it started
-        if keep.sum() < 2:
-            return max(self.now_s(), float(t[-1]))
         w, t = w[keep], t[keep]
         if len(w) < 2 or w[-1] - w[0] <= 0 or t[-1] <= t[0]:
-            return max(self.now_s(), float(t[-1]))
+            return max(self.now_s(), float(t[-1]) if len(t) else 0.0)
         rate = (t[-1] - t[0]) / (w[-1] - w[0])
         return max(self.now_s(), float(t[-1] + rate * (time.time() - w[-1])))
 
@@ -201,13 +199,10 @@ class Coordinator(Node):
         (commands must keep increasing stamps), and the publish margin grows with it.
         """
         grew = False
-        for st in msg.status:
-            if not (st.name.startswith('drone_') and st.name.endswith('/sim')):
-                continue
-            late = next((kv.value for kv in st.values if kv.key == 'late_commands'), '0')
-            late = int(late) if late.isdigit() else 0
-            grew = grew or late > self.drone_late.get(st.name, 0)
-            self.drone_late[st.name] = max(late, self.drone_late.get(st.name, 0))
+        for name, counts in drone_sim_counters(msg).items():
+            late = counts.get('late_commands', 0)
+            grew = grew or late > self.drone_late.get(name, 0)
+            self.drone_late[name] = max(late, self.drone_late.get(name, 0))
         if grew and self.lead + self.dt <= self.max_lead + 1e-9:
             self.lead += self.dt
             self.publish_margin += self.dt

@@ -192,7 +192,7 @@ class Supervisor:
         from rclpy.parameter import Parameter
         from std_msgs.msg import String
 
-        from .common import LATCHED, HISTORY_SUB, odom_to_state, odom_topic, stamp_to_s
+        from .common import HISTORY_SUB, LATCHED, drone_sim_counters, odom_to_state, odom_topic, stamp_to_s
 
         self.sc = sc
         self.node = Node('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
@@ -202,6 +202,7 @@ class Supervisor:
         self.outcome_summary: dict | None = None
         self.last_summary: dict | None = None
         self._stamp = stamp_to_s
+        self._counters = drone_sim_counters
 
         def on_odom(i, m):
             self.odom[i][int(round(stamp_to_s(m.header.stamp) * 1e6))] = odom_to_state(m)
@@ -232,11 +233,7 @@ class Supervisor:
             self.outcome = s['outcome']
 
     def _on_diagnostics(self, m):
-        for st in m.status:
-            if st.name.startswith('drone_') and st.name.endswith('/sim'):
-                vals = {kv.key: kv.value for kv in st.values}
-                self.drone_counts[st.name] = {k: int(vals[k]) for k in ('late_commands', 'braking_timeouts',
-                                                                        'rejected_commands') if vals.get(k, '').isdigit()}
+        self.drone_counts.update(self._counters(m))
 
     def _on_outcome(self, m):
         if m.data != 'running' and self.outcome is None:
@@ -365,7 +362,7 @@ def run_swarm(args) -> int:
                 error = f'no coordinator tick within {args.startup_timeout:g} s of wall time (see {out / "logs"})'
                 break
             if graph is not None:
-                dead = {k: c for k, c in graph.dead().items() if not k.startswith('drone_') and k != 'recorder'}
+                dead = {k: c for k, c in graph.dead().items() if not k.startswith('drone_')}
                 if dead:
                     error = f'node process(es) exited: {dead} (see {out / "logs"})'
                     break
