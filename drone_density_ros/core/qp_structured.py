@@ -153,6 +153,26 @@ class _SparseOp:
             _st.csr_matvec(self.m, self.n, self.indptr, self.indices, self.data, np.ascontiguousarray(x[i]), y[i])
         return y
 
+    def dense_rows(self, rows, out, scale=None, touch=None, block=1):
+        """Add rows ``rows`` of G (times ``scale`` per row, if given) into the dense ``out`` (len(rows), n).
+
+        ``touch`` (len(rows), n // block), if given, is set True where a row has an entry in a
+        column block.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        start = self.indptr[rows]
+        cnt = self.indptr[rows + 1] - start
+        total = int(cnt.sum())
+        if total == 0:
+            return
+        rid = np.repeat(np.arange(rows.size), cnt)
+        idx = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt - start, cnt)
+        val = self.data[idx] if scale is None else self.data[idx] * np.asarray(scale, float)[rid]
+        col = self.indices[idx]
+        out[rid, col] += val                                   # (row, column) pairs are unique within a row set
+        if touch is not None:
+            touch[rid, col // block] = True
+
     def rmv(self, z):
         """G' z for z (m,) or (k, m)."""
         if self.csr is not None:
@@ -216,6 +236,28 @@ class _BlasThreads:
             for (_, put), k in zip(cls._libs, old):
                 if k > n:
                     put(int(k))
+
+
+def _schur_blocks(A3, Hinv, touch):
+    """``A H^-1 A'`` (na, na) for A given per drone block, A3 (na, n, b), and H^-1 block-diagonal, (n, b, b);
+    ``touch`` (na, n) marks the nonzero blocks of A.
+
+    Each row of A touches one or two drones, so the product is summed per drone over the rows
+    that touch it (padded to the busiest drone) rather than formed densely (na^2 n b flops).
+    """
+    na, n, b = A3.shape
+    k_id, r_id = np.nonzero(touch.T)                       # sorted by drone, rows ascending
+    cnt = np.bincount(k_id, minlength=n)
+    width = int(cnt.max(initial=0))
+    slot = np.arange(k_id.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    Ak = np.zeros((n, width, b))
+    Ak[k_id, slot] = A3[r_id, k_id]
+    rows = np.full((n, width), na)                         # padding goes to a dummy row na
+    rows[k_id, slot] = r_id
+    Sk = np.matmul(np.matmul(Ak, Hinv), Ak.transpose(0, 2, 1))
+    flat = (rows[:, :, None] * (na + 1) + rows[:, None, :]).ravel()
+    S = np.bincount(flat, weights=Sk.ravel(), minlength=(na + 1) ** 2).reshape(na + 1, na + 1)
+    return np.ascontiguousarray(S[:na, :na])
 
 
 def _inf(a) -> float:
@@ -341,6 +383,7 @@ class StructuredQP:
         Hs = Sp.T @ (qpos[:, None] * Sp) + qv * Sv.T @ Sv + r * np.eye(H)
         self.Pm = 2.0 * T.T @ Hs @ T                           # per drone and axis (H' x H')
         self.Pblk_flat = np.kron(self.Pm, np.eye(3)).ravel()
+        self._Pinv = np.linalg.inv(np.kron(self.Pm, np.eye(3)))  # H^-1 of a drone without active cones
         # linear cost: q = 2 T'[Hs c + Sp' Qp (pf - g) + qv Sv' 1 v0]
         self.Lc = 2.0 * T.T @ Hs
         self.Lp = 2.0 * T.T @ Sp.T * qpos[None, :]
@@ -688,17 +731,14 @@ class StructuredQP:
         n, hw, ml, nq, nc = self.n, self.hw, self.ml, self.nq, self.nc
         m3 = 3 * hw
         G = self.G
-        D = np.zeros((self.m, self.nx))
-        D[np.repeat(np.arange(self.m), np.diff(G.indptr)), G.indices] = G.data
-        Gl, G1 = D[:ml], D[nc:]
         hl, h1 = self.hvec[:ml], self.hvec[nc:].reshape(3, nq)
         Pm, q, shp = self.Pm, self.q, (n, hw, 3)
         lam, alpha = np.maximum(lam, 0.0), np.maximum(alpha, 0.0)
-        Bw = np.zeros((n, 6, self.nrow))
         prev, seen = None, set()
         for it in range(1, self.active_set_iter + 1):
-            s = hl - Gl @ w
-            y = h1 - (G1 @ w).reshape(3, nq)
+            Gw = G.mv(w)
+            s = hl - Gw[:ml]
+            y = h1 - Gw[nc:].reshape(3, nq)
             rho2 = np.add.reduce(y * y, axis=0)
             iL = np.flatnonzero(lam > s)
             iQ = np.flatnonzero(alpha + 0.5 * (rho2 - 1.0) > 0.0)
@@ -711,25 +751,36 @@ class StructuredQP:
                 return None, 'ActiveSetFailed', it
             seen.add(key)
             prev = key
-            # Newton step for this active set
-            Bw[:, _DIAG6, :self.nsoc] = (np.maximum(alpha, 0.0).reshape(n, self.nsoc) * self.inv_t2)[:, None, :]
-            try:
-                Hinv = np.linalg.inv((Bw.reshape(n, -1) @ self.Qd + self.Pblk_flat).reshape(n, m3, m3))
-            except np.linalg.LinAlgError:
-                break
-            A = np.concatenate([Gl[iL], -np.einsum('aq,aqj->qj', y[:, iQ], G1.reshape(3, nq, -1)[:, iQ])])
+            # Newton step for this active set. H^-1 per drone: P^-1 unless one of its cones is active.
+            Hinv = np.empty((n, m3, m3))
+            Hinv[...] = self._Pinv
+            alpha_d = np.maximum(alpha, 0.0).reshape(n, self.nsoc)
+            hot = np.flatnonzero(alpha_d.max(axis=1) > 0.0)
+            if hot.size:
+                Bw = np.zeros((hot.size, 6, self.nrow))
+                Bw[:, _DIAG6, :self.nsoc] = (alpha_d[hot] * self.inv_t2[hot])[:, None, :]
+                try:
+                    Hinv[hot] = np.linalg.inv((Bw.reshape(hot.size, -1) @ self.Qd + self.Pblk_flat).reshape(-1, m3, m3))
+                except np.linalg.LinAlgError:
+                    break
+            # active gradients A: orthant rows of G, and -sum_a y_a G1_a for the active cones
+            na = iL.size + iQ.size
+            A = np.zeros((na, self.nx))
+            touch = np.zeros((na, n), bool)
+            G.dense_rows(iL, A[:iL.size], touch=touch[:iL.size], block=m3)
+            for a in range(3):
+                G.dense_rows(nc + a * nq + iQ, A[iL.size:], -y[a, iQ], touch[iL.size:], m3)
             r = -((Pm @ w.reshape(shp)).ravel() + q)
-            na = len(A)
             if na:
-                X = np.matmul(A.reshape(na, n, m3).transpose(1, 0, 2), Hinv).transpose(1, 0, 2).reshape(na, -1)
-                S = X @ A.T
+                S = _schur_blocks(A.reshape(na, n, m3), Hinv, touch)  # A H^-1 A'
                 cS, info = dpotrf(S, lower=1, overwrite_a=0)
                 if info != 0:                                  # dependent active gradients: regularise once
                     S.flat[::na + 1] += 1e-10 * float(S.diagonal().max())
                     cS, info = dpotrf(S, lower=1, overwrite_a=1)
                     if info != 0:
                         return None, 'ActiveSetFailed', it
-                mu = dpotrs(cS, X @ r + np.concatenate([-s[iL], 0.5 * (rho2[iQ] - 1.0)]), lower=1)[0]
+                Hr = np.matmul(Hinv, r.reshape(n, m3, 1)).ravel()
+                mu = dpotrs(cS, A @ Hr + np.concatenate([-s[iL], 0.5 * (rho2[iQ] - 1.0)]), lower=1)[0]
                 r -= A.T @ mu
             else:
                 mu = np.zeros(0)
