@@ -7,6 +7,7 @@ from conftest import CONFIG
 from drone_density_ros.core.domain import Sphere, cube
 from drone_density_ros.core.engine import simulate
 from drone_density_ros.core.mpc import STATUSES, JointMPC
+from drone_density_ros.core.prediction import braking_plan, rollout
 from drone_density_ros.core.safety import SEPARATION_TOL_M, check_plan
 from drone_density_ros.core.scenario import MPCSettings, load_scenario, scenario_from_dict
 from drone_density_ros.core.validation import ConfigError
@@ -122,8 +123,76 @@ def test_far_pairs_are_pruned():
     st[:, :3] = [[1.0, 1.0, 1.0], [3.5, 1.0, 1.0], [19.0, 19.0, 19.0]]
     mpc = JointMPC(np.ones(3), cube(20.0), 2.5, 3.0, 0.1, MPCSettings())
     res = mpc.solve(st, st[:, :3])
-    # Only (0, 1) can meet: the others are more than 2 + 2 H dt v_max = 4.5 m apart.
+    # Only (0, 1) can meet: at rest, the others are more than 2 + u_max (H dt)^2 = 2.75 m apart.
     assert res.pairs_kept == 1 and res.pairs_total == 3
+    # 2.8 m apart at rest: out of reach; closing at 1 m/s each: in reach
+    st[1, 0] = 3.8
+    assert len(mpc.kept_pairs(st)) == 0
+    st[0, 3], st[1, 3] = 1.0, -1.0
+    assert list(mpc.kept_pairs(st)) == [0]
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_pruned_pairs_cannot_touch_whatever_the_inputs(seed):
+    """The reach rule of kept_pairs is exact: no inputs within u_max bring a left-out pair within r_k + r_l."""
+    rng = np.random.default_rng(seed)
+    n, h, dt, v, u = 12, int(rng.integers(3, 11)), 0.1, 2.5, 3.0
+    mpc = JointMPC(np.full(n, 1.0), cube(12.0), v, u, dt, MPCSettings(horizon=h))
+    x = np.hstack([rng.uniform(0, 12, (n, 3)), rng.normal(size=(n, 3))])
+    x[:, 3:] *= rng.uniform(0, v, (n, 1)) / np.linalg.norm(x[:, 3:], axis=1, keepdims=True)
+    out = np.setdiff1d(np.arange(len(mpc._pairs_all)), mpc.kept_pairs(x))
+    i, j = mpc._pairs_all[out].T
+    hdt = dt * np.arange(1, h + 1)
+    for _ in range(20):   # the worst inputs: both accelerate at u_max straight at each other, plus random ones
+        toward = x[j, None, :3] - x[i, None, :3] + hdt[None, :, None] * (x[j, None, 3:] - x[i, None, 3:])
+        toward /= np.linalg.norm(toward, axis=-1, keepdims=True)
+        dev = rng.normal(size=(len(out), h, 3)) * 0.3
+        ui = u * (toward + dev) / np.linalg.norm(toward + dev, axis=-1, keepdims=True)
+        inputs = np.zeros((len(out), 2, h, 3))
+        inputs[:, 0], inputs[:, 1] = ui, -ui
+        # positions under those inputs (exact double integrator, speed not limited: a superset of the reachable set)
+        p0 = np.stack([x[i, :3], x[j, :3]], axis=1)
+        v0 = np.stack([x[i, 3:], x[j, 3:]], axis=1)
+        pos = p0[:, :, None] + hdt[None, None, :, None] * v0[:, :, None]
+        for step in range(h):
+            pos[:, :, step:] += (dt ** 2) * ((np.arange(step, h) - step + 0.5)[None, None, :, None]) * inputs[:, :, step:step + 1]
+        gap = np.linalg.norm(pos[:, 0] - pos[:, 1], axis=-1) - 2.0
+        assert gap.min(initial=np.inf) > 0
+
+
+def head_on_among_hovering(hover_y):
+    """Two drones head-on (closing at 5 m/s, 0.8 m off the line: too close to stop in line) among six hovering."""
+    x = np.zeros((8, 6))
+    x[:6, :3] = [[2.0, 5 - hover_y, 5.0], [2.0, 5 + hover_y, 5.0], [5.0, 5 - hover_y, 5.0], [5.0, 5 + hover_y, 5.0],
+                 [8.0, 5 - hover_y, 5.0], [8.0, 5 + hover_y, 5.0]]
+    x[6:, :3] = [[3.2, 5.0, 5.0], [6.8, 5.8, 5.0]]
+    x[6, 3], x[7, 3] = 2.5, -2.5
+    mpc = JointMPC(np.ones(8), cube(10.0), 2.5, 3.0, 0.1, MPCSettings())
+    mpc._frozen = np.zeros(8, bool)
+    lin = rollout(x, braking_plan(x, mpc.brake_steps(x), 3.0, 0.1), 0.1)[:, 1:, :3]
+    assert list(np.flatnonzero(mpc._straight_unsafe(lin, np.arange(len(mpc._pairs_all))))) == [6, 7]
+    return x, mpc
+
+
+def test_braking_plan_steers_only_the_drones_straight_braking_leaves_unsafe():
+    """Only the two steer (the braking QP over them, the others fixed obstacles), and the plan passes the
+    true check over all drones."""
+    x, mpc = head_on_among_hovering(3.3)
+    plan = mpc._brake_plan(x, accept=lambda u: mpc._check(x, u).ok)
+    assert plan is not None and mpc._check(x, plan).ok
+    assert mpc.counters['brake_qp_subset'] == 1
+    assert np.all(plan[:6] == 0.0)                             # the hovering drones stay put (they brake straight)
+    assert np.abs(plan[6:, :, 1:]).max() > 0.1                # the two swerve out of the line
+
+
+def test_braking_plan_moves_the_others_when_the_two_alone_cannot_stop():
+    """Hovering drones 2.8 m off the line leave the two no room: the QP over the two is infeasible, the
+    one over all drones moves the hovering ones aside."""
+    x, mpc = head_on_among_hovering(2.8)
+    plan = mpc._brake_plan(x, accept=lambda u: mpc._check(x, u).ok)
+    assert plan is not None and mpc._check(x, plan).ok
+    assert mpc.counters['brake_qp_subset'] == 0
+    assert np.abs(plan[:6]).max() > 0.01
 
 
 def test_sphere_domain_keeps_balls_inside():

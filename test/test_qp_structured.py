@@ -74,7 +74,9 @@ def random_problem(seed):
                float(rng.uniform(0, 5)) * (seed % 4 == 0))
     mpc = JointMPC(radii, dom, v_max, u_max, dt, MPCSettings(horizon=h, terminal='rest' if rest else 'none'))
     guess = rng.uniform(-1, 1, (n, h, 3)) * u_max / np.sqrt(3)
-    pair_idx = mpc.kept_pairs(x0)
+    # every pair that can meet at speeds <= v_max (the coarse rule: more rows than JointMPC.kept_pairs keeps)
+    i, j = mpc._pairs_all.T
+    pair_idx = np.flatnonzero(np.linalg.norm(x0[i, :3] - x0[j, :3], axis=1) <= radii[i] + radii[j] + 2 * h * dt * v_max)
     normals = mpc.normals(rollout(x0, guess, dt)[:, 1:, :3], pair_idx)
     args = (radii, dom, h, dt, v_max, u_max, *weights)
     return args, dict(terminal_rest=rest), (x0, goals, mpc._pairs_all[pair_idx], normals)
@@ -182,6 +184,56 @@ def test_need_and_frozen_as_in_convexqp():
     assert np.all(sol.inputs[frozen] == 0.0)
     check_feasible(args, kw['terminal_rest'], (x0, goals, pairs, normals), sol.inputs, need=need)
     assert np.max(np.abs(sol.inputs - ref.inputs)) <= ABS_INPUT * max(1.0, args[5])
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_obstacle_rows_are_the_pairs_with_fixed_drones(seed):
+    """Solving over some drones with one-drone rows against the others' fixed trajectories is the joint
+    problem with those others held fixed: here frozen at rest (zero input), as ConvexQP states it. Every
+    free drone's goal is a fixed drone's position, so the obstacle rows bind."""
+    rng = np.random.default_rng(seed)
+    n, h, rest = int(rng.integers(4, 11)), int(rng.integers(4, 9)), seed % 2 == 1
+    dom = cube(6.0)
+    radii = np.full(n, 0.6) * rng.uniform(0.8, 1.0, n)
+    starts, _ = generate_drones('random', dom, radii, seed=seed, margin_m=0.05)
+    fixed = np.zeros(n, bool)
+    fixed[rng.permutation(n)[:n // 2]] = True
+    x0 = np.hstack([starts, np.zeros((n, 3))])
+    goals = x0[:, :3].copy()
+    fx = np.flatnonzero(fixed)
+    for k in np.flatnonzero(~fixed):                          # the nearest fixed drone, flying at it at 1.5 m/s
+        goals[k] = x0[fx[np.argmin(np.linalg.norm(x0[fx, :3] - x0[k, :3], axis=1))], :3]
+        x0[k, 3:] = 1.5 * (goals[k] - x0[k, :3]) / np.linalg.norm(goals[k] - x0[k, :3])
+    i, j = np.triu_indices(n, 1)
+    keep = ~(fixed[i] & fixed[j])                             # rows between two fixed drones are constants: left out
+    pairs = np.stack([i[keep], j[keep]], axis=1)
+    d = x0[pairs[:, 0], :3] - x0[pairs[:, 1], :3]
+    normals = np.repeat((d / np.linalg.norm(d, axis=1, keepdims=True))[:, None], h, axis=1)
+    args = (radii, dom, h, 0.1, 2.5, 3.0, 60.0, 1.0, 0.1)
+    kw = dict(terminal_rest=rest)
+    ref = reference(*args, **kw).solve(x0, goals, pairs, normals, None, fixed)
+    assert ref.status in ('Solved', 'PrimalInfeasible')
+    k, l = pairs[:, 0], pairs[:, 1]
+    assert ref.status != 'Solved' or any(fixed[a] != fixed[b] for a, b, _ in ref.active_separation), 'weak instance'
+    sub = np.flatnonzero(~fixed)
+    index = np.full(n, -1)
+    index[sub] = np.arange(len(sub))
+    inner = ~fixed[k] & ~fixed[l]
+    a, b = ~fixed[k] & fixed[l], fixed[k] & ~fixed[l]
+    need = radii[k] + radii[l]
+    obs_n = np.concatenate([normals[a], -normals[b]])
+    p_fixed = np.concatenate([x0[l[a], :3], x0[k[b], :3]])[:, None, :]
+    obstacles = (np.concatenate([index[k[a]], index[l[b]]]), obs_n,
+                 np.concatenate([need[a], need[b]])[:, None] + np.sum(obs_n * p_fixed, axis=-1))
+    sol = StructuredQP(radii[sub], *args[1:], **kw).solve(
+        x0[sub], goals[sub], np.stack([index[k[inner]], index[l[inner]]], axis=1), normals[inner], obstacles=obstacles)
+    assert sol.status == ref.status
+    if ref.status != 'Solved':
+        return
+    assert np.max(np.abs(sol.inputs - ref.inputs[sub])) <= ABS_INPUT * args[5]
+    full = np.zeros((n, h, 3))
+    full[sub] = sol.inputs
+    check_feasible(args, rest, (x0, goals, pairs, normals), full)
 
 
 def two_drone_args(h=10, rest=True):

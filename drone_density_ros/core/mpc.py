@@ -61,6 +61,13 @@ verified; ``solver_error``: the solver failed otherwise and no fallback verified
 
 FALLBACKS = ('shifted_plan', 'brake_plan', 'brake')
 
+BRAKE_QP_CACHE = 12
+"""Braking QPs kept built (by horizon and drone subset radii): all drones and the recent subset sizes."""
+
+BRAKE_ROW_SLACK_M = 1.0
+"""Pairs of the braking problem over a subset get QP rows when straight braking brings them within this
+distance [m] of contact (all pairs are checked exactly; see :meth:`JointMPC._brake_subset`)."""
+
 BRAKE_INPUT_BLOCK = 2
 """Steps per input of the braking QP (move blocking, :class:`.qp_structured.StructuredQP`
 ``input_block``): half the variables, an eighth of the factorisation; its constraints, and the
@@ -180,7 +187,7 @@ class JointMPC:
         w = rng.normal(size=(len(i), 3))
         self._tilt_dirs = w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-12)
         self.backend = self._make_backend(settings.solver)
-        self._brake_qp: dict = {}      # braking QPs by horizon [steps]
+        self._brake_qp: dict = {}      # braking QPs by (horizon [steps], radii), least recently used first
         self.prev_plan: np.ndarray | None = None
         self.counters: Counter = Counter()
         self.infeasible_streak = 0
@@ -237,13 +244,20 @@ class JointMPC:
     def kept_pairs(self, states: np.ndarray) -> np.ndarray:
         """Indices into all pairs that can come within r_k + r_l during the horizon.
 
-        A pair is left out when its distance exceeds r_k + r_l + 2 H dt v_max: at speeds
-        <= v_max neither can close that gap within the horizon.
+        Under ||u|| <= u_max a drone stays within u_max (h dt)^2 / 2 of its free flight
+        p + h dt v at step h (Section 3.1: p(h) - p_free(h) = dt^2 sum_j (h - j - 1/2) u_j), so
+        a pair whose free-flight distance exceeds r_k + r_l + u_max (h dt)^2 at every step
+        h = 1..H cannot touch within the horizon and is left out: the QP's solution cannot
+        violate its true constraint. This contains the coarser speed rule (distance >
+        r_k + r_l + 2 H dt v_max); for the paper's numbers (H = 5) it keeps pairs within
+        2.75 m instead of 4.5 m of each other.
         """
-        p = states[:, :3]
+        x = states
         i, j = self._pairs_all[:, 0], self._pairs_all[:, 1]
-        dist = np.linalg.norm(p[i] - p[j], axis=1)
-        return np.flatnonzero(dist <= self._need + 2 * self.horizon * self.dt * self.v_max + 1e-9)
+        hdt = self.dt * np.arange(1, self.horizon + 1)
+        rel = x[i, None, :3] - x[j, None, :3] + hdt[None, :, None] * (x[i, None, 3:] - x[j, None, 3:])
+        gap = np.linalg.norm(rel, axis=-1) - self.u_max * hdt[None, :] ** 2 - self._need[:, None]
+        return np.flatnonzero(gap.min(axis=1, initial=np.inf) <= 1e-9)
 
     def normals(self, plan_positions: np.ndarray, pair_idx: np.ndarray) -> np.ndarray:
         """Unit separation normals (P, H, 3) around a plan, tilted for the symmetry break.
@@ -472,32 +486,130 @@ class JointMPC:
         1, terminal rest, linearised around straight braking; None when it has no solution.
         ``accept`` (inputs -> bool, the true constraint check) ends the interior point early at
         the first iterate that passes it: the filter needs a safe stop, not the slowest one.
-        (A coarser time grid with inflated radii was tried: cheaper per solve, but it certifies
-        too few plans and the 7-drone swap then deadlocks.)
-        """
-        from .qp_structured import StructuredQP
 
+        Only the drones that straight braking does not keep safe (:meth:`_straight_unsafe`)
+        need to steer: the problem is first solved over them alone, every other drone braking
+        straight as a fixed obstacle (one-drone rows, ``StructuredQP(obstacles=...)``), which is
+        a fraction of the joint problem's size in a crowd; when that finds no plan that
+        ``accept`` takes, over all drones (:meth:`_brake_subset` either way). Straight braking
+        itself when it is safe. (A coarser time grid with inflated radii was tried: cheaper per
+        solve, but it certifies too few plans and the 7-drone swap then deadlocks.)
+        """
         hb = self.brake_steps(x)
-        qp = self._brake_qp.get(hb)
-        if qp is None:
-            block = BRAKE_INPUT_BLOCK if hb >= 2 * BRAKE_INPUT_BLOCK else 1
-            qp = self._brake_qp[hb] = StructuredQP(self.radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0,
-                                                   0.01, terminal_rest=True, tol_gap=1e-3, max_iter=30,
-                                                   active_set_max_vars=0, input_block=block)
-        lin = rollout(x, braking_plan(x, hb, self.u_max, self.dt), self.dt)[:, 1:, :3]
+        straight = braking_plan(x, hb, self.u_max, self.dt)
+        lin = rollout(x, straight, self.dt)[:, 1:, :3]
         p = x[:, :3]
         dist = np.linalg.norm(p[self._pairs_all[:, 0]] - p[self._pairs_all[:, 1]], axis=1)
         pr = np.flatnonzero(dist <= self._need + 2 * hb * self.dt * self.v_max)
         dp = lin[self._pairs_all[pr, 0]] - lin[self._pairs_all[pr, 1]]
         nrm = np.linalg.norm(dp, axis=-1, keepdims=True)
         normals = np.where(nrm > 1e-9, dp / np.maximum(nrm, 1e-12), self._tilt_dirs[pr][:, None, :])
+        frozen = self._frozen if self._frozen is not None and self._frozen.any() else None
+
         def within(u):                                          # exactly ||u|| <= u_max, as the plant enforces it
             return clamp_norm(u, self.u_max)[0]
 
-        sol = qp.solve(x, x[:, :3], self._pairs_all[pr], normals, self._pair_need(pr),
-                       self._frozen if self._frozen is not None and self._frozen.any() else None,
-                       accept=None if accept is None else (lambda u: accept(within(u))))
-        return None if sol.inputs is None else within(sol.inputs)
+        steer = self._straight_unsafe(lin, pr)
+        if not steer.any():
+            return within(straight)
+        plan = self._brake_subset(x, hb, steer, pr, normals, lin, straight, frozen, accept, within)
+        if plan is None and not steer.all():
+            plan = self._brake_subset(x, hb, np.ones(self.n, bool), pr, normals, lin, straight, frozen, accept, within)
+        elif plan is not None and not steer.all():
+            self.counters['brake_qp_subset'] += 1
+        return plan
+
+    def _brake_qp_for(self, hb: int, radii: np.ndarray):
+        """The braking QP over drones with these radii and horizon hb [steps] (cached, a few sizes kept).
+
+        The one over all drones starts from its previous solution; one over a subset does not
+        (the next subset of that size is other drones).
+        """
+        from .qp_structured import StructuredQP
+
+        key = (hb, radii.tobytes())
+        warm = radii.size == self.n
+        qp = self._brake_qp.pop(key, None)
+        if qp is None:
+            block = BRAKE_INPUT_BLOCK if hb >= 2 * BRAKE_INPUT_BLOCK else 1
+            qp = StructuredQP(radii, self.domain, hb, self.dt, self.v_max, self.u_max, 0.0, 1.0, 0.01,
+                              terminal_rest=True, tol_gap=1e-3, max_iter=30, active_set_max_vars=0, input_block=block,
+                              warm_start=warm)
+        self._brake_qp[key] = qp                                # most recently used last
+        while len(self._brake_qp) > BRAKE_QP_CACHE:
+            self._brake_qp.pop(next(iter(self._brake_qp)))
+        return qp
+
+    def _straight_unsafe(self, lin: np.ndarray, pr: np.ndarray) -> np.ndarray:
+        """Drones (N,) bool that straight braking, positions ``lin`` (N, hb, 3), leaves unsafe: in a pair
+        of ``pr`` (indices into all pairs) that comes closer than required, or outside the airspace.
+        """
+        need = self._need if self._need_now is None else self._need_now
+        i, j = self._pairs_all[pr, 0], self._pairs_all[pr, 1]
+        close = (np.linalg.norm(lin[i] - lin[j], axis=-1) - need[pr][:, None]).min(axis=1, initial=np.inf) < -SEPARATION_TOL_M
+        bad = np.zeros(self.n, bool)
+        bad[i[close]] = True
+        bad[j[close]] = True
+        bad |= (self.domain.clearance(lin) - self.radii[:, None]).min(axis=1) < -SEPARATION_TOL_M
+        return bad
+
+    def _brake_subset(self, x, hb, steer, pr, normals, lin, straight, frozen, accept, within):
+        """The braking QP over the drones ``steer`` only, the others braking straight (their positions ``lin``):
+        the full plan (N, hb, 3), or None when it finds none that ``accept`` takes.
+
+        Every pair of ``pr`` with a steering drone is checked exactly on each iterate (the
+        others brake straight, as :meth:`_straight_unsafe` found safe), but only those that
+        come within ``BRAKE_ROW_SLACK_M`` of contact on straight braking get QP rows; when the
+        solution is unsafe for want of the others, the problem is solved again with all of them.
+        """
+        sub = np.flatnonzero(steer)
+        index = np.full(self.n, -1)
+        index[sub] = np.arange(sub.size)
+        i, j = self._pairs_all[pr, 0], self._pairs_all[pr, 1]
+        need = self._need[pr] if self._need_now is None else self._need_now[pr]
+        near = (np.linalg.norm(lin[i] - lin[j], axis=-1) - need[:, None]).min(axis=1, initial=np.inf) < BRAKE_ROW_SLACK_M
+        inner = steer[i] & steer[j]
+        # k steering, l fixed: n . p_k >= need + n . p_l (n oriented from l to k)
+        ki, kj = steer[i] & ~steer[j], ~steer[i] & steer[j]
+        obs_k = np.concatenate([index[i[ki]], index[j[kj]]])
+        obs_n = np.concatenate([normals[ki], -normals[kj]])
+        p_fixed = np.concatenate([lin[j[ki]], lin[i[kj]]])
+        obs_need = np.concatenate([need[ki], need[kj]])
+        obs_b = obs_need[:, None] + np.sum(obs_n * p_fixed, axis=-1)
+        obs_near = np.concatenate([near[ki], near[kj]])
+        pin = np.stack([index[i[inner]], index[j[inner]]], axis=1)
+        xs, r_sub = x[sub], self.radii[sub]
+        qp = self._brake_qp_for(hb, r_sub)
+
+        def safe(u):                                            # check_plan restricted to the pairs that can fail
+            traj = rollout(xs, u, self.dt)
+            pos = traj[:, 1:, :3]
+            return bool(np.linalg.norm(traj[:, 1:, 3:], axis=-1).max() <= self.v_max * (1 + 1e-6)
+                        and (self.domain.clearance(pos) - r_sub[:, None]).min() >= -SEPARATION_TOL_M
+                        and (np.linalg.norm(pos[pin[:, 0]] - pos[pin[:, 1]], axis=-1)
+                             - need[inner][:, None]).min(initial=np.inf) >= -SEPARATION_TOL_M
+                        and (np.linalg.norm(pos[obs_k] - p_fixed, axis=-1)
+                             - obs_need[:, None]).min(initial=np.inf) >= -SEPARATION_TOL_M
+                        and np.all(np.isfinite(traj)))
+
+        def full(u):
+            out = straight.copy()
+            out[sub] = u
+            return out
+
+        for rows_in, rows_obs in ((near[inner], obs_near), (slice(None), slice(None))):
+            sol = qp.solve(xs, xs[:, :3], pin[rows_in], normals[inner][rows_in],
+                           None if self._need_now is None else need[inner][rows_in],
+                           None if frozen is None else frozen[sub], accept=lambda u: safe(within(u)),
+                           obstacles=(obs_k[rows_obs], obs_n[rows_obs], obs_b[rows_obs]))
+            if sol.inputs is None:
+                return None
+            plan = full(within(sol.inputs))
+            if accept is None or accept(plan):
+                return plan
+            if near[inner].all() and obs_near.all():
+                return None
+        return None
 
     def _active_counts(self, traj, inputs):
         tol = 1e-4

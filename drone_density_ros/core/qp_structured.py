@@ -447,14 +447,19 @@ class StructuredQP:
         keep = val != 0
         self.tpl = (h[keep], side[keep], (j * 3 + a)[keep], a[keep], val[keep])
         self.tpl_cnt = keep.reshape(H, -1).sum(axis=1)
+        one = keep & (side == 0)                               # a one-drone (obstacle) row: the k side only
+        self.tpl_obs = (h[one], (j * 3 + a)[one], a[one], val[one])
+        self.tpl_cnt_obs = one.reshape(H, -1).sum(axis=1)
 
     # -- per-solve data ---------------------------------------------------------------------------------
-    def _setup(self, states, goals, pairs, normals, dist, frozen):
+    def _setup(self, states, goals, pairs, normals, dist, frozen, obstacles=None):
         """Linear cost q, right-hand side h, the CSR matrix G and the separation data of one solve.
 
         ``dist`` (P,) are the required distances plus margin [m]; a ``frozen`` drone keeps w = 0:
         its columns of G and entries of q are zero and its Newton block is just P (its constant
-        constraint rows stay and are checked like any other).
+        constraint rows stay and are checked like any other). ``obstacles`` (drones (Q,), unit
+        normals (Q, H, 3), bounds (Q, H) [m], margin included) are one-drone rows
+        ``n . p_k(h) >= bound``, placed after the pair rows.
         """
         n, H, hw = self.n, self.h, self.hw
         x0 = np.asarray(states, float).reshape(n, 6)
@@ -472,8 +477,9 @@ class StructuredQP:
         self.q = q.ravel()
         self.free = None if frozen is None else ~frozen
         npair = self.npair = len(pairs)
+        nobs = self.nobs = 0 if obstacles is None else len(obstacles[0])
         self.dup, self.both_free = None, None
-        ml = self.nbox * 2 + npair * H
+        ml = self.nbox * 2 + (npair + nobs) * H
         nq = self.nq
         self.ml, self.nc = ml, ml + nq
         m = self.m = ml + 4 * nq
@@ -498,7 +504,7 @@ class StructuredQP:
             cnt.append(self.box_csr[2])
         if npair:
             k, l = pairs[:, 0], pairs[:, 1]
-            hl[2 * nb:] = (np.sum(normals * (pc[k] - pc[l]), axis=-1) - dist[:, None]).ravel()
+            hl[2 * nb:2 * nb + npair * H] = (np.sum(normals * (pc[k] - pc[l]), axis=-1) - dist[:, None]).ravel()
             Eabs = np.zeros((n, npair))                        # |incidence|, drones x pairs
             ar = np.arange(npair)
             Eabs[k, ar] = 1.0
@@ -520,6 +526,20 @@ class StructuredQP:
             ind.append((base[:, ts] + toff).ravel())
             data.append((normals[:, th, ta] * tv).ravel())
             cnt.append(np.tile(self.tpl_cnt, npair))
+        if nobs:
+            ok, on, ob = obstacles
+            hl[2 * nb + npair * H:] = (np.sum(on * pc[ok], axis=-1) - ob).ravel()
+            Eobs = np.zeros((n, nobs))
+            Eobs[ok, np.arange(nobs)] = 1.0
+            if frozen is not None:
+                Eobs[frozen] = 0.0
+            self.Eobs = Eobs
+            Go = (self.Tp[None, :, :, None] * on[:, :, None, :]).reshape(nobs, H, 3 * hw)
+            self.Go, self.GoT = Go, Go.transpose(0, 2, 1).copy()
+            th, toff, ta, tv = self.tpl_obs
+            ind.append(((ok * (hw * 3))[:, None] + toff[None, :]).ravel())
+            data.append((on[:, th, ta] * tv).ravel())
+            cnt.append(np.tile(self.tpl_cnt_obs, nobs))
         data.append(self.soc_csr[0])
         ind.append(self.soc_csr[1])
         cnt.append(self.soc_csr[2])
@@ -551,8 +571,11 @@ class StructuredQP:
         Kd += self.Pblk_flat
         M = self._mbuf                                         # reused: no fresh pages to fault in
         M.fill(0.0)
+        if self.nobs:
+            d_obs = Dl[2 * nb + self.npair * H:].reshape(self.nobs, 1, H)
+            Kd += self.Eobs @ np.matmul(self.GoT * d_obs, self.Go).reshape(self.nobs, -1)
         if self.npair:
-            Kp = np.matmul(self.GkT * Dl[2 * nb:].reshape(self.npair, 1, H), self.Gk)   # sum_h d_h g_h g_h'
+            Kp = np.matmul(self.GkT * Dl[2 * nb:2 * nb + self.npair * H].reshape(self.npair, 1, H), self.Gk)
             Kd += self.Eabs @ Kp.reshape(self.npair, -1)
             if self.both_free is not None:
                 Kp = Kp * self.both_free
@@ -580,7 +603,8 @@ class StructuredQP:
 
     # -- solve -----------------------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, pairs: np.ndarray, normals: np.ndarray,
-              need: np.ndarray | None = None, frozen: np.ndarray | None = None, accept=None) -> QPSolution:
+              need: np.ndarray | None = None, frozen: np.ndarray | None = None, accept=None,
+              obstacles=None) -> QPSolution:
         """Solve for states (N, 6), goals (N, 3), kept pairs (P, 2) with unit normals (P, H, 3).
 
         Parameters
@@ -603,6 +627,11 @@ class StructuredQP:
             ``Accepted``. For feasibility problems such as the safety filter's braking
             problem, where any plan that passes the true constraints will do and optimality
             is not needed.
+        obstacles : tuple (drones (Q,), normals (Q, H, 3), offsets (Q, H)), optional
+            One-drone separation rows ``n . p_k(h+1) >= offset(h) + SEP_MARGIN_M`` [m]: drone k
+            against a trajectory that is not a variable (with ``offset = d + n . p_fixed(h+1)``
+            the linearised separation from a drone following p_fixed). They add to drone k's
+            Newton block only, so a problem over a few drones among fixed others stays small.
 
         Returns
         -------
@@ -628,7 +657,14 @@ class StructuredQP:
         if swap.any():                                         # k < l, the same half-spaces
             pr = np.where(swap[:, None], pr[:, ::-1], pr)
             nr = np.where(swap[:, None, None], -nr, nr)
-        self._setup(x0, goals, pr, nr, d_in, fz)
+        obs = None
+        if obstacles is not None and len(obstacles[0]):
+            ok = np.asarray(obstacles[0], int).reshape(-1)
+            obs = (ok, np.asarray(obstacles[1], float).reshape(len(ok), self.h, 3),
+                   np.asarray(obstacles[2], float).reshape(len(ok), self.h) + SEP_MARGIN_M)
+            if ok.min() < 0 or ok.max() >= self.n:
+                raise ValueError(f'obstacles: drone indices must be in [0, {self.n}), got {ok.min()}..{ok.max()}')
+        self._setup(x0, goals, pr, nr, d_in, fz, obs)
         self._duals = None
         self._accept = accept
         if self.hw == 0:
@@ -691,10 +727,11 @@ class StructuredQP:
         keys_old = self._last[3]
         n, H, nb = self.n, self.h, self.nbox
         keys = pairs[:, 0] * n + pairs[:, 1]
-        if same and np.array_equal(keys, keys_old):
+        if same and np.array_equal(keys, keys_old) and lam_old.size == self.ml:
             return lam_old, alpha_old
         lam = np.zeros(self.ml)
-        box_old, sep_old = lam_old[:2 * nb].reshape(2, n, H if nb else 0, 3), lam_old[2 * nb:].reshape(-1, H)
+        box_old = lam_old[:2 * nb].reshape(2, n, H if nb else 0, 3)
+        sep_old = lam_old[2 * nb:2 * nb + len(keys_old) * H].reshape(-1, H)
         if not same:
             box_old = np.concatenate([box_old[:, :, 1:], box_old[:, :, -1:]], axis=2)
             sep_old = np.concatenate([sep_old[:, 1:], sep_old[:, -1:]], axis=1)
@@ -709,7 +746,7 @@ class StructuredQP:
             hit = keys_old[order][pos] == keys
             sep = np.zeros((len(keys), H))
             sep[hit] = sep_old[order[pos[hit]]]
-            lam[2 * nb:] = sep.ravel()
+            lam[2 * nb:2 * nb + len(keys) * H] = sep.ravel()
         return lam, alpha_old
 
     def _active_set(self, w, lam, alpha):
