@@ -238,6 +238,32 @@ class _BlasThreads:
                     put(int(k))
 
 
+def _one_change(active, lam, alpha, s, rho2):
+    """The active sets (orthant rows, cones) after one change: drop the row or cone with the most negative
+    multiplier, or else add the most violated one (``s < 0``, ``|y| > 1``); unchanged when neither exists.
+
+    The primal-dual update (every change at once) can cycle between a few sets near a degenerate
+    optimum (separation rows of one pair at neighbouring steps); one change at a time moves on.
+    """
+    iL, iQ = active
+    lmin, amin = lam[iL].min(initial=0.0), alpha[iQ].min(initial=0.0)
+    if min(lmin, amin) < 0.0:
+        if lmin <= amin:
+            return np.delete(iL, np.argmin(lam[iL])), iQ
+        return iL, np.delete(iQ, np.argmin(alpha[iQ]))
+    vL = -s
+    vL[iL] = 0.0
+    vQ = rho2 - 1.0
+    vQ[iQ] = 0.0
+    kL, kQ = int(np.argmax(vL)) if vL.size else -1, int(np.argmax(vQ)) if vQ.size else -1
+    worst_L, worst_Q = (vL[kL] if kL >= 0 else 0.0), (vQ[kQ] if kQ >= 0 else 0.0)
+    if max(worst_L, worst_Q) <= 1e-9:
+        return iL, iQ
+    if worst_L >= worst_Q:
+        return np.union1d(iL, [kL]), iQ
+    return iL, np.union1d(iQ, [kQ])
+
+
 def _schur_blocks(A3, Hinv, touch):
     """``A H^-1 A'`` (na, na) for A given per drone block, A3 (na, n, b), and H^-1 block-diagonal, (n, b, b);
     ``touch`` (na, n) marks the nonzero blocks of A.
@@ -304,7 +330,8 @@ class StructuredQP:
         the default 800 covers N = 50, H = 5: measured at N = 25 it halves the nominal solve,
         median 46 -> 13 ms; the braking QP, whose active set changes much from tick to tick,
         runs it off),
-        with at most ``active_set_iter`` Newton steps before the interior-point method takes over.
+        with at most ``active_set_iter`` Newton steps before the interior-point method takes over;
+        when the sets cycle, up to ``active_set_single_iter`` more with one change per step.
 
     Notes
     -----
@@ -320,7 +347,8 @@ class StructuredQP:
                  terminal_rest: bool = False, max_iter: int = 80, tol_feas: float = 1e-8, tol_gap: float = 1e-8,
                  tol_feas_reduced: float = 1e-4, tol_gap_reduced: float = 5e-5, warm_start: bool = True,
                  warm_mu: float = 1e-2, warm_margin: float = 1e-3, blas_threads: int | None = 1,
-                 active_set_max_vars: int = 800, active_set_iter: int = 12, input_block: int = 1):
+                 active_set_max_vars: int = 800, active_set_iter: int = 12, active_set_single_iter: int = 12,
+                 input_block: int = 1):
         self.input_block = int(input_block)
         if self.input_block < 1:
             raise ValueError(f'input_block: must be >= 1, got {input_block}')
@@ -340,6 +368,7 @@ class StructuredQP:
         self.warm_mu, self.warm_margin = float(warm_mu), float(warm_margin)
         self.blas_threads = blas_threads
         self.active_set_max_vars, self.active_set_iter = int(active_set_max_vars), int(active_set_iter)
+        self.active_set_single_iter = int(active_set_single_iter)
         self._last = None
         self._build_static()
 
@@ -771,23 +800,30 @@ class StructuredQP:
         hl, h1 = self.hvec[:ml], self.hvec[nc:].reshape(3, nq)
         Pm, q, shp = self.Pm, self.q, (n, hw, 3)
         lam, alpha = np.maximum(lam, 0.0), np.maximum(alpha, 0.0)
-        prev, seen = None, set()
-        for it in range(1, self.active_set_iter + 1):
+        prev, seen, last, single = None, set(), None, False
+        for it in range(1, self.active_set_iter + self.active_set_single_iter + 1):
             Gw = G.mv(w)
             s = hl - Gw[:ml]
             y = h1 - Gw[nc:].reshape(3, nq)
             rho2 = np.add.reduce(y * y, axis=0)
-            iL = np.flatnonzero(lam > s)
-            iQ = np.flatnonzero(alpha + 0.5 * (rho2 - 1.0) > 0.0)
+            if single:
+                iL, iQ = _one_change(last, lam, alpha, s, rho2)
+            else:
+                iL = np.flatnonzero(lam > s)
+                iQ = np.flatnonzero(alpha + 0.5 * (rho2 - 1.0) > 0.0)
             key = (iL.tobytes(), iQ.tobytes())
             if key == prev:                                    # active set settled: check the KKT conditions
                 if self._kkt_verified(w, s, y, rho2, lam, alpha):
                     self._duals = (lam, alpha)
                     return w, 'Solved', it - 1
-            elif key in seen:                                  # the active sets cycle: leave it to the IPM
-                return None, 'ActiveSetFailed', it
+            elif key in seen and not single:                   # the sets cycle: from here one change at a time
+                single = True
+                iL, iQ = _one_change(last, lam, alpha, s, rho2)
+                key = (iL.tobytes(), iQ.tobytes())
+            elif key in seen or (it > self.active_set_iter and not single):
+                return None, 'ActiveSetFailed', it             # leave it to the IPM
             seen.add(key)
-            prev = key
+            prev, last = key, (iL, iQ)
             # Newton step for this active set. H^-1 per drone: P^-1 unless one of its cones is active.
             Hinv = np.empty((n, m3, m3))
             Hinv[...] = self._Pinv
@@ -828,7 +864,7 @@ class StructuredQP:
             alpha[iQ] = mu[len(iL):]
             if not (np.all(np.isfinite(w)) and np.all(np.isfinite(mu))):
                 break
-        return None, 'ActiveSetFailed', self.active_set_iter
+        return None, 'ActiveSetFailed', self.active_set_iter + self.active_set_single_iter
 
     def _kkt_verified(self, w, s, y, rho2, lam, alpha) -> bool:
         """The IPM's ``Solved`` test on (w, z) with z = (lam; alpha; -alpha y): feasibility, stationarity, gap."""
