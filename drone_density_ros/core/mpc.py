@@ -336,6 +336,7 @@ class JointMPC:
             if touch.any():
                 self._need_now = np.where(touch, np.maximum(dist - 2 * SEPARATION_TOL_M, 0.0), self._need)
         self.ticks += 1
+        self._brake_qp_failed = False
         pair_idx = self.kept_pairs(x)
         candidates, raw_status, iters, sqp = self._nominal(x, g, self._guess(x), pair_idx)
         accepted, status = None, 'solver_error'
@@ -376,6 +377,7 @@ class JointMPC:
                          backup_inputs=self._to_rest(x, self.backup if self.backup is not None else inputs))
 
     backup: np.ndarray | None = None
+    _brake_qp_failed = False
 
     def _certify(self, inputs: np.ndarray, chk) -> np.ndarray | None:
         """The backup plan (from the current state) that makes a nominal plan acceptable, or None.
@@ -395,10 +397,16 @@ class JointMPC:
                       lambda: np.concatenate([inputs[:, 1:], braking_plan(xe, self.brake_horizon, self.u_max, self.dt)], axis=1),
                       lambda: self._brake_plan(x1, accept=lambda u: self._check(x1, self._freeze(u)).ok))
         for kind, make in zip(('straight', 'plan_then_straight', 'brake_qp'), candidates):
+            if kind == 'brake_qp':
+                if self._brake_qp_failed:                       # one braking QP per tick: the verified backup is
+                    self.counters['brake_qp_skipped'] += 1      # there, and a second solve rarely succeeds
+                    continue
+                self._brake_qp_failed = True
             tail = make()
             tail = None if tail is None else self._freeze(tail)
             if tail is not None and self._check(x1, tail).ok:
                 self.counters['certified_' + kind] += 1
+                self._brake_qp_failed = False
                 return np.concatenate([inputs[:, :1], tail], axis=1)
         return None
 
