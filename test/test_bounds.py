@@ -159,6 +159,19 @@ def test_covered_fraction_full_and_empty():
     assert B.covered_fraction(pts, np.zeros((0, 3)), 1.0) == 0.0
 
 
+def test_covered_fractions_of_several_radii_in_one_pass_equal_one_by_one():
+    rng = np.random.default_rng(3)
+    pts = B.cover_points(cube(6.0), 10)
+    centres = rng.uniform(0, 6, (9, 3))
+    per_centre = rng.uniform(0.5, 2.0, 9)
+    radii = (2.0, per_centre, 1.25)
+    brute = [float(np.mean([(np.linalg.norm(centres - p, axis=1) <= np.broadcast_to(r, (9,))).any() for p in pts]))
+             for r in radii]
+    assert B.covered_fraction(pts, centres, *radii) == pytest.approx(tuple(brute), abs=0.0)
+    assert [B.covered_fraction(pts, centres, r) for r in radii] == list(B.covered_fraction(pts, centres, *radii))
+    assert B.covered_fraction(pts, np.zeros((0, 3)), 1.0, 2.0) == (0.0, 0.0)
+
+
 def test_conflict_constant_estimate_is_positive_and_seeded():
     d = cube(8.0)
     c1 = B.estimate_conflict_constant(d, 1.0, 2.5, 20, 0.1, n_drones=10, samples=20, seed=3)

@@ -269,20 +269,33 @@ def cover_points(domain: Domain, per_axis: int = 24) -> np.ndarray:
     return grid[domain.clearance(grid) >= 0.0]
 
 
-def covered_fraction(points: np.ndarray, centres: np.ndarray, radius: float | np.ndarray) -> float:
+def covered_fraction(points: np.ndarray, centres: np.ndarray, radius: float | np.ndarray,
+                     *more_radii: float | np.ndarray) -> float | tuple[float, ...]:
     """Fraction of the sample ``points`` of Omega inside the union of B_radius(centres).
 
     Evaluates the covering conditions of Theorem 2 (radius 2r) and Theorem 3 (rho_dyn) on
     a configuration: 1.0 means the union covers Omega (at the sampling resolution), which
-    the theorems call a kinematic jam.
+    the theorems call a kinematic jam. ``radius`` is one radius [m] or one per centre; with
+    ``more_radii`` the fractions for each radius come back as a tuple, from one pass over the
+    point-centre distances.
     """
     pts = np.asarray(points, float)
     c = np.asarray(centres, float).reshape(-1, 3)
+    radii = (radius, *more_radii)
     if len(pts) == 0 or len(c) == 0:
-        return 0.0
-    rad = np.broadcast_to(np.asarray(radius, float), (len(c),))
-    d2 = ((pts[:, None, :] - c[None, :, :]) ** 2).sum(axis=-1)
-    return float(np.mean((d2 <= rad[None, :] ** 2).any(axis=1)))
+        out = tuple(0.0 for _ in radii)
+    else:
+        d2 = ((pts[:, None, :] - c[None, :, :]) ** 2).sum(axis=-1)
+        out = []
+        for rad in radii:
+            rad = np.asarray(rad, float)
+            if rad.ndim == 0:                                  # one radius: the nearest centre decides
+                out.append(float(np.mean(d2.min(axis=1) <= rad * rad)))
+            else:
+                rad = np.broadcast_to(rad, (len(c),))
+                out.append(float(np.mean((d2 <= rad[None, :] ** 2).any(axis=1))))
+        out = tuple(out)
+    return out if more_radii else out[0]
 
 
 @dataclass

@@ -14,14 +14,17 @@ from typing import Any
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 __all__ = [
-    'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic', 'base_frame',
+    'GraphNode', 'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic', 'base_frame',
     'RELIABLE', 'RELIABLE_DEEP',
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
-    's_to_stamp', 'odom_to_state', 'fill_odom', 'input_plan_msg', 'input_plan_from_msg', 'drone_sim_counters', 'run_node',
+    's_to_stamp', 'odom_to_state', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg', 'drone_sim_counters',
+    'run_node',
     'json_default',
 ]
 
@@ -259,6 +262,33 @@ def drone_sim_counters(msg) -> dict[str, dict[str, int]]:
         if st.name.startswith('drone_') and st.name.endswith('/sim'):
             out[st.name] = {kv.key: int(kv.value) for kv in st.values if kv.value.isdigit()}
     return out
+
+
+class GraphNode(Node):
+    """rclpy Node whose publishers and subscriptions have no QoS event handlers unless given.
+
+    rclpy gives every publisher and subscription two default handlers (incompatible QoS,
+    incompatible type) that only log; each is a waitable the Python executor polls on every
+    wake-up: a fifth of a lock-step tick's time with N = 7 in one process. A peer with
+    incompatible QoS is still reported on its own side (ROS tools keep the defaults).
+    """
+
+    def create_publisher(self, *args, **kwargs):
+        """``Node.create_publisher`` without default QoS event handlers."""
+        kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(*args, **kwargs)
+
+    def create_subscription(self, *args, **kwargs):
+        """``Node.create_subscription`` without default QoS event handlers."""
+        kwargs.setdefault('event_callbacks', SubscriptionEventCallbacks(use_default_callbacks=False))
+        return super().create_subscription(*args, **kwargs)
+
+
+def heard(pub) -> bool:
+    """Whether anything subscribes to ``pub`` now. Volatile topics published every tick are built only
+    then: in Python, making and publishing a message nobody receives costs the executor time the graph needs.
+    """
+    return pub.get_subscription_count() > 0
 
 
 def json_default(obj):

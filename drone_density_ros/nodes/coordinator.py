@@ -4,7 +4,8 @@ Subscribes every drone's ``/drone_<i>/odom`` and ``/drone_<i>/goal`` (goals may 
 while running; the scenario's goals are published there, latched, at start), solves the
 joint MPC of :mod:`..core.mpc` every control period of ROS time, and publishes each
 drone's first input on ``/drone_<i>/cmd_accel`` and the certified input sequence it belongs
-to (that input, then the verified stop) on ``/drone_<i>/cmd_plan``, the predicted plans on ``/drone_<i>/plan``
+to (that input, then the verified stop) on ``/drone_<i>/cmd_plan`` (real time only: in lock-step the drones
+step on ``cmd_accel``), the predicted plans on ``/drone_<i>/plan``
 (nav_msgs/Path), and its statistics: ``/coordinator/stats`` (JSON per tick),
 ``/coordinator/solve_time_ms``, ``/coordinator/status``, ``/diagnostics``.
 
@@ -25,7 +26,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Header, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -33,9 +33,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.metrics import stale_drones
 from ..core.mpc import JointMPC
 from ..core.prediction import propagate
-from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, Param, ParameterError, base_frame,
-                     cmd_plan_topic, cmd_topic, declare_parameters, drone_sim_counters, goal_topic, input_plan_msg, json_default,
-                     odom_to_state, odom_topic, plan_topic, run_node, s_to_stamp, stamp_to_s)
+from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, GraphNode, Param, ParameterError, base_frame,
+                     cmd_plan_topic, cmd_topic, declare_parameters, drone_sim_counters, goal_topic, heard, input_plan_msg,
+                     json_default, odom_to_state, odom_topic, plan_topic, run_node, s_to_stamp, stamp_to_s)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -55,7 +55,7 @@ PARAMS = SWARM_PARAMS + [
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
 
-class Coordinator(Node):
+class Coordinator(GraphNode):
     """The coordinator node (see the module docstring)."""
 
     def __init__(self, **kwargs):
@@ -289,9 +289,10 @@ class Coordinator(Node):
             if stale[i] or late:
                 cmds.append(None)
                 continue
-            backup = res.backup_inputs[i]
-            self.sent[i] = [c for c in self.sent[i] if c[0] + len(c[1]) * c[2] > t - 2.0] + [(t_eff, backup.copy(), self.dt)]
-            self.cmd_plan_pubs[i].publish(input_plan_msg(t_eff, backup, self.dt, base_frame(i)))
+            if not self.lockstep:                          # in lock-step the drones step on cmd_accel alone
+                backup = res.backup_inputs[i]
+                self.sent[i] = [c for c in self.sent[i] if c[0] + len(c[1]) * c[2] > t - 2.0] + [(t_eff, backup.copy(), self.dt)]
+                self.cmd_plan_pubs[i].publish(input_plan_msg(t_eff, backup, self.dt, base_frame(i)))
             m = AccelStamped()
             m.header.stamp = stamp
             m.header.frame_id = WORLD_FRAME
@@ -307,6 +308,8 @@ class Coordinator(Node):
 
     def _publish_plans(self, res, t: float) -> None:
         for i in range(self.n):
+            if not heard(self.plan_pubs[i]):
+                continue
             path = Path()
             path.header.stamp = s_to_stamp(t)
             path.header.frame_id = WORLD_FRAME
@@ -333,8 +336,10 @@ class Coordinator(Node):
                  'stale': [int(i) for i in np.flatnonzero(stale)],
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))
-        self.status_pub.publish(String(data=res.status))
-        self.time_pub.publish(Float64(data=float(res.solve_time_s * 1000.0)))
+        if heard(self.status_pub):
+            self.status_pub.publish(String(data=res.status))
+        if heard(self.time_pub):
+            self.time_pub.publish(Float64(data=float(res.solve_time_s * 1000.0)))
         st = DiagnosticStatus(name='coordinator', hardware_id='joint_mpc')
         if stats['stale'] or not res.verified:
             st.level = DiagnosticStatus.ERROR

@@ -28,7 +28,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, TransformStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
@@ -37,8 +36,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.dynamics import DoubleIntegrator
 from ..core.prediction import brake_straight, command_in_force
 from ..core.scenario import load_scenario
-from .common import (CLOCK_SUB, HISTORY_PUB, RELIABLE, WORLD_FRAME, Param, ParameterError, base_frame, declare_parameters,
-                     fill_odom, input_plan_from_msg, run_node, s_to_stamp, stamp_to_s)
+from .common import (CLOCK_SUB, HISTORY_PUB, RELIABLE, WORLD_FRAME, GraphNode, Param, ParameterError, base_frame,
+                     declare_parameters, fill_odom, heard, input_plan_from_msg, run_node, s_to_stamp, stamp_to_s)
 
 PARAMS = [
     Param('drone_id', 0, 'index i of this drone: namespace drone_<i>, frame drone_<i>/base_link', 0, 100000),
@@ -58,7 +57,7 @@ PARAMS = [
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
 
-class DroneSim(Node):
+class DroneSim(GraphNode):
     """The drone simulator node (see the module docstring)."""
 
     def __init__(self, **kwargs):
@@ -82,6 +81,7 @@ class DroneSim(Node):
         self.publish_tf = bool(p['publish_tf'])
         self.state = np.concatenate([start, np.zeros(3)])
         self.t_state: float | None = None            # ROS time of self.state [s]
+        self.clock_t: float | None = None            # lock-step: the last /clock time seen [s]
         self.u = np.zeros(3)
         self.counts = {'accel_clamps': 0, 'speed_clamps': 0, 'rejected_commands': 0, 'late_commands': 0,
                        'braking_timeouts': 0, 'odom_published': 0}
@@ -114,7 +114,7 @@ class DroneSim(Node):
         stamp = s_to_stamp(t)
         self.odom_pub.publish(fill_odom(self.odom_msg, self.state, stamp, self.child))
         self.counts['odom_published'] += 1
-        if self.publish_tf:
+        if self.publish_tf and heard(self.tf_pub):
             tf = TransformStamped()
             tf.header.stamp = stamp
             tf.header.frame_id = WORLD_FRAME
@@ -197,9 +197,13 @@ class DroneSim(Node):
         return u
 
     def on_clock(self, msg: Clock) -> None:
-        """Lock-step: repeat our state while waiting for a command (lost-message insurance)."""
+        """Lock-step: when the clock repeats a time (sim_clock's heartbeat: it is waiting), repeat our state
+        of that time (lost-message insurance); the first message of a time needs no answer.
+        """
         t = stamp_to_s(msg.clock)
-        if self.t_state is not None and abs(self.t_state - t) < 1e-6:
+        repeat = self.clock_t is not None and abs(self.clock_t - t) < 1e-9
+        self.clock_t = t
+        if repeat and self.t_state is not None and abs(self.t_state - t) < 1e-6:
             self._publish(self.t_state)
 
     def on_physics(self) -> None:

@@ -28,15 +28,14 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core import bounds as B
 from ..core.metrics import ProgressTracker, classify, stale_drones
 from ..core.safety import SEPARATION_TOL_M
-from .common import (LATCHED, RELIABLE_DEEP, WORLD_FRAME, Param, declare_parameters, goal_topic, json_default, odom_to_state,
-                     odom_topic, run_node, s_to_stamp, stamp_to_s)
+from .common import (LATCHED, RELIABLE_DEEP, WORLD_FRAME, GraphNode, Param, declare_parameters, goal_topic, heard, json_default,
+                     odom_to_state, odom_topic, run_node, s_to_stamp, stamp_to_s)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -66,7 +65,7 @@ FLOAT_TOPICS = ('min_separation_m', 'min_margin_m', 'boundary_clearance_m', 'pac
                 'violations')
 
 
-class Monitor(Node):
+class Monitor(GraphNode):
     """The monitor node (see the module docstring)."""
 
     def __init__(self, **kwargs):
@@ -265,9 +264,8 @@ class Monitor(Node):
         out['packing_finite_ratio'] = (self.n / rep.packing_finite_lower_bound) if rep.packing_finite_lower_bound else None
         out['dyn_jam_ratio'] = self.n / rep.dynamic_jamming_number
         out['dyn_jam_def2_ratio'] = self.n / rep.dynamic_jamming_number_definition2
-        out['coverage_2r'] = B.covered_fraction(self.cover, p, 2.0 * self.r)
-        out['coverage_rho_dyn'] = B.covered_fraction(self.cover, p, rep.rho_dyn_m)
-        out['coverage_rho_dyn_jam'] = B.covered_fraction(self.cover, p, rep.rho_dyn_jam_m)
+        out['coverage_2r'], out['coverage_rho_dyn'], out['coverage_rho_dyn_jam'] = B.covered_fraction(
+            self.cover, p, 2.0 * self.r, rep.rho_dyn_m, rep.rho_dyn_jam_m)
         adj = B.conflict_graph(p, self.goals, self.r, sc.v_max, sc.mpc.horizon, sc.dt)
         out['conflict_max_degree'] = B.max_degree(adj)
         out['kappa'] = rep.kappa
@@ -299,10 +297,11 @@ class Monitor(Node):
     def _publish(self, out: dict, x: np.ndarray) -> None:
         for k in FLOAT_TOPICS:
             v = out.get(k)
-            if v is not None:
+            if v is not None and heard(self.pubs[k]):
                 self.pubs[k].publish(Float64(data=float(v)))
         self.summary_pub.publish(String(data=json.dumps(out, default=json_default)))
-        self.marker_pub.publish(self._markers(x, out['t']))
+        if heard(self.marker_pub):
+            self.marker_pub.publish(self._markers(x, out['t']))
         self.diag_pub.publish(self._diagnostics(out))
 
     def _diagnostics(self, out: dict) -> DiagnosticArray:

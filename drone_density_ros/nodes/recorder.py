@@ -34,7 +34,6 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
@@ -42,7 +41,7 @@ from std_msgs.msg import String
 from ..core.scenario import load_scenario
 from ..io import BagWriteError, BagWriter, MessageDefinitionError
 from ..io.bag_writer import DEFAULT_CHUNK_SIZE
-from .common import CLOCK_SUB, LATCHED, Param, ParameterError, declare_parameters, run_node
+from .common import CLOCK_SUB, LATCHED, GraphNode, Param, ParameterError, declare_parameters, run_node
 
 __all__ = ['Recorder', 'PARAMS', 'message_class', 'subscription_qos', 'default_bag_name', 'main', 'entry']
 
@@ -174,7 +173,7 @@ class _Topic:
         self.written = 0
 
 
-class Recorder(Node):
+class Recorder(GraphNode):
     """The recorder node (see the module docstring).
 
     Parameters

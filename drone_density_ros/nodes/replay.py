@@ -319,10 +319,11 @@ def _run(args, index: BagIndex, topics: list[str], argv: list[str]) -> int:
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from rclpy.node import Node
+
+    from .common import GraphNode
 
     rclpy.init(args=argv)
-    node = Node('replay', start_parameter_services=False)
+    node = GraphNode('replay', start_parameter_services=False)
     log = node.get_logger()
     code = 0
     try:

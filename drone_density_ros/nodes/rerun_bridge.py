@@ -23,14 +23,13 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
 from ..analysis import rerun_export as rx
 from ..core.safety import min_separation
 from ..core.scenario import load_scenario
-from .common import Param, ParameterError, declare_parameters, run_node, stamp_to_s
+from .common import GraphNode, Param, ParameterError, declare_parameters, run_node, stamp_to_s
 from .recorder import subscription_qos
 
 __all__ = ['RerunBridge', 'PARAMS', 'main', 'entry']
@@ -56,7 +55,7 @@ _DRONE = re.compile(r'^/drone_(\d+)/(odom|plan|goal)$')
 _MONITOR = re.compile(r'^/monitor/([A-Za-z0-9_]+)$')
 
 
-class RerunBridge(Node):
+class RerunBridge(GraphNode):
     """The bridge node (see the module docstring).
 
     Parameters

@@ -15,8 +15,10 @@ so that the coordinator's first tick is seen by the monitor, the recorder and th
   waited for (announced on ``/sim_clock/missing``, latched), so one dead simulator does
   not stop the swarm.
 
-This node keeps wall time itself (``use_sim_time`` must be false for it); while waiting it
-repeats the current time every ``heartbeat_s`` so late joiners and lost messages recover.
+This node keeps wall time itself (``use_sim_time`` must be false for it); in lock-step, when
+the clock has not advanced for ``heartbeat_s`` it repeats the current time (every ``heartbeat_s``
+until it advances) so late joiners and lost messages recover; a clock that keeps advancing
+sends nothing else, since every message wakes every node of the graph.
 """
 
 from __future__ import annotations
@@ -26,12 +28,12 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header, String
 
 from ..core.scenario import load_scenario
-from .common import LATCHED, RELIABLE, Param, ParameterError, declare_parameters, odom_topic, run_node, s_to_stamp, stamp_to_s
+from .common import (LATCHED, RELIABLE, GraphNode, Param, ParameterError, declare_parameters, odom_topic, run_node, s_to_stamp,
+                     stamp_to_s)
 
 PARAMS = [
     Param('mode', 'realtime', 'realtime (scaled wall time) or lockstep (advance when the tick is complete)',
@@ -41,7 +43,8 @@ PARAMS = [
     Param('num_drones', 0, 'number of drones to wait for in lockstep (without a scenario)', 0, 100000),
     Param('control_dt', 0.1, 'control period [s] (without a scenario)', 1e-4, 10.0),
     Param('publish_period_s', 0.005, 'wall-time period of /clock in realtime mode [s]', 1e-4, 1.0),
-    Param('heartbeat_s', 0.1, 'wall-time period of the repeated /clock while waiting in lockstep [s]', 1e-3, 10.0),
+    Param('heartbeat_s', 0.1, 'lockstep: /clock is repeated after this much wall time without an advance, and as '
+          'often while it waits [s]', 1e-3, 10.0),
     Param('lockstep_timeout_s', 5.0, 'wall time after which a silent drone is declared missing in lockstep [s]',
           1e-3, 1e6),
     Param('wait_for_subscribers', [''], 'hold the clock at 0 until each "topic:count" has that many subscribers '
@@ -51,7 +54,7 @@ PARAMS = [
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
 
-class SimClock(Node):
+class SimClock(GraphNode):
     """The clock node (see the module docstring)."""
 
     def __init__(self, **kwargs):
@@ -65,6 +68,7 @@ class SimClock(Node):
             n, dt = sc.n, sc.dt
         self.mode, self.rate, self.dt, self.n = p['mode'], p['rate'], dt, n
         self.timeout = p['lockstep_timeout_s']
+        self.heartbeat_s = p['heartbeat_s']
         self.pub = self.create_publisher(Clock, '/clock', 10)
         self.missing_pub = self.create_publisher(String, '/sim_clock/missing', LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -145,8 +149,12 @@ class SimClock(Node):
         self._maybe_advance()
 
     def on_heartbeat(self) -> None:
-        """Lock-step: repeat the current time; declare silent drones missing after the timeout."""
+        """Lock-step: when the clock has not advanced for a heartbeat, repeat the current time; declare
+        silent drones missing after the timeout.
+        """
         if not self.ready():
+            return
+        if time.monotonic() - self.wait_since < self.heartbeat_s:
             return
         coord_done = self.coord_t is not None and self.coord_t >= self.t - 1e-6
         if coord_done and time.monotonic() - self.wait_since > self.timeout:

@@ -188,14 +188,13 @@ class Supervisor:
 
     def __init__(self, sc):
         from nav_msgs.msg import Odometry
-        from rclpy.node import Node
         from rclpy.parameter import Parameter
         from std_msgs.msg import String
 
-        from .common import HISTORY_SUB, LATCHED, drone_sim_counters, odom_to_state, odom_topic, stamp_to_s
+        from .common import HISTORY_SUB, LATCHED, GraphNode, drone_sim_counters, odom_to_state, odom_topic, stamp_to_s
 
         self.sc = sc
-        self.node = Node('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
+        self.node = GraphNode('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
         self.odom: dict[int, dict[int, np.ndarray]] = {i: {} for i in range(sc.n)}
         self.stats: list[dict] = []
         self.outcome: str | None = None
