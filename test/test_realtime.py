@@ -21,14 +21,15 @@ def _swarm(args, env, timeout=300):
 
 
 def test_overloaded_real_time_graph_follows_certified_plans_and_stays_separated(tmp_path):
-    """Seven drones at twice real time on two cores: the coordinator cannot keep up (ticks late, skipped or
+    """Seven drones at four times real time on two cores: the coordinator cannot keep up (ticks late, skipped or
     withheld); every drone carries on along the last certified plan it got, and no pair comes closer than r_k + r_l
-    at any tick. (The guarantee needs commands delivered within one control period: at four times real time this
-    machine's drone processes themselves fall behind, drop plans as late and separation can be lost.)
+    at any tick. (The guarantee needs commands delivered before they are due: drones count the ones that were not.
+    Measured 2026-12-13 with the controller of that evening: 2x now keeps up, 4x gives 74 % of ticks on time, 3
+    withheld, 0 late commands.)
     """
     env = isolated_env()
     out = tmp_path / 'run'
-    _swarm([str(CONFIG / 'paper_cube5_n7.yaml'), '--clock', 'realtime', '--rate', '2', '--odom-rate', '10', '--no-record',
+    _swarm([str(CONFIG / 'paper_cube5_n7.yaml'), '--clock', 'realtime', '--rate', '4', '--odom-rate', '10', '--no-record',
             '--time-limit', '10', '--out', str(out)], env)
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['ticks_on_time_fraction'] < 0.9 or summary['late_ticks'] > 0, summary   # the overload happened

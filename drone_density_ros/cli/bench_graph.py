@@ -2,9 +2,10 @@
 
 Two measurements, each a real bring-up of the graph (``swarm``):
 
-* real time: N = 25 in [0,8]^3, composed, real-time factor 1, odometry at 50 Hz, for 60 s
-  of simulated time: the fraction of coordinator ticks on time (target >= 99 %) and the
-  odometry rate against the declared one;
+* real time: N = 25 in [0,8]^3, composed, real-time factor 1, for up to 60 s of simulated time
+  (the swarm stops once its outcome is decided), with odometry at the drones' default 10 Hz
+  and at 50 Hz: the fraction of coordinator ticks on time (target >= 99 %) and the odometry
+  rate against the declared one;
 * lock-step: N = 7 in [0,5]^3, separate processes: simulated seconds per wall second
   (target >= 5);
 * recording: the real-time set-up again with the recorder on: messages in the bag per
@@ -23,6 +24,11 @@ from pathlib import Path
 
 from ..core.scenario import scenario_from_dict
 from .common import cli_main, dump_json
+
+
+ODOM_RATES_HZ = (10, 50)
+"""Odometry rates of the real-time measurement [Hz]: the drones' default (physics step = the control
+period, the paper's dt = 0.1 s) and five times that."""
 
 
 def _scenario_file(folder: Path, name: str, side: float, n: int, limit: float) -> str:
@@ -58,14 +64,17 @@ def main(argv) -> int:
     if args.only in (None, 'realtime'):
         n = 10 if args.quick else 25
         path = _scenario_file(tmp, f'rt_cube8_n{n}', 8.0, n, limit)
-        run_swarm(swarm_parser().parse_args([path, '--composed', '--clock', 'realtime', '--rate', '1', '--odom-rate', '50',
-                                             '--no-record', '--out', str(tmp / 'realtime'), '--json']))
-        s = json.loads((tmp / 'realtime' / 'summary.json').read_text())
-        results['realtime'] = s
-        print(f"real time, N = {n} composed, {s['sim_time_s']:.1f} s simulated: ticks on time "
-              f"{100 * s['ticks_on_time_fraction']:.1f} % (target >= 99 %), solve median {s['step_ms_median']:.1f} ms "
-              f"p95 {s['step_ms_p95']:.1f} ms; odometry median {s['odom_rate_hz_median']:.1f} Hz, "
-              f"min {s['odom_rate_hz_min']:.1f} Hz (declared 50 Hz); outcome {s['outcome']}")
+        for hz in ODOM_RATES_HZ:
+            out = tmp / f'realtime_{hz}hz'
+            run_swarm(swarm_parser().parse_args([path, '--composed', '--clock', 'realtime', '--rate', '1', '--odom-rate',
+                                                 str(hz), '--no-record', '--out', str(out), '--json']))
+            s = json.loads((out / 'summary.json').read_text())
+            results[f'realtime_{hz}hz'] = s
+            print(f"real time, N = {n} composed, odometry declared {hz} Hz, {s['sim_time_s']:.1f} s simulated: ticks on "
+                  f"time {100 * s['ticks_on_time_fraction']:.1f} % (target >= 99 %), {s['late_ticks']} withheld as late, "
+                  f"{s['late_commands']} late commands; solve median {s['step_ms_median']:.1f} ms p95 "
+                  f"{s['step_ms_p95']:.1f} ms; odometry median {s['odom_rate_hz_median']:.1f} Hz, min "
+                  f"{s['odom_rate_hz_min']:.1f} Hz; min separation {s['min_separation_m']:.6f} m; outcome {s['outcome']}")
     if args.only in (None, 'lockstep'):
         path = _scenario_file(tmp, 'ls_cube5_n7', 5.0, 7, limit if args.quick else 40.0)
         run_swarm(swarm_parser().parse_args([path, '--clock', 'lockstep', '--no-record', '--out', str(tmp / 'lockstep'),

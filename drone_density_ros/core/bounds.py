@@ -285,7 +285,7 @@ def covered_fraction(points: np.ndarray, centres: np.ndarray, radius: float | np
     if len(pts) == 0 or len(c) == 0:
         out = tuple(0.0 for _ in radii)
     else:
-        d2 = ((pts[:, None, :] - c[None, :, :]) ** 2).sum(axis=-1)
+        d2 = np.einsum('ij,ij->i', pts, pts)[:, None] + np.einsum('ij,ij->i', c, c)[None, :] - 2.0 * (pts @ c.T)
         out = []
         for rad in radii:
             rad = np.asarray(rad, float)

@@ -46,7 +46,7 @@ PARAMS = SWARM_PARAMS + [
     Param('publish_goals', True, 'publish the scenario goals on /drone_<i>/goal (latched) at start'),
     Param('publish_margin_s', -1.0, 'real time: a tick finished later than this before its commands take effect is '
           'not published (every drone then carries on along the previous certified plan, together) [s]; the slack '
-          'the commands have to reach every drone (-1 = one control period)', -1.0, 10.0),
+          'the commands have to reach every drone (-1 = half a control period)', -1.0, 10.0),
     Param('command_lead_s', -1.0, 'real time: commands take effect this long after the tick [s]; the MPC starts from '
           'the state predicted for then (-1 = two control periods: one to solve, one to deliver)', -1.0, 10.0),
     Param('max_command_lead_s', -1.0, 'real time: when drones report commands that reached them late, the lead grows by '
@@ -67,7 +67,7 @@ class Coordinator(GraphNode):
         self.lockstep = bool(p['lockstep'])
         self.stale_timeout = p['stale_timeout_s']
         self.lead = 0.0 if self.lockstep else (2 * self.dt if p['command_lead_s'] < 0 else p['command_lead_s'])
-        self.publish_margin = self.dt if p['publish_margin_s'] < 0 else p['publish_margin_s']
+        self.publish_margin = 0.5 * self.dt if p['publish_margin_s'] < 0 else p['publish_margin_s']
         self.max_lead = max(self.lead, 5 * self.dt if p['max_command_lead_s'] < 0 else p['max_command_lead_s'])
         self.drone_late: dict[str, int] = {}       # late commands each drone reported (its /diagnostics)
         if not self.lockstep and self.publish_margin >= self.lead:

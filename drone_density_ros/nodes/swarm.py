@@ -145,8 +145,45 @@ class ProcessGraph:
         return {k: p.wait() for k, p in self.procs.items()}
 
 
+COMPOSED_ORDER = ('coordinator', 'sim_clock', 'drone_sim', 'monitor')
+"""The order the composed executor serves ready nodes in: the coordinator's tick first (it decides
+whether the next commands are on time), the supervisor last."""
+
+
+def ordered_executor():
+    """A SingleThreadedExecutor that serves ready nodes in the order they were added.
+
+    rclpy keeps an executor's nodes in a set, so when the coordinator's timer comes due in
+    the same wake-up as 25 simulators' physics timers and their odometry, it may wait for all
+    of them; in order, its tick runs first and the others after it.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    class OrderedExecutor(SingleThreadedExecutor):
+        def __init__(self):
+            super().__init__()
+            self._order = []
+
+        def add_node(self, node) -> bool:
+            added = super().add_node(node)
+            if node not in self._order:
+                self._order.append(node)
+            return added
+
+        def remove_node(self, node) -> None:
+            super().remove_node(node)
+            if node in self._order:
+                self._order.remove(node)
+
+        def get_nodes(self):
+            with self._nodes_lock:
+                return [n for n in self._order if n in self._nodes]
+
+    return OrderedExecutor()
+
+
 def _make_composed(specs, executor):
-    """Instantiate every node in this process and add it to ``executor``."""
+    """Instantiate every node in this process and add it to ``executor``, in :data:`COMPOSED_ORDER`."""
     from rclpy.parameter import Parameter
 
     from .coordinator import Coordinator
@@ -156,7 +193,7 @@ def _make_composed(specs, executor):
 
     classes = {'drone_sim': DroneSim, 'coordinator': Coordinator, 'monitor': Monitor, 'sim_clock': SimClock}
     nodes = []
-    for s in specs:
+    for s in sorted(specs, key=lambda s: COMPOSED_ORDER.index(s['exe'])):
         overrides = [Parameter(k, value=v) for k, v in s['params'].items()]
         node = classes[s['exe']](namespace=s['ns'], parameter_overrides=overrides)
         executor.add_node(node)
@@ -281,8 +318,10 @@ class Supervisor:
             goal_distance_m=np.linalg.norm(st[:, :, :3] - sc.goals, axis=-1), violations=viol,
             clamps={'accel': 0, 'speed': 0}, wall_time_s=wall_s)
         gaps = np.diff(tick_times[:-1]) if len(stats) > 1 else np.zeros(0)
+        # On time: the tick took its slot (no period skipped before it), solved within a period of wall time, and
+        # its commands went out (a tick finished too late for its effective time is withheld: not on time).
         on_time = sum(1 for k, s in enumerate(stats) if s['solve_time_ms'] <= sc.dt * 1000.0 / rate
-                      and (k == 0 or gaps[k - 1] <= 1.5 * sc.dt))
+                      and (k == 0 or gaps[k - 1] <= 1.5 * sc.dt) and s.get('published', True))
         expected = max(1, int(round((tick_times[-2] - t0) / sc.dt)) + 1) if len(stats) else 1
         span = tick_times[-1] - t0
         rates = [sum(1 for k in self.odom[i] if t0 * 1e6 - 1 <= k <= t_end * 1e6 + 1) / span for i in range(sc.n)] \
@@ -306,7 +345,6 @@ class Supervisor:
 def run_swarm(args) -> int:
     """Bring up, run and summarise (see the module docstring)."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     from ..cli.common import dump_json
     from ..cli.simulate import format_summary
@@ -339,9 +377,8 @@ def run_swarm(args) -> int:
                       'params': {'use_sim_time': True, 'output_dir': str(out.resolve()), 'bag_name': 'bag',
                                  'scenario': scenario_path}})
     rclpy.init(args=['swarm'])
-    executor = SingleThreadedExecutor()
+    executor = ordered_executor()
     sup = Supervisor(sc)
-    executor.add_node(sup.node)
     graph, nodes = None, []
     t_start = time.monotonic()
     error = None
@@ -354,6 +391,7 @@ def run_swarm(args) -> int:
             graph = ProcessGraph(recorder, out / 'logs') if recorder else None
         else:
             graph = ProcessGraph(specs, out / 'logs')
+        executor.add_node(sup.node)                 # served last
         wall_guard = t_start + args.startup_timeout
         while sup.outcome is None:
             executor.spin_once(timeout_sec=0.05)
