@@ -195,6 +195,29 @@ def test_braking_plan_moves_the_others_when_the_two_alone_cannot_stop():
     assert np.abs(plan[:6]).max() > 0.01
 
 
+def test_past_its_deadline_a_tick_skips_the_braking_qp_and_stays_verified():
+    """Real time: a tick out of time does not solve the braking QP to certify its plan; it applies a verified
+    plan all the same (a stop the cheap candidates certify, or the backup), and counts the skip."""
+    import copy
+
+    from drone_density_ros.core.engine import Engine
+    eng = Engine(load_scenario(CONFIG / 'paper_cube5_n7.yaml'))
+    for _ in range(300):                                       # the first tick that needs the braking QP
+        before = copy.deepcopy(eng.mpc)
+        res = eng.control()
+        if eng.mpc.counters['certified_brake_qp'] > before.counters['certified_brake_qp']:
+            break
+        eng.plant_step(res.u0)
+    else:
+        pytest.fail('no tick needed the braking QP')
+    certified = before.counters['certified_brake_qp']
+    late = before.solve(eng.state, eng.goals, deadline_s=0.0)
+    assert before.counters['deadline'] == 1 and before.counters['certified_brake_qp'] == certified
+    assert late.verified and late.status == 'fallback' and late.fallback == 'shifted_plan'
+    assert check_plan(eng.state, late.plan_inputs, eng.scenario.radii, eng.scenario.domain, eng.scenario.v_max,
+                      eng.scenario.u_max, eng.scenario.dt).ok
+
+
 def test_sphere_domain_keeps_balls_inside():
     res = simulate(scenario(3, 1, gen='antipodal', sphere=True, limit=10.0))
     assert_closed_loop_safe(res)

@@ -72,6 +72,7 @@ def main(argv) -> int:
             results[f'realtime_{hz}hz'] = s
             print(f"real time, N = {n} composed, odometry declared {hz} Hz, {s['sim_time_s']:.1f} s simulated: ticks on "
                   f"time {100 * s['ticks_on_time_fraction']:.1f} % (target >= 99 %), {s['late_ticks']} withheld as late, "
+                  f"{s['deadline_skips']} fell back at the solve deadline, "
                   f"{s['late_commands']} late commands; solve median {s['step_ms_median']:.1f} ms p95 "
                   f"{s['step_ms_p95']:.1f} ms; odometry median {s['odom_rate_hz_median']:.1f} Hz, min "
                   f"{s['odom_rate_hz_min']:.1f} Hz; min separation {s['min_separation_m']:.6f} m; outcome {s['outcome']}")

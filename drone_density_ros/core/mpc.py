@@ -311,15 +311,22 @@ class JointMPC:
         return u
 
     # -- the tick ------------------------------------------------------------------------------------
-    def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None) -> MPCResult:
+    def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None,
+              deadline_s: float | None = None) -> MPCResult:
         """One control tick: plan from ``states`` (N, 6) toward ``goals`` (N, 3).
 
         ``frozen`` (N,) marks drones to treat as static obstacles (e.g. whose odometry went
         stale): held at their last position at rest, their inputs fixed to zero in every
-        checked plan, so the others plan around them. Raises ``ValueError`` for wrongly
-        shaped or non-finite input (before any solver runs).
+        checked plan, so the others plan around them. ``deadline_s`` (a ``time.perf_counter()``
+        instant; real time only, None = none, as in every deterministic run) is when the
+        optional work stops: after it no further re-linearisation, and no braking QP to
+        certify the nominal plan (only the cheap stops are tried; otherwise the verified
+        backup is used, counted as ``deadline`` in :attr:`counters`). Never the fallback's own
+        braking QP: safety does not wait for time. Raises ``ValueError`` for wrongly shaped or
+        non-finite input (before any solver runs).
         """
         t0 = time.perf_counter()
+        self._deadline = deadline_s
         x, g = self._check_inputs(states, goals)
         self._frozen = np.zeros(self.n, bool) if frozen is None else np.asarray(frozen, bool).reshape(self.n)
         self._need_now = None
@@ -378,6 +385,10 @@ class JointMPC:
 
     backup: np.ndarray | None = None
     _brake_qp_failed = False
+    _deadline: float | None = None
+
+    def _past_deadline(self) -> bool:
+        return self._deadline is not None and time.perf_counter() > self._deadline
 
     def _certify(self, inputs: np.ndarray, chk) -> np.ndarray | None:
         """The backup plan (from the current state) that makes a nominal plan acceptable, or None.
@@ -395,9 +406,12 @@ class JointMPC:
         xe = chk.trajectory[:, -1]
         candidates = (lambda: braking_plan(x1, self.brake_horizon, self.u_max, self.dt),
                       lambda: np.concatenate([inputs[:, 1:], braking_plan(xe, self.brake_horizon, self.u_max, self.dt)], axis=1),
-                      lambda: self._brake_plan(x1, accept=lambda u: self._check(x1, self._freeze(u)).ok))
+                      lambda: self._brake_plan(x1, accept=lambda u: self._check(x1, self._freeze(u)).ok, optional=True))
         for kind, make in zip(('straight', 'plan_then_straight', 'brake_qp'), candidates):
             if kind == 'brake_qp':
+                if self._past_deadline():
+                    self.counters['deadline'] += 1
+                    continue
                 if self._brake_qp_failed:                       # one braking QP per tick: the verified backup is
                     self.counters['brake_qp_skipped'] += 1      # there, and a second solve rarely succeeds
                     continue
@@ -432,7 +446,9 @@ class JointMPC:
             return cands, sol.status, sol.iterations, 1
         lin = rollout(x, guess, self.dt)[:, 1:, :3]
         cands, status, iters, sqp = [], 'not_run', 0, 0
-        for _ in range(s.max_sqp_iterations):
+        for k in range(s.max_sqp_iterations):
+            if k and self._past_deadline():
+                break
             sol = self.backend.solve(x, g, self._pairs_all[pair_idx], self.normals(lin, pair_idx), self._pair_need(pair_idx),
                                      self._frozen if self._frozen.any() else None)
             sqp += 1
@@ -487,7 +503,7 @@ class JointMPC:
         speed = float(np.linalg.norm(x[:, 3:], axis=1).max()) if len(x) else 0.0
         return int(min(self.brake_horizon, max(3, math.ceil(speed / (self.u_max * self.dt) - 1e-9) + 2)))
 
-    def _brake_plan(self, x, accept=None):
+    def _brake_plan(self, x, accept=None, optional=False):
         """Solve the braking problem from states x: minimum speed, rest at the brake horizon, safe.
 
         The convexified QP (:mod:`.qp_structured`) with zero position weight, velocity weight
@@ -500,7 +516,8 @@ class JointMPC:
         straight as a fixed obstacle (one-drone rows, ``StructuredQP(obstacles=...)``), which is
         a fraction of the joint problem's size in a crowd; when that finds no plan that
         ``accept`` takes, over all drones (:meth:`_brake_subset` either way). Straight braking
-        itself when it is safe. (A coarser time grid with inflated radii was tried: cheaper per
+        itself when it is safe. ``optional`` (certifying a nominal plan): no second attempt past
+        the deadline of :meth:`solve`. (A coarser time grid with inflated radii was tried: cheaper per
         solve, but it certifies too few plans and the 7-drone swap then deadlocks.)
         """
         hb = self.brake_steps(x)
@@ -521,7 +538,7 @@ class JointMPC:
         if not steer.any():
             return within(straight)
         plan = self._brake_subset(x, hb, steer, pr, normals, lin, straight, frozen, accept, within)
-        if plan is None and not steer.all():
+        if plan is None and not steer.all() and not (optional and self._past_deadline()):
             plan = self._brake_subset(x, hb, np.ones(self.n, bool), pr, normals, lin, straight, frozen, accept, within)
         elif plan is not None and not steer.all():
             self.counters['brake_qp_subset'] += 1

@@ -54,6 +54,9 @@ PARAMS = SWARM_PARAMS + [
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
+PUBLISH_RESERVE = 0.15
+"""Real time: the part of a control period kept for publishing a tick's commands after the solve."""
+
 
 class Coordinator(GraphNode):
     """The coordinator node (see the module docstring)."""
@@ -102,6 +105,7 @@ class Coordinator(GraphNode):
                 self.goal_pubs[i].publish(self._goal_msg(self.goals[i]))
         self.missing: set[int] = set()
         self.clock_seen: list[tuple[float, float]] = []   # (publication system time [s], ROS time [s]) of /clock
+        self.clock_rate = 1.0                              # ROS seconds per wall second (from /clock, when simulated)
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
@@ -155,6 +159,7 @@ class Coordinator(GraphNode):
         if len(w) < 2 or w[-1] - w[0] <= 0 or t[-1] <= t[0]:
             return max(self.now_s(), float(t[-1]) if len(t) else 0.0)
         rate = (t[-1] - t[0]) / (w[-1] - w[0])
+        self.clock_rate = float(rate)
         return max(self.now_s(), float(t[-1] + rate * (time.time() - w[-1])))
 
     def on_odom(self, i: int, msg: Odometry) -> None:
@@ -269,8 +274,15 @@ class Coordinator(GraphNode):
             if not stale[i]:
                 self.get_logger().info(f'drone {i}: odometry back')
                 self.stale_reported.discard(i)
+        deadline = None
+        if self.lead > 0:
+            # Real time: the optional work of the tick (the braking QP that certifies a new plan) stops when it would
+            # make the tick miss its publication deadline; the verified backup goes out on time instead (the same
+            # motion a withheld tick leaves the drones to), with room for publishing.
+            wall_left = (t_eff - self.publish_margin - self.ros_now_s()) / max(self.clock_rate, 1e-6)
+            deadline = time.perf_counter() + wall_left - PUBLISH_RESERVE * self.dt / max(self.clock_rate, 1e-6)
         try:
-            res = self.mpc.solve(x, self.goals, frozen=stale)
+            res = self.mpc.solve(x, self.goals, frozen=stale, deadline_s=deadline)
         except ValueError as exc:
             self.get_logger().error(f'tick at t = {t:.2f} s skipped: {exc}', throttle_duration_sec=1.0)
             return
@@ -333,6 +345,7 @@ class Coordinator(GraphNode):
                  'min_predicted_margin_m': res.min_predicted_margin_m,
                  'fallbacks_total': int(sum(self.mpc.counters[k] for k in ('shifted_plan', 'brake_plan', 'brake'))),
                  'infeasible_streak': self.mpc.infeasible_streak, 'late_ticks': self.late_ticks, 'published': published,
+                 'deadline_skips': int(self.mpc.counters['deadline']),
                  'stale': [int(i) for i in np.flatnonzero(stale)],
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))

@@ -331,6 +331,8 @@ class Supervisor:
                  'sim_seconds_per_wall_second': span / wall_s if wall_s > 0 else 0.0,
                  'stale_drones': sorted({i for s in stats for i in s.get('stale', [])}),
                  'late_ticks': int(stats[-1].get('late_ticks', 0)) if stats else 0,
+                 # real time: nominal plans not certified because the braking QP would have made the tick late
+                 'deadline_skips': int(stats[-1].get('deadline_skips', 0)) if stats else 0,
                  'tick_states_complete_fraction': float(np.mean(exact)) if exact else 0.0,
                  # commands that reached a drone after they were due (real time): that drone then followed an older
                  # certified plan than the others, which is not certified together (last reports, 1 Hz)
