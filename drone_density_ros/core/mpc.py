@@ -343,7 +343,7 @@ class JointMPC:
             if touch.any():
                 self._need_now = np.where(touch, np.maximum(dist - 2 * SEPARATION_TOL_M, 0.0), self._need)
         self.ticks += 1
-        self._brake_qp_failed = False
+        self._brake_qp_tried = False
         pair_idx = self.kept_pairs(x)
         candidates, raw_status, iters, sqp = self._nominal(x, g, self._guess(x), pair_idx)
         accepted, status = None, 'solver_error'
@@ -384,7 +384,7 @@ class JointMPC:
                          backup_inputs=self._to_rest(x, self.backup if self.backup is not None else inputs))
 
     backup: np.ndarray | None = None
-    _brake_qp_failed = False
+    _brake_qp_tried = False
     _deadline: float | None = None
 
     def _past_deadline(self) -> bool:
@@ -412,15 +412,14 @@ class JointMPC:
                 if self._past_deadline():
                     self.counters['deadline'] += 1
                     continue
-                if self._brake_qp_failed:                       # one braking QP per tick: the verified backup is
+                if self._brake_qp_tried:                        # one braking QP per tick: the verified backup is
                     self.counters['brake_qp_skipped'] += 1      # there, and a second solve rarely succeeds
                     continue
-                self._brake_qp_failed = True
+                self._brake_qp_tried = True
             tail = make()
             tail = None if tail is None else self._freeze(tail)
             if tail is not None and self._check(x1, tail).ok:
                 self.counters['certified_' + kind] += 1
-                self._brake_qp_failed = False
                 return np.concatenate([inputs[:, :1], tail], axis=1)
         return None
 

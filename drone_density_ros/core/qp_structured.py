@@ -6,7 +6,9 @@ the cost of Section 3.2, the exact double integrator, ``||u_k(h)|| <= u_max`` an
 cone ``||p_k(h) - c|| <= R - r_k``), the linearised separation half-spaces
 ``n . (p_k(h) - p_l(h)) >= r_k + r_l + SEP_MARGIN_M`` (or a given ``need`` instead of
 r_k + r_l), optionally the terminal rest ``v_k(H) = 0`` and frozen drones (inputs fixed to
-0). Same constructor and ``solve`` signature, same :class:`.mpc_fast.QPSolution`.
+0). Same constructor and ``solve`` signature, same :class:`.mpc_fast.QPSolution`; in addition
+``solve(obstacles=...)`` takes one-drone rows ``n . p_k(h) >= b(h)`` (a drone against a fixed
+trajectory), which add to that drone's Newton block only.
 
 Condensed form
 --------------
