@@ -46,13 +46,16 @@ PARAMS = SWARM_PARAMS + [
     Param('publish_goals', True, 'publish the scenario goals on /drone_<i>/goal (latched) at start'),
     Param('publish_margin_s', -1.0, 'real time: a tick finished later than this before its commands take effect is '
           'not published (every drone then carries on along the previous certified plan, together) [s]; the slack '
-          'the commands have to reach every drone (-1 = half a control period)', -1.0, 10.0),
+          'the commands have to reach every drone (-1 = half a control period, at least 25 ms of wall time)', -1.0, 10.0),
     Param('command_lead_s', -1.0, 'real time: commands take effect this long after the tick [s]; the MPC starts from '
           'the state predicted for then (-1 = two control periods: one to solve, one to deliver)', -1.0, 10.0),
     Param('max_command_lead_s', -1.0, 'real time: when drones report commands that reached them late, the lead grows by '
           'one period up to this [s] (-1 = five control periods)', -1.0, 10.0),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
+
+DELIVERY_WALL_S = 0.025
+"""Real time: the wall time [s] the default publish margin leaves at least for commands to reach the drones."""
 
 PUBLISH_RESERVE = 0.15
 """Real time: the part of a control period kept for publishing a tick's commands after the solve."""
@@ -70,7 +73,8 @@ class Coordinator(GraphNode):
         self.lockstep = bool(p['lockstep'])
         self.stale_timeout = p['stale_timeout_s']
         self.lead = 0.0 if self.lockstep else (2 * self.dt if p['command_lead_s'] < 0 else p['command_lead_s'])
-        self.publish_margin = 0.5 * self.dt if p['publish_margin_s'] < 0 else p['publish_margin_s']
+        self.margin_fixed = p['publish_margin_s'] >= 0       # else: half a period, at least DELIVERY_WALL_S of wall time
+        self.publish_margin = p['publish_margin_s'] if self.margin_fixed else 0.5 * self.dt
         self.max_lead = max(self.lead, 5 * self.dt if p['max_command_lead_s'] < 0 else p['max_command_lead_s'])
         self.drone_late: dict[str, int] = {}       # late commands each drone reported (its /diagnostics)
         if not self.lockstep and self.publish_margin >= self.lead:
@@ -130,6 +134,16 @@ class Coordinator(GraphNode):
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in g)
         msg.pose.orientation.w = 1.0
         return msg
+
+    def _margin(self) -> float:
+        """The publish margin in force [s of ROS time]: the parameter (or the grown value) as it is; by default
+        half a control period but at least ``DELIVERY_WALL_S`` of wall time at the clock's rate (delivery to
+        the drones takes wall time: at 4x real time half a period is 12.5 ms, which separate processes on a
+        loaded machine miss), and always a quarter period short of the command lead.
+        """
+        if self.margin_fixed:
+            return self.publish_margin
+        return min(max(self.publish_margin, DELIVERY_WALL_S * self.clock_rate), self.lead - 0.25 * self.dt)
 
     def on_clock_seen(self, msg: Clock, info) -> None:
         """Real time on a simulated clock: remember when (the publisher's system time, from the DDS
@@ -209,8 +223,9 @@ class Coordinator(GraphNode):
             grew = grew or late > self.drone_late.get(name, 0)
             self.drone_late[name] = max(late, self.drone_late.get(name, 0))
         if grew and self.lead + self.dt <= self.max_lead + 1e-9:
+            self.publish_margin = self._margin() + self.dt      # the margin in force, a period more, fixed from now
+            self.margin_fixed = True
             self.lead += self.dt
-            self.publish_margin += self.dt
             self.get_logger().warning(f'drones report {sum(self.drone_late.values())} commands that reached them late; '
                                       f'commands now take effect {self.lead:.2f} s after the tick')
         elif grew:
@@ -279,7 +294,7 @@ class Coordinator(GraphNode):
             # Real time: the optional work of the tick (the braking QP that certifies a new plan) stops when it would
             # make the tick miss its publication deadline; the verified backup goes out on time instead (the same
             # motion a withheld tick leaves the drones to), with room for publishing.
-            wall_left = (t_eff - self.publish_margin - self.ros_now_s()) / max(self.clock_rate, 1e-6)
+            wall_left = (t_eff - self._margin() - self.ros_now_s()) / max(self.clock_rate, 1e-6)
             deadline = time.perf_counter() + wall_left - PUBLISH_RESERVE * self.dt / max(self.clock_rate, 1e-6)
         try:
             res = self.mpc.solve(x, self.goals, frozen=stale, deadline_s=deadline)
@@ -287,7 +302,7 @@ class Coordinator(GraphNode):
             self.get_logger().error(f'tick at t = {t:.2f} s skipped: {exc}', throttle_duration_sec=1.0)
             return
         now = self.ros_now_s()
-        late = self.lead > 0 and now > t_eff - self.publish_margin + 1e-9
+        late = self.lead > 0 and now > t_eff - self._margin() + 1e-9
         if late:
             # Too late to reach every drone before it takes effect: publish nothing, so that all drones carry on
             # along the previous certified plan together (a plan some drones got and others not is no plan).

@@ -344,6 +344,14 @@ def _run(args, index: BagIndex, topics: list[str], argv: list[str]) -> int:
             log.info(f'pass {passes} done; starting over (the clock jumps back to {index.start_ns * 1e-9 + args.start:.3f} s)')
         if ok():
             _sleep(args.linger, ok)
+            # reliable subscribers that lag behind (a busy machine) still get every message before the writers go
+            from rclpy.duration import Duration
+            deadline = time.monotonic() + ACK_TIMEOUT_S
+            unacked = [name for name, pub in player.pubs.items()
+                       if not pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))]
+            if unacked:
+                log.warning(f'{len(unacked)} topics not acknowledged by every subscriber within {ACK_TIMEOUT_S:g} s: '
+                            f'{unacked[:5]}')
             log.info(f'replayed {sum(player.published.values())} messages on {len(topics)} topics in {passes} pass(es)')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -361,6 +369,10 @@ def _run(args, index: BagIndex, topics: list[str], argv: list[str]) -> int:
             except KeyboardInterrupt:              # a signal delivered late: we are stopping anyway
                 pass
     return code
+
+
+ACK_TIMEOUT_S = 10.0
+"""After the last message: how long [s of wall time] reliable publishers wait for every subscriber's acknowledgement."""
 
 
 def _sleep(seconds: float, ok) -> None:
