@@ -252,7 +252,7 @@ class JointMPC:
         r_k + r_l + 2 H dt v_max); for the paper's numbers (H = 5) it keeps pairs within
         2.75 m instead of 4.5 m of each other.
         """
-        x = states
+        x = np.asarray(states, float)
         i, j = self._pairs_all[:, 0], self._pairs_all[:, 1]
         hdt = self.dt * np.arange(1, self.horizon + 1)
         rel = x[i, None, :3] - x[j, None, :3] + hdt[None, :, None] * (x[i, None, 3:] - x[j, None, 3:])
@@ -297,6 +297,10 @@ class JointMPC:
 
     def _check(self, states, inputs):
         return check_plan(states, inputs, self.radii, self.domain, self.v_max, self.u_max, self.dt, need=self._need_now)
+
+    def _required(self) -> np.ndarray:
+        """Required distance of every pair this tick [m]: r_k + r_l, or less where a pair is relaxed."""
+        return self._need if self._need_now is None else self._need_now
 
     def _pair_need(self, pair_idx: np.ndarray) -> np.ndarray | None:
         """Required distances of the kept pairs when some are relaxed this tick, else None."""
@@ -528,17 +532,18 @@ class JointMPC:
         dp = lin[self._pairs_all[pr, 0]] - lin[self._pairs_all[pr, 1]]
         nrm = np.linalg.norm(dp, axis=-1, keepdims=True)
         normals = np.where(nrm > 1e-9, dp / np.maximum(nrm, 1e-12), self._tilt_dirs[pr][:, None, :])
+        gap = (nrm[..., 0] - self._required()[pr][:, None]).min(axis=1, initial=np.inf)   # closest approach less required
         frozen = self._frozen if self._frozen is not None and self._frozen.any() else None
 
         def within(u):                                          # exactly ||u|| <= u_max, as the plant enforces it
             return clamp_norm(u, self.u_max)[0]
 
-        steer = self._straight_unsafe(lin, pr)
+        steer = self._straight_unsafe(lin, pr, gap)
         if not steer.any():
             return within(straight)
-        plan = self._brake_subset(x, hb, steer, pr, normals, lin, straight, frozen, accept, within)
+        plan = self._brake_subset(x, hb, steer, pr, normals, gap, lin, straight, frozen, accept, within)
         if plan is None and not steer.all() and not (optional and self._past_deadline()):
-            plan = self._brake_subset(x, hb, np.ones(self.n, bool), pr, normals, lin, straight, frozen, accept, within)
+            plan = self._brake_subset(x, hb, np.ones(self.n, bool), pr, normals, gap, lin, straight, frozen, accept, within)
         elif plan is not None and not steer.all():
             self.counters['brake_qp_subset'] += 1
         return plan
@@ -564,20 +569,22 @@ class JointMPC:
             self._brake_qp.pop(next(iter(self._brake_qp)))
         return qp
 
-    def _straight_unsafe(self, lin: np.ndarray, pr: np.ndarray) -> np.ndarray:
+    def _straight_unsafe(self, lin: np.ndarray, pr: np.ndarray, gap: np.ndarray | None = None) -> np.ndarray:
         """Drones (N,) bool that straight braking, positions ``lin`` (N, hb, 3), leaves unsafe: in a pair
         of ``pr`` (indices into all pairs) that comes closer than required, or outside the airspace.
+        ``gap`` (len(pr),): each pair's closest approach on ``lin`` less its required distance [m], if known.
         """
-        need = self._need if self._need_now is None else self._need_now
         i, j = self._pairs_all[pr, 0], self._pairs_all[pr, 1]
-        close = (np.linalg.norm(lin[i] - lin[j], axis=-1) - need[pr][:, None]).min(axis=1, initial=np.inf) < -SEPARATION_TOL_M
+        if gap is None:
+            gap = (np.linalg.norm(lin[i] - lin[j], axis=-1) - self._required()[pr][:, None]).min(axis=1, initial=np.inf)
+        close = gap < -SEPARATION_TOL_M
         bad = np.zeros(self.n, bool)
         bad[i[close]] = True
         bad[j[close]] = True
         bad |= (self.domain.clearance(lin) - self.radii[:, None]).min(axis=1) < -SEPARATION_TOL_M
         return bad
 
-    def _brake_subset(self, x, hb, steer, pr, normals, lin, straight, frozen, accept, within):
+    def _brake_subset(self, x, hb, steer, pr, normals, gap, lin, straight, frozen, accept, within):
         """The braking QP over the drones ``steer`` only, the others braking straight (their positions ``lin``):
         the full plan (N, hb, 3), or None when it finds none that ``accept`` takes.
 
@@ -590,8 +597,8 @@ class JointMPC:
         index = np.full(self.n, -1)
         index[sub] = np.arange(sub.size)
         i, j = self._pairs_all[pr, 0], self._pairs_all[pr, 1]
-        need = self._need[pr] if self._need_now is None else self._need_now[pr]
-        near = (np.linalg.norm(lin[i] - lin[j], axis=-1) - need[:, None]).min(axis=1, initial=np.inf) < BRAKE_ROW_SLACK_M
+        need = self._required()[pr]
+        near = gap < BRAKE_ROW_SLACK_M
         inner = steer[i] & steer[j]
         # k steering, l fixed: n . p_k >= need + n . p_l (n oriented from l to k)
         ki, kj = steer[i] & ~steer[j], ~steer[i] & steer[j]

@@ -31,7 +31,7 @@ from std_msgs.msg import Float64, Header, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.metrics import stale_drones
-from ..core.mpc import JointMPC
+from ..core.mpc import FALLBACKS, JointMPC
 from ..core.prediction import propagate
 from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, GraphNode, Param, ParameterError, base_frame,
                      cmd_plan_topic, cmd_topic, declare_parameters, drone_sim_counters, goal_topic, heard, input_plan_msg,
@@ -294,8 +294,8 @@ class Coordinator(GraphNode):
             # Real time: the optional work of the tick (the braking QP that certifies a new plan) stops when it would
             # make the tick miss its publication deadline; the verified backup goes out on time instead (the same
             # motion a withheld tick leaves the drones to), with room for publishing.
-            wall_left = (t_eff - self._margin() - self.ros_now_s()) / max(self.clock_rate, 1e-6)
-            deadline = time.perf_counter() + wall_left - PUBLISH_RESERVE * self.dt / max(self.clock_rate, 1e-6)
+            rate = max(self.clock_rate, 1e-6)
+            deadline = time.perf_counter() + (t_eff - self._margin() - self.ros_now_s() - PUBLISH_RESERVE * self.dt) / rate
         try:
             res = self.mpc.solve(x, self.goals, frozen=stale, deadline_s=deadline)
         except ValueError as exc:
@@ -358,7 +358,7 @@ class Coordinator(GraphNode):
                  'solver_status': res.solver_status, 'solve_time_ms': res.solve_time_s * 1000.0,
                  'iterations': res.iterations, 'pairs_kept': res.pairs_kept,
                  'min_predicted_margin_m': res.min_predicted_margin_m,
-                 'fallbacks_total': int(sum(self.mpc.counters[k] for k in ('shifted_plan', 'brake_plan', 'brake'))),
+                 'fallbacks_total': int(sum(self.mpc.counters[k] for k in FALLBACKS)),
                  'infeasible_streak': self.mpc.infeasible_streak, 'late_ticks': self.late_ticks, 'published': published,
                  'deadline_skips': int(self.mpc.counters['deadline']),
                  'stale': [int(i) for i in np.flatnonzero(stale)],
