@@ -256,6 +256,11 @@ class Collector:
         node.create_subscription(String, '/coordinator/stats', lambda m: self.stats.append(json.loads(m.data)), qos())
 
 
+def stamp_s(msg) -> float:
+    """A message's header stamp [s]."""
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
 def on_summary(fresh, msg):
     s = json.loads(msg.data)
     fresh[round(float(s['t']), 6)] = s
@@ -283,13 +288,20 @@ def test_replay_into_a_fresh_subscriber_monitor_and_rerun_bridge(engine_run, eng
                 wait_for(lambda: outcome[-1:] == ['running'], 60, 'the fresh monitor to start')
             procs.append(start('rerun_bridge', ['--ros-args', '-p', 'mode:=save', '-p', f'save_path:={tmp_path / "live.rrd"}',
                                                 '-p', f'scenario:={SCENARIO}', '-p', 'use_sim_time:=true'], env, tmp_path))
-            replay = start('replay', [bag, '--rate', '2', '--delay', '3', '--exclude', '^/monitor/', '^/diagnostics$'],
+            # --delay: discovery of the replay's ~40 writers by this node, the monitor and the bridge before the first
+            # message (volatile readers get nothing published before they match). With 3 s, 2 of 153 odometry
+            # messages per drone were missing in about one full-suite run in three here (which ones was not
+            # captured; late matching is the likely cause): the failure message now prints the stamps
+            replay = start('replay', [bag, '--rate', '2', '--delay', '8', '--exclude', '^/monitor/', '^/diagnostics$'],
                            env, tmp_path)
             wait_for(lambda: got.odom[0], 60, 'the replay to start')
             late_goal = []                                 # latched: a subscriber that joins during the replay gets it
             node.create_subscription(PoseStamped, '/drone_0/goal', lambda m: late_goal.append(m), LATCHED)
             assert replay.wait(120) == 0, output(replay)
-            wait_for(lambda: all(len(v) == len(run.times) for v in got.odom.values()), 20, 'all odometry')
+            wait_for(lambda: all(len(v) == len(run.times) for v in got.odom.values()), 20,
+                     lambda: f'all odometry ({len(run.times)} per drone; got {[len(v) for v in got.odom.values()]}, '
+                             f'drone 0 stamps {[round(stamp_s(m), 2) for m in got.odom[0][:3]]} .. '
+                             f'{[round(stamp_s(m), 2) for m in got.odom[0][-3:]]})')
             if have_monitor:
                 wait_for(lambda: outcome[-1:] == ['reached'], 20, lambda: f'the fresh monitor\'s outcome (got {outcome})')
         finally:
