@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -75,6 +76,57 @@ def test_lockstep_graph_reaches_goals_matches_engine_and_reports_bounds(tmp_path
     stamps = sorted({round(s['t'], 6) for s in seen})
     assert all(abs(t / sc.dt - round(t / sc.dt)) < 1e-6 for t in stamps)
     assert stamps == sorted(stamps) and len(stamps) > 10
+
+
+def test_composed_lockstep_graph_matches_engine(tmp_path):
+    """All nodes in one process (one executor, one shared /clock subscription): still the engine, step by step."""
+    env = isolated_env()
+    out = tmp_path / 'run'
+    swarm = subprocess.run([exe('swarm'), str(CONFIG / 'paper_cube5_n4.yaml'), '--composed', '--clock', 'lockstep',
+                            '--no-record', '--out', str(out)], env=env, capture_output=True, text=True, timeout=300)
+    assert swarm.returncode == 0, swarm.stdout + swarm.stderr
+    engine = simulate(load_scenario(CONFIG / 'paper_cube5_n4.yaml'))
+    traj = np.load(out / 'trajectory.npz')
+    assert traj['states'].shape == engine.states.shape
+    assert np.abs(traj['states'] - engine.states).max() <= 1e-9
+    assert np.abs(traj['inputs'] - engine.inputs).max() <= 1e-9
+
+
+def test_shared_clock_subscription_sets_every_composed_clock():
+    """share_clock_subscription leaves one /clock subscription in the process, and it moves every node's clock."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from drone_density_ros.nodes.common import GraphNode, s_to_stamp
+    from drone_density_ros.nodes.swarm import share_clock_subscription
+
+    isolated_env()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    sim = [Parameter('use_sim_time', value=True)]
+    nodes = [GraphNode(f'n{k}', context=ctx, parameter_overrides=sim) for k in range(3)]
+    wall = GraphNode('wall_clock_node', context=ctx)
+    clock_pub = wall.create_publisher(Clock, '/clock', 10)
+    ex = SingleThreadedExecutor(context=ctx)
+    for n in nodes + [wall]:
+        ex.add_node(n)
+    try:
+        assert wall.count_subscribers('/clock') == 3
+        assert share_clock_subscription(nodes + [wall]) == 2
+        assert wall.count_subscribers('/clock') == 1
+        assert sum(len([s for s in n.subscriptions if s.topic_name == '/clock']) for n in nodes) == 1
+        end = time.monotonic() + 20
+        while time.monotonic() < end and not all(n.get_clock().now().nanoseconds == 7_250_000_000 for n in nodes):
+            clock_pub.publish(Clock(clock=s_to_stamp(7.25)))
+            ex.spin_once(timeout_sec=0.05)
+        assert [n.get_clock().now().nanoseconds for n in nodes] == [7_250_000_000] * 3
+        assert wall.get_clock().now().nanoseconds > 10**18           # the wall-time node keeps system time
+    finally:
+        for n in nodes + [wall]:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
 
 
 def test_coordinator_answers_ros_args_and_params_file(tmp_path):

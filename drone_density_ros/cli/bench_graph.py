@@ -6,8 +6,8 @@ Two measurements, each a real bring-up of the graph (``swarm``):
   (the swarm stops once its outcome is decided), with odometry at the drones' default 10 Hz
   and at 50 Hz: the fraction of coordinator ticks on time (target >= 99 %) and the odometry
   rate against the declared one;
-* lock-step: N = 7 in [0,5]^3, separate processes: simulated seconds per wall second
-  (target >= 5);
+* lock-step: N = 7 in [0,5]^3, composed and in separate processes: simulated seconds per
+  wall second (target >= 5);
 * recording: the real-time set-up again with the recorder on: messages in the bag per
   odometry topic against the number each drone published (no loss means equal).
 
@@ -29,6 +29,10 @@ from .common import cli_main, dump_json
 ODOM_RATES_HZ = (10, 50)
 """Odometry rates of the real-time measurement [Hz]: the drones' default (physics step = the control
 period, the paper's dt = 0.1 s) and five times that."""
+
+
+LOCKSTEP_LAYOUTS = (('composed', ['--composed']), ('separate processes', []))
+"""The lock-step measurement's two bring-ups: all nodes on one executor, and one process per node."""
 
 
 def _scenario_file(folder: Path, name: str, side: float, n: int, limit: float) -> str:
@@ -78,12 +82,14 @@ def main(argv) -> int:
                   f"{s['odom_rate_hz_min']:.1f} Hz; min separation {s['min_separation_m']:.6f} m; outcome {s['outcome']}")
     if args.only in (None, 'lockstep'):
         path = _scenario_file(tmp, 'ls_cube5_n7', 5.0, 7, limit if args.quick else 40.0)
-        run_swarm(swarm_parser().parse_args([path, '--clock', 'lockstep', '--no-record', '--out', str(tmp / 'lockstep'),
-                                             '--json']))
-        s = json.loads((tmp / 'lockstep' / 'summary.json').read_text())
-        results['lockstep'] = s
-        print(f"lock-step, N = 7 separate processes: {s['sim_seconds_per_wall_second']:.2f} simulated s per wall s "
-              f"(target >= 5); {s['steps']} steps, solve median {s['step_ms_median']:.1f} ms; outcome {s['outcome']}")
+        for layout, extra in LOCKSTEP_LAYOUTS:
+            out = tmp / f'lockstep_{layout}'
+            run_swarm(swarm_parser().parse_args([path, *extra, '--clock', 'lockstep', '--no-record', '--out', str(out),
+                                                 '--json']))
+            s = json.loads((out / 'summary.json').read_text())
+            results[f'lockstep_{layout}'] = s
+            print(f"lock-step, N = 7 {layout}: {s['sim_seconds_per_wall_second']:.2f} simulated s per wall s "
+                  f"(target >= 5); {s['steps']} steps, solve median {s['step_ms_median']:.1f} ms; outcome {s['outcome']}")
     if args.only in (None, 'recording'):
         results['recording'] = _recording(tmp, 10 if args.quick else 25, limit, swarm_parser, run_swarm)
     if args.json:

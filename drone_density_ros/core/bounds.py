@@ -285,15 +285,21 @@ def covered_fraction(points: np.ndarray, centres: np.ndarray, radius: float | np
     if len(pts) == 0 or len(c) == 0:
         out = tuple(0.0 for _ in radii)
     else:
-        d2 = np.einsum('ij,ij->i', pts, pts)[:, None] + np.einsum('ij,ij->i', c, c)[None, :] - 2.0 * (pts @ c.T)
+        # Squared distances laid out centres x points, so that the reductions over centres run along the long
+        # axis (numpy's min over a short trailing axis is ~5x slower); |p|^2 is added after the min.
+        d2_less_p2 = np.einsum('ij,ij->i', c, c)[:, None] - 2.0 * (c @ pts.T)
+        p2 = np.einsum('ij,ij->i', pts, pts)
+        nearest = None
         out = []
         for rad in radii:
             rad = np.asarray(rad, float)
             if rad.ndim == 0:                                  # one radius: the nearest centre decides
-                out.append(float(np.mean(d2.min(axis=1) <= rad * rad)))
+                if nearest is None:
+                    nearest = d2_less_p2.min(axis=0) + p2
+                out.append(float(np.mean(nearest <= rad * rad)))
             else:
                 rad = np.broadcast_to(rad, (len(c),))
-                out.append(float(np.mean((d2 <= rad[None, :] ** 2).any(axis=1))))
+                out.append(float(np.mean((d2_less_p2 <= (rad ** 2)[:, None] - p2[None, :]).any(axis=0))))
         out = tuple(out)
     return out if more_radii else out[0]
 

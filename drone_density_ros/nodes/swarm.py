@@ -183,7 +183,12 @@ def ordered_executor():
 
 
 def _make_composed(specs, executor):
-    """Instantiate every node in this process and add it to ``executor``, in :data:`COMPOSED_ORDER`."""
+    """Instantiate every node in this process and add it to ``executor``, in :data:`COMPOSED_ORDER`.
+
+    The simulators get no parameter and type-description services here (seven services per
+    node that the one executor would poll on every wake-up; their parameters all come from the
+    scenario file, which the bag records); the coordinator, monitor and clock keep theirs.
+    """
     from rclpy.parameter import Parameter
 
     from .coordinator import Coordinator
@@ -195,10 +200,31 @@ def _make_composed(specs, executor):
     nodes = []
     for s in sorted(specs, key=lambda s: COMPOSED_ORDER.index(s['exe'])):
         overrides = [Parameter(k, value=v) for k, v in s['params'].items()]
-        node = classes[s['exe']](namespace=s['ns'], parameter_overrides=overrides)
+        quiet = {}
+        if s['exe'] == 'drone_sim':
+            overrides.append(Parameter('start_type_description_service', value=False))
+            quiet = {'start_parameter_services': False}
+        node = classes[s['exe']](namespace=s['ns'], parameter_overrides=overrides, **quiet)
         executor.add_node(node)
         nodes.append(node)
     return nodes
+
+
+def share_clock_subscription(nodes) -> int:
+    """Feed every sim-time node's clock in this process from the first one's /clock subscription.
+
+    rclpy gives each node with ``use_sim_time`` a /clock subscription of its own, so in one
+    process every clock message is taken once per node (18 takes per lock-step tick with
+    N = 7). The first node's time source now sets all the clocks; put it first in the
+    executor's order so the clocks are set before any other callback of that wake-up. Uses
+    rclpy's ``Node._time_source`` (no public handle): a node without one keeps its own
+    subscription. Returns the number of subscriptions removed.
+    """
+    sim = [n for n in nodes if n.get_parameter('use_sim_time').value and getattr(n, '_time_source', None) is not None]
+    for n in sim[1:]:
+        n._time_source.detach_node()                  # destroys its /clock subscription
+        sim[0]._time_source.attach_clock(n.get_clock())
+    return max(0, len(sim) - 1)
 
 
 def _stop_composed(nodes, executor) -> dict:
@@ -394,6 +420,8 @@ def run_swarm(args) -> int:
         else:
             graph = ProcessGraph(specs, out / 'logs')
         executor.add_node(sup.node)                 # served last
+        if args.composed:
+            share_clock_subscription(nodes + [sup.node])
         wall_guard = t_start + args.startup_timeout
         while sup.outcome is None:
             executor.spin_once(timeout_sec=0.05)
