@@ -89,7 +89,9 @@ def main(argv) -> int:
             s = json.loads((out / 'summary.json').read_text())
             results[f'lockstep_{layout}'] = s
             print(f"lock-step, N = 7 {layout}: {s['sim_seconds_per_wall_second']:.2f} simulated s per wall s "
-                  f"(target >= 5); {s['steps']} steps, solve median {s['step_ms_median']:.1f} ms; outcome {s['outcome']}")
+                  f"(target >= 5; from the first tick to the outcome, {s['run_wall_s']:.1f} s, after "
+                  f"{s['startup_wall_s']:.1f} s of start-up); {s['steps']} steps, solve median {s['step_ms_median']:.1f} ms; "
+                  f"outcome {s['outcome']}")
     if args.only in (None, 'recording'):
         results['recording'] = _recording(tmp, 10 if args.quick else 25, limit, swarm_parser, run_swarm)
     if args.json:

@@ -260,6 +260,7 @@ class Supervisor:
         self.node = GraphNode('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
         self.odom: dict[int, dict[int, np.ndarray]] = {i: {} for i in range(sc.n)}
         self.stats: list[dict] = []
+        self.first_tick_wall: float | None = None      # monotonic wall time the first tick's statistics arrived [s]
         self.outcome: str | None = None
         self.outcome_summary: dict | None = None
         self.last_summary: dict | None = None
@@ -279,6 +280,8 @@ class Supervisor:
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
 
     def _on_stats(self, m):
+        if self.first_tick_wall is None:
+            self.first_tick_wall = time.monotonic()
         try:
             self.stats.append(json.loads(m.data))
         except ValueError:
@@ -310,8 +313,13 @@ class Supervisor:
         key = int(round(float(self.outcome_summary['t']) * 1e6))
         return all(any(k >= key - 1 for k in self.odom[i]) for i in range(self.sc.n))
 
-    def result(self, wall_s: float, rate: float = 1.0) -> tuple[RunResult, dict]:
-        """The run as a :class:`RunResult` (same summary code as ``simulate``) plus graph extras."""
+    def result(self, wall_s: float, rate: float = 1.0, run_wall_s: float | None = None) -> tuple[RunResult, dict]:
+        """The run as a :class:`RunResult` (same summary code as ``simulate``) plus graph extras.
+
+        ``wall_s``: wall time of the whole bring-up until the outcome [s]; ``run_wall_s``: of the
+        run itself, from the first tick to the outcome [s] (default ``wall_s``).
+        """
+        run_wall_s = wall_s if run_wall_s is None else run_wall_s
         sc = self.sc
         stats = sorted({s['tick']: s for s in self.stats}.values(), key=lambda s: s['tick'])
         t0 = stats[0].get('t_start', stats[0]['t']) if stats else 0.0
@@ -354,7 +362,9 @@ class Supervisor:
             if span > 0 else [0.0]
         extra = {'ticks_on_time_fraction': on_time / expected, 'ticks': len(stats),
                  'odom_rate_hz_median': float(np.median(rates)), 'odom_rate_hz_min': float(np.min(rates)),
-                 'sim_seconds_per_wall_second': span / wall_s if wall_s > 0 else 0.0,
+                 # throughput of the running graph (start-up, i.e. process launch and discovery, is reported apart)
+                 'sim_seconds_per_wall_second': span / run_wall_s if run_wall_s > 0 else 0.0,
+                 'run_wall_s': run_wall_s, 'startup_wall_s': wall_s - run_wall_s,
                  'stale_drones': sorted({i for s in stats for i in s.get('stale', [])}),
                  'late_ticks': int(stats[-1].get('late_ticks', 0)) if stats else 0,
                  # real time: nominal plans not certified because the braking QP would have made the tick late
@@ -434,16 +444,18 @@ def run_swarm(args) -> int:
                     error = f'node process(es) exited: {dead} (see {out / "logs"})'
                     break
         wall = time.monotonic() - t_start
+        run_wall = time.monotonic() - sup.first_tick_wall if sup.first_tick_wall is not None else wall
         drain_until = time.monotonic() + 2.0       # let the last messages of the deciding tick arrive
         while not sup.has_final_states() and time.monotonic() < drain_until:
             executor.spin_once(timeout_sec=0.01)
     except KeyboardInterrupt:
         error = 'interrupted'
         wall = time.monotonic() - t_start
+        run_wall = time.monotonic() - sup.first_tick_wall if sup.first_tick_wall is not None else wall
     finally:
         published = _stop_composed(nodes, executor)     # composed publishers first, then the processes (recorder last)
         codes = graph.stop() if graph is not None else {}
-    result, extra = sup.result(wall, args.rate if args.clock == 'realtime' else 1.0)
+    result, extra = sup.result(wall, args.rate if args.clock == 'realtime' else 1.0, run_wall)
     sup.node.destroy_node()
     rclpy.try_shutdown()
     summary = result.summary()
