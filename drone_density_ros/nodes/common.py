@@ -13,17 +13,20 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+from ..io.odom_cdr import OdomCodecError, decode_odom
 
 __all__ = [
     'GraphNode', 'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic', 'base_frame',
     'RELIABLE', 'RELIABLE_DEEP',
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
-    's_to_stamp', 'odom_to_state', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg', 'drone_sim_counters',
+    's_to_stamp', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg', 'drone_sim_counters',
     'run_node',
     'json_default',
 ]
@@ -33,6 +36,10 @@ WORLD_FRAME = 'world'
 #: Reliable, keep last 10: commands, odometry for the controller (lock-step must not lose a sample).
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+#: Reliable, keep last 1: odometry for the controller in real time, which needs each drone's latest state only;
+#: when the executor falls behind (during a solve) older samples are overwritten instead of taken one by one.
+ODOM_LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 #: Reliable, keep last 100: subscribers that must not drop samples when they fall behind (monitor, replay).
 RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
@@ -185,12 +192,30 @@ def s_to_stamp(t: float):
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def odom_to_state(msg) -> np.ndarray:
-    """nav_msgs/Odometry -> state (p, v) [m, m/s]; the twist is the world-frame velocity
-    (the body frame is kept aligned with ``world``, orientation identity).
+def subscribe_odom(node, i: int, callback, qos):
+    """Subscribe ``/drone_<i>/odom`` as serialized messages: ``callback(i, stamp [s], state)``.
+
+    The state is (position, linear velocity) [m, m/s; world]: the twist is the world-frame
+    velocity (the body frame is kept aligned with ``world``, orientation identity). Read
+    straight from the CDR bytes (:mod:`..io.odom_cdr`, 2 us instead of rclpy's 47 us per
+    message). A message that is not Odometry, or not in the ``world`` frame, is dropped with
+    a throttled error naming the topic.
     """
-    p, v = msg.pose.pose.position, msg.twist.twist.linear
-    return np.array([p.x, p.y, p.z, v.x, v.y, v.z], dtype=float)
+    topic = odom_topic(i)
+
+    def on_raw(buf):
+        try:
+            t, frame, _, x = decode_odom(buf)
+        except OdomCodecError as exc:
+            node.get_logger().error(f'{topic}: {exc}', throttle_duration_sec=1.0)
+            return
+        if frame != WORLD_FRAME:
+            node.get_logger().error(f"{topic}: odometry in frame '{frame}' ignored (expected '{WORLD_FRAME}')",
+                                    throttle_duration_sec=1.0)
+            return
+        callback(i, t, x)
+
+    return node.create_subscription(Odometry, topic, on_raw, qos, raw=True)
 
 
 def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):

@@ -25,7 +25,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, PoseStamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Path
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Header, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -33,9 +33,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.metrics import stale_drones
 from ..core.mpc import FALLBACKS, JointMPC
 from ..core.prediction import propagate
-from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, RELIABLE, WORLD_FRAME, GraphNode, Param, ParameterError, base_frame,
-                     cmd_plan_topic, cmd_topic, declare_parameters, drone_sim_counters, goal_topic, heard, input_plan_msg,
-                     json_default, odom_to_state, odom_topic, plan_topic, run_node, s_to_stamp, stamp_to_s)
+from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, ODOM_LATEST, RELIABLE, WORLD_FRAME, GraphNode, Param, ParameterError,
+                     base_frame, cmd_plan_topic, cmd_topic, declare_parameters, drone_sim_counters, goal_topic, heard,
+                     input_plan_msg, json_default, plan_topic, run_node, s_to_stamp, stamp_to_s, subscribe_odom)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -102,7 +102,7 @@ class Coordinator(GraphNode):
         self.tick_pub = self.create_publisher(Header, '/coordinator/tick', RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         for i in range(self.n):
-            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE)
+            subscribe_odom(self, i, self.on_odom, ODOM_LATEST if not self.lockstep else RELIABLE)
             self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
         if p['publish_goals']:
             for i in range(self.n):
@@ -176,13 +176,12 @@ class Coordinator(GraphNode):
         self.clock_rate = float(rate)
         return max(self.now_s(), float(t[-1] + rate * (time.time() - w[-1])))
 
-    def on_odom(self, i: int, msg: Odometry) -> None:
-        """Store drone i's state; in lock-step, try the tick."""
-        x = odom_to_state(msg)
+    def on_odom(self, i: int, t: float, x: np.ndarray) -> None:
+        """Store drone i's state x (position, velocity) [m, m/s] stamped t [s]; in lock-step, try the tick."""
         if not np.all(np.isfinite(x)):
             self.get_logger().error(f'drone {i}: non-finite odometry ignored', throttle_duration_sec=1.0)
             return
-        self.states[i] = (stamp_to_s(msg.header.stamp), x)
+        self.states[i] = (t, x)
         if self.lockstep:
             self._maybe_lockstep_tick()
 

@@ -34,10 +34,11 @@ from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.dynamics import DoubleIntegrator
+from ..io.odom_cdr import OdomEncoder
 from ..core.prediction import brake_straight, command_in_force
 from ..core.scenario import load_scenario
 from .common import (CLOCK_SUB, HISTORY_PUB, RELIABLE, WORLD_FRAME, GraphNode, Param, ParameterError, base_frame,
-                     declare_parameters, fill_odom, heard, input_plan_from_msg, run_node, s_to_stamp, stamp_to_s)
+                     declare_parameters, heard, input_plan_from_msg, run_node, s_to_stamp, stamp_to_s)
 
 PARAMS = [
     Param('drone_id', 0, 'index i of this drone: namespace drone_<i>, frame drone_<i>/base_link', 0, 100000),
@@ -98,7 +99,7 @@ class DroneSim(GraphNode):
         else:
             self.create_timer(self.plant.dt, self.on_physics)
         self.create_timer(1.0, self.publish_diagnostics)
-        self.odom_msg = Odometry()
+        self.odom_encoder = OdomEncoder(WORLD_FRAME, self.child)
         t0 = self.now_s()
         self._publish(round(t0 / self.plant.dt) * self.plant.dt if not self.lockstep else t0)
         self.get_logger().info(f'drone {self.i} at {np.round(start, 3).tolist()} m, '
@@ -111,10 +112,11 @@ class DroneSim(GraphNode):
 
     def _publish(self, t: float) -> None:
         self.t_state = t
-        stamp = s_to_stamp(t)
-        self.odom_pub.publish(fill_odom(self.odom_msg, self.state, stamp, self.child))
+        ns = int(round(t * 1e9))
+        self.odom_pub.publish(self.odom_encoder.encode(ns // 1_000_000_000, ns % 1_000_000_000, self.state))
         self.counts['odom_published'] += 1
         if self.publish_tf and heard(self.tf_pub):
+            stamp = s_to_stamp(t)
             tf = TransformStamped()
             tf.header.stamp = stamp
             tf.header.frame_id = WORLD_FRAME

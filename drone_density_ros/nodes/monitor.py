@@ -27,7 +27,6 @@ import math
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped
-from nav_msgs.msg import Odometry
 from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -35,7 +34,7 @@ from ..core import bounds as B
 from ..core.metrics import ProgressTracker, classify, stale_drones
 from ..core.safety import SEPARATION_TOL_M
 from .common import (LATCHED, RELIABLE_DEEP, WORLD_FRAME, GraphNode, Param, declare_parameters, goal_topic, heard, json_default,
-                     odom_to_state, odom_topic, run_node, s_to_stamp, stamp_to_s)
+                     run_node, s_to_stamp, subscribe_odom)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -85,6 +84,8 @@ class Monitor(GraphNode):
         self.cut_pos = float(sc.domain.center[self.cut_axis]) if not math.isfinite(cut) else float(cut)
         self.goals = sc.goals.copy()
         self.states = [None] * self.n                       # latest (stamp [s], state) per drone
+        self.latest_t = np.full(self.n, np.nan)             # the same as arrays: stamp [s] (NaN: none yet)
+        self.latest_x = np.zeros((self.n, 6))               # ... and state [m, m/s]
         self.history: list[dict[int, np.ndarray]] = [{} for _ in range(self.n)]   # stamp [us] -> state
         self.verified_at: dict[int, bool] = {}             # lock-step: tick [us] -> controller verified
         self.dt_us = _key(sc.dt)
@@ -92,6 +93,7 @@ class Monitor(GraphNode):
         self.tracker = ProgressTracker(self.goals, sc.run, self.period)
         self.violation_events: list[dict] = []
         self.in_violation: set[tuple[int, int]] = set()
+        self.violating = np.zeros((self.n, self.n), dtype=bool)   # in_violation as a symmetric matrix
         self.no_plan_streak = 0
         self.t0: float | None = None
         self.outcome = 'running'
@@ -102,7 +104,7 @@ class Monitor(GraphNode):
         self.marker_pub = self.create_publisher(MarkerArray, '/monitor/markers', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         for i in range(self.n):
-            self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE_DEEP)
+            subscribe_odom(self, i, self.on_odom, RELIABLE_DEEP)
             self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
         self.create_subscription(String, '/coordinator/stats', self.on_stats, RELIABLE_DEEP)
         self.missing: set[int] = set()
@@ -119,17 +121,16 @@ class Monitor(GraphNode):
         return self.get_clock().now().nanoseconds * 1e-9
 
     # -- inputs ----------------------------------------------------------------------------------
-    def on_odom(self, i: int, msg: Odometry) -> None:
-        """Store the state and check drone i's separation to every other drone at the same stamp.
+    def on_odom(self, i: int, t: float, x: np.ndarray) -> None:
+        """Store drone i's state x (position, velocity) [m, m/s] stamped t [s] and check its separation to
+        every other drone at the same stamp.
 
         Messages of different drones arrive in any order (one DDS reader each), so states are
         kept per stamp (the last ``HISTORY_TICKS`` of each drone): a pair is checked by whichever of its two
         states arrives second, and a lock-step tick is evaluated once all of its states are in.
         """
-        x = odom_to_state(msg)
         if not np.all(np.isfinite(x)):
             return
-        t = stamp_to_s(msg.header.stamp)
         key = _key(t)
         hist = self.history[i]
         hist[key] = x
@@ -138,32 +139,37 @@ class Monitor(GraphNode):
                 del hist[k]
         if self.states[i] is None or t >= self.states[i][0]:
             self.states[i] = (t, x)
+            self.latest_t[i], self.latest_x[i] = t, x
+        # Every other drone j at stamp t: its own state of that stamp when in, else its latest carried to t at
+        # constant velocity (drones on other physics grids); the double integrator deviates from that by at most
+        # u_max gap^2 / 2, so only a violation deeper than that counts (none is invented from states of different
+        # times). States more than half a period from t are not compared. One vector pass; Python only for pairs
+        # that violate or were violating.
+        gap = t - self.latest_t
+        others = self.latest_x[:, :3] + gap[:, None] * self.latest_x[:, 3:]
+        slack = 0.5 * self.scenario.u_max * gap * gap
+        usable = np.abs(gap) < 0.5 * self.scenario.dt                # False where there is no state yet (NaN)
         for j in range(self.n):
-            if j == i:
-                continue
-            other = self.history[j].get(key)
-            slack = 0.0
-            if other is None:
-                # No state of j at this stamp (drones on other physics grids): j's latest, carried to t at constant
-                # velocity; the double integrator deviates from that by at most u_max dt^2 / 2, so only a violation
-                # deeper than that counts (none is invented from states of different times).
-                s = self.states[j]
-                if s is None or abs(s[0] - t) >= 0.5 * self.scenario.dt:
-                    continue
-                gap = t - s[0]
-                other = np.concatenate([s[1][:3] + gap * s[1][3:], s[1][3:]])
-                slack = 0.5 * self.scenario.u_max * gap * gap
-            self._check_pair(i, j, x, other, t, slack)
+            same = self.history[j].get(key) if gap[j] != 0.0 else None
+            if same is not None:
+                others[j], slack[j], usable[j] = same[:3], 0.0, True
+        usable[i] = False
+        depth = self.r[i] + self.r - np.linalg.norm(others - x[:3], axis=1)
+        flagged = usable & (depth > SEPARATION_TOL_M + slack)
+        for j in np.flatnonzero(flagged | (self.violating[i] & usable)):
+            self._pair_depth(i, int(j), float(depth[j]), t, float(slack[j]))
         if self.lockstep:
             self._lockstep_eval()
 
-    def _check_pair(self, i: int, j: int, xi: np.ndarray, xj: np.ndarray, t: float, slack: float = 0.0) -> None:
-        """Record a violation event when drones i and j (states at time t) are closer than r_i + r_j."""
-        depth = float(self.r[i] + self.r[j] - np.linalg.norm(xi[:3] - xj[:3]))
+    def _pair_depth(self, i: int, j: int, depth: float, t: float, slack: float = 0.0) -> None:
+        """Record a violation event when drones i and j at time t overlap by ``depth`` = r_i + r_j - distance
+        [m] beyond the tolerance (plus ``slack``), follow its deepest point, and close it once they are apart.
+        """
         pair = (min(i, j), max(i, j))
         if depth > SEPARATION_TOL_M + slack:
             if pair not in self.in_violation:
                 self.in_violation.add(pair)
+                self.violating[i, j] = self.violating[j, i] = True
                 self.violation_events.append({'pair': pair, 't': t, 'depth_m': depth})
                 self.get_logger().error(f'separation violated: drones {pair} at t = {t:.2f} s, {depth:.4f} m deep')
             else:
@@ -171,6 +177,7 @@ class Monitor(GraphNode):
                 ev['depth_m'] = max(ev['depth_m'], depth)
         elif pair in self.in_violation and depth <= 0:
             self.in_violation.discard(pair)
+            self.violating[i, j] = self.violating[j, i] = False
 
     def _tick_complete(self, key: int) -> bool:
         """Lock-step: every drone not declared missing has its state at this stamp, and the

@@ -27,13 +27,12 @@ import json
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header, String
 
 from ..core.scenario import load_scenario
-from .common import (LATCHED, RELIABLE, GraphNode, Param, ParameterError, declare_parameters, odom_topic, run_node, s_to_stamp,
-                     stamp_to_s)
+from .common import (LATCHED, RELIABLE, GraphNode, Param, ParameterError, declare_parameters, run_node, s_to_stamp, stamp_to_s,
+                     subscribe_odom)
 
 PARAMS = [
     Param('mode', 'realtime', 'realtime (scaled wall time) or lockstep (advance when the tick is complete)',
@@ -93,7 +92,7 @@ class SimClock(GraphNode):
             self.coord_t: float | None = None
             self.wait_since = time.monotonic()
             for i in range(self.n):
-                self.create_subscription(Odometry, odom_topic(i), lambda m, i=i: self.on_odom(i, m), RELIABLE)
+                subscribe_odom(self, i, self.on_odom, RELIABLE)
             self.create_subscription(Header, '/coordinator/tick', self.on_tick, RELIABLE)
             self.create_timer(p['heartbeat_s'], self.on_heartbeat)
         else:
@@ -133,9 +132,8 @@ class SimClock(GraphNode):
         self.ready()
         self._publish(self.t)
 
-    def on_odom(self, i: int, msg: Odometry) -> None:
-        """Lock-step: drone i reported its state."""
-        t = stamp_to_s(msg.header.stamp)
+    def on_odom(self, i: int, t: float, _state) -> None:
+        """Lock-step: drone i reported its state of time t [s]."""
         self.drone_t[i] = t
         if i in self.missing and t >= self.t + self.dt - 1e-6:
             self.missing.discard(i)

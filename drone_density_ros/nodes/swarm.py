@@ -250,11 +250,10 @@ class Supervisor:
     """Collects what the summary needs and waits for the monitor's outcome (a node of its own)."""
 
     def __init__(self, sc):
-        from nav_msgs.msg import Odometry
         from rclpy.parameter import Parameter
         from std_msgs.msg import String
 
-        from .common import HISTORY_SUB, LATCHED, GraphNode, drone_sim_counters, odom_to_state, odom_topic, stamp_to_s
+        from .common import HISTORY_SUB, LATCHED, GraphNode, drone_sim_counters, stamp_to_s, subscribe_odom
 
         self.sc = sc
         self.node = GraphNode('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
@@ -267,11 +266,11 @@ class Supervisor:
         self._stamp = stamp_to_s
         self._counters = drone_sim_counters
 
-        def on_odom(i, m):
-            self.odom[i][int(round(stamp_to_s(m.header.stamp) * 1e6))] = odom_to_state(m)
+        def on_odom(i, t, x):
+            self.odom[i][int(round(t * 1e6))] = x
 
         for i in range(sc.n):
-            self.node.create_subscription(Odometry, odom_topic(i), lambda m, i=i: on_odom(i, m), HISTORY_SUB)
+            subscribe_odom(self.node, i, on_odom, HISTORY_SUB)
         self.node.create_subscription(String, '/coordinator/stats', self._on_stats, HISTORY_SUB)
         self.node.create_subscription(String, '/monitor/summary', self._on_summary, 50)
         self.node.create_subscription(String, '/monitor/outcome', self._on_outcome, LATCHED)
