@@ -110,6 +110,8 @@ class Coordinator(GraphNode):
         self.missing: set[int] = set()
         self.clock_seen: list[tuple[float, float]] = []   # (publication system time [s], ROS time [s]) of /clock
         self.clock_rate = 1.0                              # ROS seconds per wall second (from /clock, when simulated)
+        self._clock_fit_of = None                          # the /clock sample the fit below was made with
+        self._clock_fit: tuple = (0.0, None, 0.0)          # (ROS time [s], its system time [s] or None, rate)
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
@@ -166,15 +168,19 @@ class Coordinator(GraphNode):
         seen = self.clock_seen
         if not self.use_sim_time or len(seen) < 2:
             return self.now_s()
-        w = np.array([c[0] for c in seen])
-        t = np.array([c[1] for c in seen])
-        keep = (w >= w[-1] - 5.0) & (t > t.min())     # not the messages of a clock held before it started
-        w, t = w[keep], t[keep]
-        if len(w) < 2 or w[-1] - w[0] <= 0 or t[-1] <= t[0]:
-            return max(self.now_s(), float(t[-1]) if len(t) else 0.0)
-        rate = (t[-1] - t[0]) / (w[-1] - w[0])
-        self.clock_rate = float(rate)
-        return max(self.now_s(), float(t[-1] + rate * (time.time() - w[-1])))
+        if self._clock_fit_of is not seen[-1]:             # fit once per new /clock sample, not per call
+            self._clock_fit_of = seen[-1]
+            w = np.array([c[0] for c in seen])
+            t = np.array([c[1] for c in seen])
+            keep = (w >= w[-1] - 5.0) & (t > t.min())     # not the messages of a clock held before it started
+            w, t = w[keep], t[keep]
+            if len(w) < 2 or w[-1] - w[0] <= 0 or t[-1] <= t[0]:
+                self._clock_fit = (float(t[-1]) if len(t) else 0.0, None, 0.0)
+            else:
+                self.clock_rate = float((t[-1] - t[0]) / (w[-1] - w[0]))
+                self._clock_fit = (float(t[-1]), float(w[-1]), self.clock_rate)
+        t_last, w_last, rate = self._clock_fit
+        return max(self.now_s(), t_last if w_last is None else t_last + rate * (time.time() - w_last))
 
     def on_odom(self, i: int, t: float, x: np.ndarray) -> None:
         """Store drone i's state x (position, velocity) [m, m/s] stamped t [s]; in lock-step, try the tick."""

@@ -28,7 +28,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Header, String
+from std_msgs.msg import Empty, Header, String
 
 from ..core.scenario import load_scenario
 from .common import (LATCHED, RELIABLE, GraphNode, Param, ParameterError, declare_parameters, run_node, s_to_stamp, stamp_to_s,
@@ -48,6 +48,9 @@ PARAMS = [
           1e-3, 1e6),
     Param('wait_for_subscribers', [''], 'hold the clock at 0 until each "topic:count" has that many subscribers '
           '(so every node sees the run from its first tick)'),
+    Param('start_topic', '', 'also hold the clock at 0 until a message arrives on this topic (std_msgs/Empty, latched): '
+          'the bring-up sends one once its own subscriptions have matched every publisher (being in the graph is '
+          'not being matched: on a busy host the two can be a second apart)'),
     Param('start_timeout_s', 60.0, 'start anyway after this much wall time of waiting [s]', 0.0, 1e6),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
@@ -82,7 +85,11 @@ class SimClock(GraphNode):
                 raise ParameterError(f"parameter 'wait_for_subscribers': entries are 'topic:count', got {item!r}")
             self.waits.append((topic, int(count)))
         self.start_deadline = time.monotonic() + p['start_timeout_s']
-        self.started = not self.waits
+        self.start_topic = p['start_topic']
+        self.start_signal = not self.start_topic
+        if p['start_topic']:
+            self.create_subscription(Empty, p['start_topic'], self.on_start_signal, LATCHED)
+        self.started = not self.waits and self.start_signal
         self.ticks_published = 0
         if self.mode == 'lockstep':
             if self.n < 1:
@@ -113,6 +120,8 @@ class SimClock(GraphNode):
         if self.started:
             return True
         missing = [(t, c, self.count_subscribers(t)) for t, c in self.waits if self.count_subscribers(t) < c]
+        if not self.start_signal:
+            missing.append((f'{self.start_topic} (start signal)', 1, 0))
         if missing and time.monotonic() < self.start_deadline:
             return False
         if missing:
@@ -122,6 +131,10 @@ class SimClock(GraphNode):
         self.wait_since = time.monotonic()
         self.get_logger().info('clock started')
         return True
+
+    def on_start_signal(self, _msg) -> None:
+        """The bring-up's subscriptions are matched: the clock may start."""
+        self.start_signal = True
 
     def _publish(self, t: float) -> None:
         self.pub.publish(Clock(clock=s_to_stamp(t)))

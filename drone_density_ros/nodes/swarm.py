@@ -55,6 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+START_TOPIC = '/swarm/start'
+"""The bring-up's go for the clock (std_msgs/Empty, latched), once its supervisor is matched to every publisher."""
+
+
 def node_specs(scenario_path: str, sc, args) -> list[dict]:
     """(executable, name, namespace, parameters) of every node of the graph."""
     lock = args.clock == 'lockstep'
@@ -251,7 +255,7 @@ class Supervisor:
 
     def __init__(self, sc):
         from rclpy.parameter import Parameter
-        from std_msgs.msg import String
+        from std_msgs.msg import Empty, String
 
         from .common import HISTORY_SUB, LATCHED, GraphNode, drone_sim_counters, stamp_to_s, subscribe_odom
 
@@ -259,7 +263,9 @@ class Supervisor:
         self.node = GraphNode('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
         self.odom: dict[int, dict[int, np.ndarray]] = {i: {} for i in range(sc.n)}
         self.stats: list[dict] = []
-        self.first_tick_wall: float | None = None      # monotonic wall time the first tick's statistics arrived [s]
+        # (tick, system time [s]) of the earliest tick's statistics as published (DDS source timestamp): a late
+        # match gets the first ticks from the transient-local history, so their arrival time would be too late
+        self.first_tick: tuple[int, float] | None = None
         self.outcome: str | None = None
         self.outcome_summary: dict | None = None
         self.last_summary: dict | None = None
@@ -269,22 +275,40 @@ class Supervisor:
         def on_odom(i, t, x):
             self.odom[i][int(round(t * 1e6))] = x
 
-        for i in range(sc.n):
-            subscribe_odom(self.node, i, on_odom, HISTORY_SUB)
-        self.node.create_subscription(String, '/coordinator/stats', self._on_stats, HISTORY_SUB)
-        self.node.create_subscription(String, '/monitor/summary', self._on_summary, 50)
-        self.node.create_subscription(String, '/monitor/outcome', self._on_outcome, LATCHED)
+        self.needed = [subscribe_odom(self.node, i, on_odom, HISTORY_SUB) for i in range(sc.n)]
+        self.needed.append(self.node.create_subscription(String, '/coordinator/stats', self._on_stats, HISTORY_SUB))
+        self.needed.append(self.node.create_subscription(String, '/monitor/summary', self._on_summary, 50))
+        self.needed.append(self.node.create_subscription(String, '/monitor/outcome', self._on_outcome, LATCHED))
+        self.start_pub = self.node.create_publisher(Empty, START_TOPIC, LATCHED)
+        self.start_sent = False
         from diagnostic_msgs.msg import DiagnosticArray
         self.drone_counts: dict[str, dict[str, int]] = {}     # drone_<i>/sim -> its counters (late commands, ...)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
 
-    def _on_stats(self, m):
-        if self.first_tick_wall is None:
-            self.first_tick_wall = time.monotonic()
+    def _on_stats(self, m, info):
         try:
-            self.stats.append(json.loads(m.data))
+            st = json.loads(m.data)
         except ValueError:
-            pass
+            return
+        self.stats.append(st)
+        tick = int(st.get('tick', 0))
+        if self.first_tick is None or tick < self.first_tick[0]:
+            self.first_tick = (tick, info['source_timestamp'] * 1e-9)
+
+    def send_start_when_matched(self) -> bool:
+        """Give the clock its go once every subscription the summary needs is matched to a publisher
+        (odometry of every drone, the coordinator's statistics, the monitor's summary and outcome);
+        returns whether it has been given.
+        """
+        if not self.start_sent and all(sub.get_publisher_count() > 0 for sub in self.needed):
+            from std_msgs.msg import Empty
+            self.start_pub.publish(Empty())
+            self.start_sent = True
+        return self.start_sent
+
+    def run_wall_s(self, fallback: float) -> float:
+        """System time from the first tick's publication until now [s] (``fallback`` before any tick)."""
+        return time.time() - self.first_tick[1] if self.first_tick is not None else fallback
 
     def _on_summary(self, m):
         try:
@@ -409,6 +433,9 @@ def run_swarm(args) -> int:
     except OSError as exc:
         raise ConfigError('--out', f'cannot create {out}: {exc.strerror or exc}') from None
     specs = node_specs(scenario_path, sc, args)
+    for spec in specs:
+        if spec['exe'] == 'sim_clock':              # and wait for the supervisor's go (Supervisor.send_start_when_matched)
+            spec['params']['start_topic'] = START_TOPIC
     if args.record:
         specs.append({'exe': 'recorder', 'name': 'recorder', 'ns': '/',
                       'params': {'use_sim_time': True, 'output_dir': str(out.resolve()), 'bag_name': 'bag',
@@ -434,6 +461,7 @@ def run_swarm(args) -> int:
         wall_guard = t_start + args.startup_timeout
         while sup.outcome is None:
             executor.spin_once(timeout_sec=0.05)
+            sup.send_start_when_matched()
             if not sup.stats and time.monotonic() > wall_guard:
                 error = f'no coordinator tick within {args.startup_timeout:g} s of wall time (see {out / "logs"})'
                 break
@@ -443,14 +471,14 @@ def run_swarm(args) -> int:
                     error = f'node process(es) exited: {dead} (see {out / "logs"})'
                     break
         wall = time.monotonic() - t_start
-        run_wall = time.monotonic() - sup.first_tick_wall if sup.first_tick_wall is not None else wall
+        run_wall = sup.run_wall_s(wall)
         drain_until = time.monotonic() + 2.0       # let the last messages of the deciding tick arrive
         while not sup.has_final_states() and time.monotonic() < drain_until:
             executor.spin_once(timeout_sec=0.01)
     except KeyboardInterrupt:
         error = 'interrupted'
         wall = time.monotonic() - t_start
-        run_wall = time.monotonic() - sup.first_tick_wall if sup.first_tick_wall is not None else wall
+        run_wall = sup.run_wall_s(wall)
     finally:
         published = _stop_composed(nodes, executor)     # composed publishers first, then the processes (recorder last)
         codes = graph.stop() if graph is not None else {}
