@@ -297,10 +297,12 @@ class Coordinator(GraphNode):
         deadline = None
         if self.lead > 0:
             # Real time: the optional work of the tick (the braking QP that certifies a new plan) stops when it would
-            # make the tick miss its publication deadline; the verified backup goes out on time instead (the same
+            # make the tick miss its publication deadline or run into the next tick's slot (a tick that overruns its
+            # period makes the timer skip the next one); the verified backup goes out on time instead (the same
             # motion a withheld tick leaves the drones to), with room for publishing.
             rate = max(self.clock_rate, 1e-6)
-            deadline = time.perf_counter() + (t_eff - self._margin() - self.ros_now_s() - PUBLISH_RESERVE * self.dt) / rate
+            due = min(t_eff - self._margin(), t + self.dt) - PUBLISH_RESERVE * self.dt
+            deadline = time.perf_counter() + (due - self.ros_now_s()) / rate
         try:
             res = self.mpc.solve(x, self.goals, frozen=stale, deadline_s=deadline)
         except ValueError as exc:
