@@ -129,6 +129,52 @@ def test_shared_clock_subscription_sets_every_composed_clock():
         rclpy.try_shutdown(context=ctx)
 
 
+def test_monitor_reports_which_pair_when_and_how_deep():
+    """Odometry with two drones overlapping: the monitor names the pair, the stamp and the depth, closes the event
+    when they part, and sees a second one between states of different stamps (carried at constant velocity).
+    """
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import String
+
+    from drone_density_ros.nodes.common import RELIABLE, base_frame, fill_odom, s_to_stamp
+    env = isolated_env()
+    mon = Proc([exe('monitor'), '--ros-args', '-p', f'scenario:={CONFIG / "paper_cube5_n4.yaml"}',
+                '-p', 'finite_packing:=false', '-p', 'rate_hz:=20.0'], env)
+    probe = Probe('violation_probe')
+    try:
+        probe.collect(String, '/monitor/summary', 100)
+        pubs = [probe.node.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(4)]
+        assert probe.wait(lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout=60), mon.output
+        apart = {0: (1.0, 1.0, 1.0), 1: (1.0, 4.0, 1.0), 2: (1.0, 4.0, 4.0), 3: (4.0, 4.0, 4.0)}   # >= 3 m apart
+
+        def send(t, where, moving=None):
+            for i, p in where.items():
+                v = moving.get(i, (0.0, 0.0, 0.0)) if moving else (0.0, 0.0, 0.0)
+                pubs[i].publish(fill_odom(Odometry(), np.array([*p, *v]), s_to_stamp(t), base_frame(i)))
+        for k in range(5):
+            send(1.0 + 0.1 * k, apart)
+        send(2.0, {**apart, 2: (1.0, 4.0, 2.7)})             # 1.7 m apart: 0.3 m deep, same stamp
+        send(2.5, apart)                                      # apart again: the event closes
+        send(3.0, {0: apart[0], 1: apart[1], 3: apart[3]}, moving={1: (0.0, 0.0, 1.0)})
+        send(3.03, {2: (1.0, 4.0, 2.83)})                     # drone 1 carried to 3.03 s: z = 1.03, 0.2 m deep
+
+        def events():
+            for m in reversed(probe.msgs['/monitor/summary']):
+                ev = json.loads(m.data)['violation_events']
+                if len(ev) >= 2:
+                    return ev
+            return None
+        assert probe.wait(lambda: events() is not None, timeout=30), mon.output
+        first, second = events()[:2]
+        assert first['pair'] == [1, 2] and first['t'] == pytest.approx(2.0) and first['depth_m'] == pytest.approx(0.3)
+        assert second['pair'] == [1, 2] and second['t'] == pytest.approx(3.03)
+        assert second['depth_m'] == pytest.approx(0.2, abs=1e-9)
+        assert 'separation violated: drones (1, 2) at t = 2.00 s' in mon.output
+    finally:
+        probe.close()
+        mon.stop()
+
+
 def test_coordinator_answers_ros_args_and_params_file(tmp_path):
     env = isolated_env()
     c = Proc([exe('coordinator'), '--ros-args', '-p', f'scenario:={CONFIG / "default.yaml"}', '-p', 'horizon:=7'], env)

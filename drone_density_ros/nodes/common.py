@@ -23,7 +23,7 @@ from ..io.odom_cdr import OdomCodecError, decode_odom
 
 __all__ = [
     'GraphNode', 'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic', 'base_frame',
-    'RELIABLE', 'RELIABLE_DEEP',
+    'RELIABLE', 'ODOM_LATEST', 'RELIABLE_DEEP',
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
     's_to_stamp', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg', 'drone_sim_counters',

@@ -34,9 +34,9 @@ from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.dynamics import DoubleIntegrator
-from ..io.odom_cdr import OdomEncoder
 from ..core.prediction import brake_straight, command_in_force
 from ..core.scenario import load_scenario
+from ..io.odom_cdr import OdomEncoder
 from .common import (CLOCK_SUB, HISTORY_PUB, RELIABLE, WORLD_FRAME, GraphNode, Param, ParameterError, base_frame,
                      declare_parameters, heard, input_plan_from_msg, run_node, s_to_stamp, stamp_to_s)
 

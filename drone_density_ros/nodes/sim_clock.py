@@ -87,8 +87,8 @@ class SimClock(GraphNode):
         self.start_deadline = time.monotonic() + p['start_timeout_s']
         self.start_topic = p['start_topic']
         self.start_signal = not self.start_topic
-        if p['start_topic']:
-            self.create_subscription(Empty, p['start_topic'], self.on_start_signal, LATCHED)
+        if self.start_topic:
+            self.create_subscription(Empty, self.start_topic, self.on_start_signal, LATCHED)
         self.started = not self.waits and self.start_signal
         self.ticks_published = 0
         if self.mode == 'lockstep':

@@ -280,6 +280,7 @@ class Supervisor:
         self.needed.append(self.node.create_subscription(String, '/monitor/summary', self._on_summary, 50))
         self.needed.append(self.node.create_subscription(String, '/monitor/outcome', self._on_outcome, LATCHED))
         self.start_pub = self.node.create_publisher(Empty, START_TOPIC, LATCHED)
+        self.start_msg = Empty()
         self.start_sent = False
         from diagnostic_msgs.msg import DiagnosticArray
         self.drone_counts: dict[str, dict[str, int]] = {}     # drone_<i>/sim -> its counters (late commands, ...)
@@ -301,8 +302,7 @@ class Supervisor:
         returns whether it has been given.
         """
         if not self.start_sent and all(sub.get_publisher_count() > 0 for sub in self.needed):
-            from std_msgs.msg import Empty
-            self.start_pub.publish(Empty())
+            self.start_pub.publish(self.start_msg)
             self.start_sent = True
         return self.start_sent
 
