@@ -175,6 +175,29 @@ def test_monitor_reports_which_pair_when_and_how_deep():
         mon.stop()
 
 
+def test_clock_holds_at_zero_until_its_start_signal():
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Empty
+
+    from drone_density_ros.nodes.common import LATCHED
+    env = isolated_env()
+    clock = Proc([exe('sim_clock'), '--ros-args', '-p', 'mode:=realtime', '-p', 'start_topic:=/go'], env)
+    probe = Probe('start_probe')
+    try:
+        probe.collect(Clock, '/clock')
+        assert probe.wait(lambda: len(probe.msgs['/clock']) > 20, timeout=60), clock.output
+        time.sleep(1.0)
+        assert all(m.clock.sec == 0 and m.clock.nanosec == 0 for m in probe.msgs['/clock'])
+        go = probe.node.create_publisher(Empty, '/go', LATCHED)
+        go.publish(Empty())
+        assert probe.wait(lambda: probe.msgs['/clock'][-1].clock.nanosec > 0 or probe.msgs['/clock'][-1].clock.sec > 0,
+                          timeout=30), clock.output
+        assert 'clock started' in clock.output
+    finally:
+        probe.close()
+        clock.stop()
+
+
 def test_coordinator_answers_ros_args_and_params_file(tmp_path):
     env = isolated_env()
     c = Proc([exe('coordinator'), '--ros-args', '-p', f'scenario:={CONFIG / "default.yaml"}', '-p', 'horizon:=7'], env)
