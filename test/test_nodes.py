@@ -368,3 +368,12 @@ def test_input_plan_message_round_trip_and_bad_plans():
         input_plan_from_msg(bad)
     with pytest.raises(ValueError, match='no points'):
         input_plan_from_msg(input_plan_msg(1.0, np.zeros((0, 3)), 0.1, 'x'))
+
+
+def test_diagnostics_rate_is_once_per_period_and_at_once_on_a_change():
+    from drone_density_ros.nodes.common import DiagnosticsRate
+    rate = DiagnosticsRate(1.0)
+    seen = [(t, key, rate.due(t, key)) for t, key in
+            [(0.0, 'ok'), (0.1, 'ok'), (0.9, 'ok'), (1.0, 'ok'), (1.3, 'stale 2'), (1.4, 'stale 2'), (2.3, 'stale 2'),
+             (2.4, 'ok'), (0.5, 'ok')]]
+    assert [t for t, _, due in seen if due] == [0.0, 1.0, 1.3, 2.3, 2.4, 0.5]   # 0.5: the clock went back

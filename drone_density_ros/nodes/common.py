@@ -27,7 +27,7 @@ __all__ = [
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
     's_to_stamp', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg', 'drone_sim_counters',
-    'run_node',
+    'run_node', 'DIAGNOSTICS_PERIOD_S', 'DiagnosticsRate',
     'json_default',
 ]
 
@@ -287,6 +287,31 @@ def drone_sim_counters(msg) -> dict[str, dict[str, int]]:
         if st.name.startswith('drone_') and st.name.endswith('/sim'):
             out[st.name] = {kv.key: int(kv.value) for kv in st.values if kv.value.isdigit()}
     return out
+
+
+DIAGNOSTICS_PERIOD_S = 1.0
+"""Period of the per-tick nodes' /diagnostics [s of ROS time] (diagnostic_updater's default rate); a change
+of what they report (a level, stale drones, violations) goes out at once."""
+
+
+class DiagnosticsRate:
+    """Whether a node's /diagnostics is due: every ``period_s`` of ROS time, and at once when ``key`` changes.
+
+    The coordinator and monitor evaluate every tick (100 per wall second in a fast lock-step run);
+    their per-tick values are on their own topics, /diagnostics is for operators' tools.
+    """
+
+    def __init__(self, period_s: float = DIAGNOSTICS_PERIOD_S):
+        self.period_s = period_s
+        self._last: tuple[float, Any] | None = None
+
+    def due(self, t: float, key: Any = None) -> bool:
+        """True (and remembered) when a report for ROS time t [s] with ``key`` should go out."""
+        last = self._last
+        if last is None or key != last[1] or t - last[0] >= self.period_s - 1e-9 or t < last[0]:
+            self._last = (t, key)
+            return True
+        return False
 
 
 class GraphNode(Node):

@@ -33,9 +33,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.metrics import stale_drones
 from ..core.mpc import FALLBACKS, JointMPC
 from ..core.prediction import propagate
-from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, ODOM_LATEST, RELIABLE, WORLD_FRAME, GraphNode, Param, ParameterError,
-                     base_frame, cmd_plan_topic, cmd_topic, declare_parameters, drone_sim_counters, goal_topic, heard,
-                     input_plan_msg, json_default, plan_topic, run_node, s_to_stamp, stamp_to_s, subscribe_odom)
+from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate, GraphNode, Param,
+                     ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters, drone_sim_counters, goal_topic,
+                     heard, input_plan_msg, json_default, plan_topic, run_node, s_to_stamp, stamp_to_s, subscribe_odom)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -101,6 +101,7 @@ class Coordinator(GraphNode):
         self.time_pub = self.create_publisher(Float64, '/coordinator/solve_time_ms', 10)
         self.tick_pub = self.create_publisher(Header, '/coordinator/tick', RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diag_rate = DiagnosticsRate()
         for i in range(self.n):
             subscribe_odom(self, i, self.on_odom, ODOM_LATEST if not self.lockstep else RELIABLE)
             self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
@@ -375,13 +376,15 @@ class Coordinator(GraphNode):
             self.status_pub.publish(String(data=res.status))
         if heard(self.time_pub):
             self.time_pub.publish(Float64(data=float(res.solve_time_s * 1000.0)))
-        st = DiagnosticStatus(name='coordinator', hardware_id='joint_mpc')
         if stats['stale'] or not res.verified:
-            st.level = DiagnosticStatus.ERROR
+            level = DiagnosticStatus.ERROR
         elif res.fallback:
-            st.level = DiagnosticStatus.WARN
+            level = DiagnosticStatus.WARN
         else:
-            st.level = DiagnosticStatus.OK
+            level = DiagnosticStatus.OK
+        if not self.diag_rate.due(t, (level, tuple(stats['stale']))):
+            return
+        st = DiagnosticStatus(name='coordinator', hardware_id='joint_mpc', level=level)
         st.message = (f'stale drones {stats["stale"]}' if stats['stale'] else res.message)
         st.values = [KeyValue(key=k, value=str(stats[k])) for k in
                      ('tick', 'status', 'fallback', 'solve_time_ms', 'fallbacks_total', 'infeasible_streak', 'stale')]

@@ -33,8 +33,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..core import bounds as B
 from ..core.metrics import ProgressTracker, classify, stale_drones
 from ..core.safety import SEPARATION_TOL_M
-from .common import (LATCHED, RELIABLE_DEEP, WORLD_FRAME, GraphNode, Param, declare_parameters, goal_topic, heard, json_default,
-                     run_node, s_to_stamp, subscribe_odom)
+from .common import (LATCHED, RELIABLE_DEEP, WORLD_FRAME, DiagnosticsRate, GraphNode, Param, declare_parameters, goal_topic,
+                     heard, json_default, run_node, s_to_stamp, subscribe_odom)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -103,6 +103,7 @@ class Monitor(GraphNode):
         self.outcome_pub = self.create_publisher(String, '/monitor/outcome', LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, '/monitor/markers', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diag_rate = DiagnosticsRate()
         for i in range(self.n):
             subscribe_odom(self, i, self.on_odom, RELIABLE_DEEP)
             self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
@@ -309,7 +310,10 @@ class Monitor(GraphNode):
         self.summary_pub.publish(String(data=json.dumps(out, default=json_default)))
         if heard(self.marker_pub):
             self.marker_pub.publish(self._markers(x, out['t']))
-        self.diag_pub.publish(self._diagnostics(out))
+        key = (out['violations'], tuple(out['stale']), out['outcome'], out['horizon_infeasible'],
+               out['packing_ratio'] > 1, out['dyn_jam_ratio'] > 1)
+        if self.diag_rate.due(out['t'], key):
+            self.diag_pub.publish(self._diagnostics(out))
 
     def _diagnostics(self, out: dict) -> DiagnosticArray:
         rep = self.report
