@@ -497,7 +497,8 @@ def run_swarm(args) -> int:
     else:
         print(format_summary(summary))
         print(f"graph       {'composed' if args.composed else 'separate processes'}, {args.clock} clock; "
-              f"ticks on time {summary['ticks_on_time_fraction']:.3f}; bound margins {summary.get('bounds_live')}")
+              f"{summary['sim_seconds_per_wall_second']:.2f} simulated s per wall s after {summary['startup_wall_s']:.1f} s "
+              f"of start-up; ticks on time {summary['ticks_on_time_fraction']:.3f}; bound margins {summary.get('bounds_live')}")
         print(f'output      {out}')
     if error:
         print(f'error: {error}', file=sys.stderr)
