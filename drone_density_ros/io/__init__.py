@@ -9,13 +9,26 @@ decodes them with the schemas stored in the file (mcap + mcap-ros2-support).
 - :mod:`.bag_writer` - :class:`BagWriter`
 - :mod:`.bag_reader` - :func:`read_bag`, :func:`topic_summary`
 - :mod:`.bag_check` - :func:`check_bag`, :func:`recover_bag`
+- :mod:`.odom_cdr` - nav_msgs/Odometry read and written as CDR bytes (the graph's hot path)
 """
 
-from .bag_check import CheckReport, check_bag, recover_bag
-from .bag_reader import BagMessage, read_bag, topic_summary
-from .bag_writer import BagWriter
-from .errors import BagError, BagReadError, BagWriteError, MessageDefinitionError
-from .msg_defs import schema_text, type_hash
+import importlib
 
-__all__ = ['BagWriter', 'BagMessage', 'read_bag', 'topic_summary', 'check_bag', 'recover_bag', 'CheckReport',
-           'BagError', 'BagReadError', 'BagWriteError', 'MessageDefinitionError', 'schema_text', 'type_hash']
+_EXPORTS = {
+    'CheckReport': 'bag_check', 'check_bag': 'bag_check', 'recover_bag': 'bag_check',
+    'BagMessage': 'bag_reader', 'read_bag': 'bag_reader', 'topic_summary': 'bag_reader',
+    'BagWriter': 'bag_writer',
+    'BagError': 'errors', 'BagReadError': 'errors', 'BagWriteError': 'errors', 'MessageDefinitionError': 'errors',
+    'schema_text': 'msg_defs', 'type_hash': 'msg_defs',
+}
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    """The names above, imported on first use (PEP 562): every node imports :mod:`.odom_cdr`, and the
+    bag stack (mcap, yaml, zstd) would otherwise add ~80 ms to each process's start-up.
+    """
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    return getattr(importlib.import_module(f'.{module}', __name__), name)
