@@ -156,6 +156,7 @@ def test_monitor_reports_which_pair_when_and_how_deep():
         send(2.0, {**apart, 2: (1.0, 4.0, 2.7)})             # 1.7 m apart: 0.3 m deep, same stamp
         send(2.5, apart)                                      # apart again: the event closes
         send(3.0, {0: apart[0], 1: apart[1], 3: apart[3]}, moving={1: (0.0, 0.0, 1.0)})
+        time.sleep(0.5)                                       # one reader per topic: keep drone 2's state the later one
         send(3.03, {2: (1.0, 4.0, 2.83)})                     # drone 1 carried to 3.03 s: z = 1.03, 0.2 m deep
 
         def events():
