@@ -45,11 +45,10 @@ def test_encoder_writes_what_rclpy_reads_and_fill_odom_writes(child):
     for _ in range(20):
         state = rng.normal(size=6) * 10
         t = float(rng.uniform(0, 1e5))
-        ns = int(round(t * 1e9))
-        got = deserialize_message(enc.encode(ns // 10**9, ns % 10**9, state), Odometry)
+        got = deserialize_message(enc.encode(t, state), Odometry)
         want = fill_odom(Odometry(), state, s_to_stamp(t), child)
         assert got == want                        # every field, covariances and orientation included
-        assert decode_odom(enc.encode(ns // 10**9, ns % 10**9, state))[3].tolist() == state.tolist()
+        assert decode_odom(enc.encode(t, state))[3].tolist() == state.tolist()
 
 
 def test_big_endian_messages_are_read_too():

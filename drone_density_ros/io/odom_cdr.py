@@ -83,10 +83,13 @@ class OdomEncoder:
         doubles[6] = 1.0                                    # orientation w
         self._template = bytes(b'\x00\x01\x00\x00' + body + struct.pack(f'<{_DOUBLES}d', *doubles))
 
-    def encode(self, sec: int, nanosec: int, state) -> bytes:
-        """The message with stamp (sec, nanosec) and state (position, velocity) [m, m/s; world]."""
+    def encode(self, stamp_s: float, state) -> bytes:
+        """The message stamped ``stamp_s`` [s] (rounded to the nanosecond, as ``s_to_stamp`` does) with state
+        (position, velocity) [m, m/s; world].
+        """
+        ns = int(round(stamp_s * 1e9))
         out = bytearray(self._template)
-        struct.pack_into('<iI', out, 4, sec, nanosec)
+        struct.pack_into('<iI', out, 4, ns // 1_000_000_000, ns % 1_000_000_000)
         struct.pack_into('<3d', out, self._pos, float(state[0]), float(state[1]), float(state[2]))
         struct.pack_into('<3d', out, self._pos + _POSE_TO_TWIST, float(state[3]), float(state[4]), float(state[5]))
         return bytes(out)

@@ -112,8 +112,7 @@ class DroneSim(GraphNode):
 
     def _publish(self, t: float) -> None:
         self.t_state = t
-        ns = int(round(t * 1e9))
-        self.odom_pub.publish(self.odom_encoder.encode(ns // 1_000_000_000, ns % 1_000_000_000, self.state))
+        self.odom_pub.publish(self.odom_encoder.encode(t, self.state))
         self.counts['odom_published'] += 1
         if self.publish_tf and heard(self.tf_pub):
             stamp = s_to_stamp(t)

@@ -83,17 +83,15 @@ class Monitor(GraphNode):
         cut = p['cut_position']
         self.cut_pos = float(sc.domain.center[self.cut_axis]) if not math.isfinite(cut) else float(cut)
         self.goals = sc.goals.copy()
-        self.states = [None] * self.n                       # latest (stamp [s], state) per drone
-        self.latest_t = np.full(self.n, np.nan)             # the same as arrays: stamp [s] (NaN: none yet)
-        self.latest_x = np.zeros((self.n, 6))               # ... and state [m, m/s]
+        self.latest_t = np.full(self.n, np.nan)             # latest stamp [s] per drone (NaN: none yet)
+        self.latest_x = np.zeros((self.n, 6))               # ... and its state [m, m/s]
         self.history: list[dict[int, np.ndarray]] = [{} for _ in range(self.n)]   # stamp [us] -> state
         self.verified_at: dict[int, bool] = {}             # lock-step: tick [us] -> controller verified
         self.dt_us = _key(sc.dt)
         self.period = 1.0 / p['rate_hz'] if not self.lockstep else sc.dt
         self.tracker = ProgressTracker(self.goals, sc.run, self.period)
         self.violation_events: list[dict] = []
-        self.in_violation: set[tuple[int, int]] = set()
-        self.violating = np.zeros((self.n, self.n), dtype=bool)   # in_violation as a symmetric matrix
+        self.violating = np.zeros((self.n, self.n), dtype=bool)   # pairs in an open violation event (symmetric)
         self.no_plan_streak = 0
         self.t0: float | None = None
         self.outcome = 'running'
@@ -138,8 +136,7 @@ class Monitor(GraphNode):
         if len(hist) > 2 * HISTORY_TICKS:
             for k in sorted(hist)[:-HISTORY_TICKS]:
                 del hist[k]
-        if self.states[i] is None or t >= self.states[i][0]:
-            self.states[i] = (t, x)
+        if np.isnan(self.latest_t[i]) or t >= self.latest_t[i]:
             self.latest_t[i], self.latest_x[i] = t, x
         # Every other drone j at stamp t: its own state of that stamp when in, else its latest carried to t at
         # constant velocity (drones on other physics grids); the double integrator deviates from that by at most
@@ -168,16 +165,14 @@ class Monitor(GraphNode):
         """
         pair = (min(i, j), max(i, j))
         if depth > SEPARATION_TOL_M + slack:
-            if pair not in self.in_violation:
-                self.in_violation.add(pair)
+            if not self.violating[i, j]:
                 self.violating[i, j] = self.violating[j, i] = True
                 self.violation_events.append({'pair': pair, 't': t, 'depth_m': depth})
                 self.get_logger().error(f'separation violated: drones {pair} at t = {t:.2f} s, {depth:.4f} m deep')
             else:
                 ev = [e for e in self.violation_events if e['pair'] == pair][-1]
                 ev['depth_m'] = max(ev['depth_m'], depth)
-        elif pair in self.in_violation and depth <= 0:
-            self.in_violation.discard(pair)
+        elif self.violating[i, j] and depth <= 0:
             self.violating[i, j] = self.violating[j, i] = False
 
     def _tick_complete(self, key: int) -> bool:
@@ -187,8 +182,7 @@ class Monitor(GraphNode):
         for j in range(self.n):
             if key in self.history[j]:
                 continue
-            s = self.states[j]
-            if not (j in self.missing and s is not None and _key(s[0]) < key):
+            if not (j in self.missing and not np.isnan(self.latest_t[j]) and _key(self.latest_t[j]) < key):
                 return False
         prev = key - self.dt_us
         return self.t0 is None or prev < _key(self.t0) or prev in self.verified_at
@@ -204,8 +198,8 @@ class Monitor(GraphNode):
                 continue
             if self.t0 is not None and k - self.dt_us >= _key(self.t0):
                 self.no_plan_streak = 0 if self.verified_at.get(k - self.dt_us, True) else self.no_plan_streak + 1
-            self.evaluate(k * 1e-6, [(k * 1e-6, self.history[j][k]) if k in self.history[j] else self.states[j]
-                                     for j in range(self.n)])
+            self.evaluate(k * 1e-6, [(k * 1e-6, self.history[j][k]) if k in self.history[j]
+                                     else (self.latest_t[j], self.latest_x[j]) for j in range(self.n)])
 
     def on_missing(self, msg: String) -> None:
         """Drones the lock-step clock no longer waits for."""
@@ -242,7 +236,7 @@ class Monitor(GraphNode):
 
     def on_timer(self) -> None:
         """Real time: evaluate at rate_hz."""
-        if all(s is not None for s in self.states):
+        if not np.isnan(self.latest_t).any():
             self.evaluate(self.now_s())
 
     # -- evaluation ------------------------------------------------------------------------------------
@@ -252,7 +246,7 @@ class Monitor(GraphNode):
         ``states``: (stamp [s], state) per drone; default the latest of each.
         """
         self.last_eval_t = t
-        states = self.states if states is None else states
+        states = list(zip(self.latest_t, self.latest_x)) if states is None else states
         sc, rep = self.scenario, self.report
         x = np.array([s[1] for s in states])
         p = x[:, :3]

@@ -257,7 +257,7 @@ class Supervisor:
         from rclpy.parameter import Parameter
         from std_msgs.msg import Empty, String
 
-        from .common import HISTORY_SUB, LATCHED, GraphNode, drone_sim_counters, stamp_to_s, subscribe_odom
+        from .common import HISTORY_SUB, LATCHED, GraphNode, drone_sim_counters, subscribe_odom
 
         self.sc = sc
         self.node = GraphNode('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
@@ -269,7 +269,6 @@ class Supervisor:
         self.outcome: str | None = None
         self.outcome_summary: dict | None = None
         self.last_summary: dict | None = None
-        self._stamp = stamp_to_s
         self._counters = drone_sim_counters
 
         def on_odom(i, t, x):
