@@ -2,9 +2,12 @@
 
     ros2 launch drone_density_ros swarm.launch.py scenario:=/path/to/scenario.yaml clock:=lockstep
 
-Generates the same graph as `ros2 run drone_density_ros swarm` (one drone_sim per drone in
-namespace drone_<i>, coordinator, monitor, sim_clock, optionally the recorder), without the
-bring-up's supervisor: it does not stop on its own.
+The graph is drone_density_ros.nodes.graph.graph_spec, the one `ros2 run drone_density_ros swarm`
+brings up (one drone_sim per drone in namespace drone_<i>, coordinator, monitor, sim_clock,
+optionally the recorder); this file only translates each of its nodes into a launch_ros Node.
+There is no bring-up supervisor here: the clock starts once the nodes that must see the first
+tick listen (it waits for no supervisor's go), and the graph does not stop on its own.
+Namespaces are given relative, so a pushed namespace prefixes them.
 """
 
 import os
@@ -18,30 +21,19 @@ from launch_ros.actions import Node
 
 def _graph(context):
     from drone_density_ros.core.scenario import load_scenario
+    from drone_density_ros.nodes.graph import PACKAGE, GraphOptions, graph_spec
 
-    path = LaunchConfiguration('scenario').perform(context)
-    clock = LaunchConfiguration('clock').perform(context)
-    rate = float(LaunchConfiguration('rate').perform(context))
-    record = LaunchConfiguration('record').perform(context).lower() in ('1', 'true', 'yes')
-    out = LaunchConfiguration('out').perform(context)
-    sc = load_scenario(path)
-    lock = clock == 'lockstep'
-    common = {'scenario': path, 'use_sim_time': True}
-    nodes = [Node(package='drone_density_ros', executable='drone_sim', name='drone_sim', namespace=f'drone_{i}',
-                  parameters=[{**common, 'drone_id': i, 'lockstep': lock, 'physics_dt': sc.dt, 'control_dt': sc.dt}])
-             for i in range(sc.n)]
-    nodes += [
-        Node(package='drone_density_ros', executable='coordinator', name='coordinator',
-             parameters=[{**common, 'lockstep': lock}]),
-        Node(package='drone_density_ros', executable='monitor', name='monitor', parameters=[{**common, 'lockstep': lock}]),
-        Node(package='drone_density_ros', executable='sim_clock', name='sim_clock',
-             parameters=[{'scenario': path, 'use_sim_time': False, 'mode': clock, 'rate': rate,
-                          'wait_for_subscribers': ['/coordinator/stats:1']}]),
-    ]
-    if record:
-        nodes.append(Node(package='drone_density_ros', executable='recorder', name='recorder',
-                          parameters=[{'use_sim_time': True, 'output_dir': out, 'bag_name': 'bag'}]))
-    return nodes
+    def arg(name):
+        return LaunchConfiguration(name).perform(context)
+
+    path = os.path.abspath(arg('scenario'))
+    options = GraphOptions(clock=arg('clock'), rate=float(arg('rate')), odom_rate_hz=float(arg('odom_rate')) or None,
+                           solver=arg('solver') or None, record=arg('record').lower() in ('1', 'true', 'yes'),
+                           output_dir=arg('out'))
+    spec = graph_spec(path, load_scenario(path), options)
+    return [Node(package=PACKAGE, executable=s.executable, name=s.name, namespace=s.namespace.lstrip('/') or None,
+                 parameters=[dict(s.parameters)], remappings=list(s.remappings))
+            for s in spec.nodes]
 
 
 def generate_launch_description():
@@ -50,7 +42,10 @@ def generate_launch_description():
         DeclareLaunchArgument('scenario', default_value=default, description='scenario YAML file'),
         DeclareLaunchArgument('clock', default_value='lockstep', description='lockstep or realtime'),
         DeclareLaunchArgument('rate', default_value='1.0', description='real-time factor (realtime clock)'),
+        DeclareLaunchArgument('odom_rate', default_value='0', description='odometry rate [Hz] in realtime mode '
+                              '(physics step 1/rate); 0: the control rate'),
+        DeclareLaunchArgument('solver', default_value='', description="override the scenario's MPC back-end (fast, exact)"),
         DeclareLaunchArgument('record', default_value='true', description='start the MCAP recorder'),
-        DeclareLaunchArgument('out', default_value='runs', description='recorder output folder'),
+        DeclareLaunchArgument('out', default_value='runs', description='recorder output folder (the bag is OUT/bag)'),
         OpaqueFunction(function=_graph),
     ])

@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Benchmark: ConvexQP (Clarabel, sparse form) vs StructuredQP (condensed, structured interior point).
+"""Benchmark: ClarabelQP (Clarabel, sparse form) vs StructuredQP (condensed, structured interior point).
 
 Both solve the same recorded problems of real closed loops: antipodal swaps
 (``generate_drones('antipodal', ...)``), r = 1 m, V = 2.5 m/s, U = 3 m/s^2, dt = 0.1 s, the
-paper's weights, driven for a few ticks by a JointMPC whose backend is the structured solver
+paper's weights, driven for a few ticks by a JointMPC whose fast back-end's QP is the structured solver
 (two convexified solves per tick). Every recorded problem is then solved by
 
-* ``clarabel``: ConvexQP, as the controller uses it today;
+* ``clarabel``: ClarabelQP, the reference solver (``drone_density_ros/core/qp/clarabel_reference.py``);
 * ``warm``: StructuredQP fed the problems in closed-loop order (its default warm start from
   the previous plan);
 * ``cold``: StructuredQP with ``warm_start=False``;
@@ -38,8 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from drone_density_ros.core.domain import cube  # noqa: E402
 from drone_density_ros.core.dynamics import DoubleIntegrator  # noqa: E402
 from drone_density_ros.core.mpc import JointMPC  # noqa: E402
-from drone_density_ros.core.mpc_fast import ConvexQP  # noqa: E402
-from drone_density_ros.core.qp_structured import StructuredQP  # noqa: E402
+from drone_density_ros.core.problem import MPCProblem  # noqa: E402
+from drone_density_ros.core.qp import ClarabelQP, StructuredQP  # noqa: E402
 from drone_density_ros.core.scenario import MPCSettings, generate_drones  # noqa: E402
 
 CASES = {'7x5': (7, 5, 5.0, 20), '25x5': (25, 5, 8.0, 10), '25x10': (25, 10, 8.0, 6), '50x5': (50, 5, 10.0, 6)}
@@ -47,7 +47,7 @@ V_MAX, U_MAX, DT = 2.5, 3.0, 0.1
 
 
 class Recorder:
-    """A JointMPC backend that records every problem it is given and solves it with ``inner``."""
+    """A QP for the fast back-end that records every problem it is given and solves it with ``inner``."""
 
     def __init__(self, inner):
         self.inner, self.problems = inner, []
@@ -63,9 +63,9 @@ def record(n, h, side, ticks, seed=0):
     radii = np.ones(n)
     starts, goals = generate_drones('antipodal', dom, radii, seed)
     settings = MPCSettings(horizon=h)
-    mpc = JointMPC(radii, dom, V_MAX, U_MAX, DT, settings)
-    rec = Recorder(StructuredQP(*solver_args(radii, dom, settings)))
-    mpc.backend = rec
+    mpc = JointMPC(problem_of(radii, dom, settings), settings)
+    rec = Recorder(StructuredQP(problem_of(radii, dom, settings)))
+    mpc.backend.qp = rec
     plant = DoubleIntegrator(V_MAX, U_MAX, DT)
     x = np.hstack([starts, np.zeros((n, 3))])
     for _ in range(ticks):
@@ -74,16 +74,15 @@ def record(n, h, side, ticks, seed=0):
     return (radii, dom, settings), rec.problems
 
 
-def solver_args(radii, dom, s):
-    return (radii, dom, s.horizon, DT, V_MAX, U_MAX, s.q_position, s.q_velocity, s.r_input, s.q_terminal)
+def problem_of(radii, dom, s):
+    return MPCProblem.from_settings(radii, dom, V_MAX, U_MAX, DT, s)
 
 
 def bench(name, n, h, side, ticks, clock=time.perf_counter):
     (radii, dom, s), problems = record(n, h, side, ticks)
-    args = solver_args(radii, dom, s)
-    rest = s.terminal == 'rest'
-    solvers = {'clarabel': ConvexQP(*args, terminal_rest=rest), 'warm': StructuredQP(*args, terminal_rest=rest),
-               'cold': StructuredQP(*args, terminal_rest=rest, warm_start=False)}
+    problem = problem_of(radii, dom, s)
+    solvers = {'clarabel': ClarabelQP(problem), 'warm': StructuredQP(problem),
+               'cold': StructuredQP(problem, warm_start=False)}
     times = {k: [] for k in solvers}
     iters = {k: [] for k in solvers}
     status = {k: {} for k in solvers}

@@ -25,7 +25,8 @@ def test_no_rclpy_import_in_core_sources():
 
 
 def test_importing_the_core_loads_no_rclpy():
-    modules = sorted(p.stem for p in CORE.glob('*.py') if p.stem != '__init__')
+    modules = sorted('.'.join(p.relative_to(CORE).with_suffix('').parts) for p in CORE.rglob('*.py')
+                     if p.stem != '__init__')
     code = ('import sys\n' + ''.join(f'import drone_density_ros.core.{m}\n' for m in modules)
             + "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py')]\n"
             + 'print(bad); sys.exit(1 if bad else 0)\n')

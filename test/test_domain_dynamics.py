@@ -7,7 +7,7 @@ import pytest
 
 from drone_density_ros.core.domain import Box, Sphere, cube, domain_from_dict
 from drone_density_ros.core.dynamics import DoubleIntegrator, clamp_norm, step, transition_matrices
-from drone_density_ros.core.validation import ConfigError
+from drone_density_ros.core.config_checks import ConfigError
 
 
 def test_cube_and_box_geometry():

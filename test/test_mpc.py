@@ -8,9 +8,10 @@ from drone_density_ros.core.domain import Sphere, cube
 from drone_density_ros.core.engine import simulate
 from drone_density_ros.core.mpc import STATUSES, JointMPC
 from drone_density_ros.core.prediction import braking_plan, rollout
+from drone_density_ros.core.problem import MPCProblem
 from drone_density_ros.core.safety import SEPARATION_TOL_M, check_plan
 from drone_density_ros.core.scenario import MPCSettings, load_scenario, scenario_from_dict
-from drone_density_ros.core.validation import ConfigError
+from drone_density_ros.core.config_checks import ConfigError
 
 
 def scenario(n, seed, gen='random', side=5.0, v=2.5, u=3.0, h=5, limit=6.0, sphere=False, **mpc):
@@ -18,6 +19,11 @@ def scenario(n, seed, gen='random', side=5.0, v=2.5, u=3.0, h=5, limit=6.0, sphe
     return scenario_from_dict({'name': f't{n}_{seed}', 'domain': dom, 'v_max': v, 'u_max': u,
                                'drones': {'count': n, 'radius': 1.0, 'generator': gen, 'seed': seed},
                                'mpc': {'horizon': h, **mpc}, 'run': {'time_limit_s': limit}})
+
+
+def joint(radii, domain, v_max, u_max, dt, settings):
+    """The controller for these drones, airspace, limits [m/s, m/s^2], dt [s] and settings."""
+    return JointMPC(MPCProblem.from_settings(radii, domain, v_max, u_max, dt, settings), settings)
 
 
 def assert_closed_loop_safe(res):
@@ -121,7 +127,7 @@ def test_result_object_reports_everything():
 def test_far_pairs_are_pruned():
     st = np.zeros((3, 6))
     st[:, :3] = [[1.0, 1.0, 1.0], [3.5, 1.0, 1.0], [19.0, 19.0, 19.0]]
-    mpc = JointMPC(np.ones(3), cube(20.0), 2.5, 3.0, 0.1, MPCSettings())
+    mpc = joint(np.ones(3), cube(20.0), 2.5, 3.0, 0.1, MPCSettings())
     res = mpc.solve(st, st[:, :3])
     # Only (0, 1) can meet: at rest, the others are more than 2 + u_max (H dt)^2 = 2.75 m apart.
     assert res.pairs_kept == 1 and res.pairs_total == 3
@@ -137,11 +143,11 @@ def test_pruned_pairs_cannot_touch_whatever_the_inputs(seed):
     """The reach rule of kept_pairs is exact: no inputs within u_max bring a left-out pair within r_k + r_l."""
     rng = np.random.default_rng(seed)
     n, h, dt, v, u = 12, int(rng.integers(3, 11)), 0.1, 2.5, 3.0
-    mpc = JointMPC(np.full(n, 1.0), cube(12.0), v, u, dt, MPCSettings(horizon=h))
+    mpc = joint(np.full(n, 1.0), cube(12.0), v, u, dt, MPCSettings(horizon=h))
     x = np.hstack([rng.uniform(0, 12, (n, 3)), rng.normal(size=(n, 3))])
     x[:, 3:] *= rng.uniform(0, v, (n, 1)) / np.linalg.norm(x[:, 3:], axis=1, keepdims=True)
-    out = np.setdiff1d(np.arange(len(mpc._pairs_all)), mpc.kept_pairs(x))
-    i, j = mpc._pairs_all[out].T
+    out = np.setdiff1d(np.arange(len(mpc.pairs)), mpc.kept_pairs(x))
+    i, j = mpc.pairs.index[out].T
     hdt = dt * np.arange(1, h + 1)
     for _ in range(20):   # the worst inputs: both accelerate at u_max straight at each other, plus random ones
         toward = x[j, None, :3] - x[i, None, :3] + hdt[None, :, None] * (x[j, None, 3:] - x[i, None, 3:])
@@ -167,20 +173,23 @@ def head_on_among_hovering(hover_y):
                  [8.0, 5 - hover_y, 5.0], [8.0, 5 + hover_y, 5.0]]
     x[6:, :3] = [[3.2, 5.0, 5.0], [6.8, 5.8, 5.0]]
     x[6, 3], x[7, 3] = 2.5, -2.5
-    mpc = JointMPC(np.ones(8), cube(10.0), 2.5, 3.0, 0.1, MPCSettings())
-    mpc._frozen = np.zeros(8, bool)
-    lin = rollout(x, braking_plan(x, mpc.brake_steps(x), 3.0, 0.1), 0.1)[:, 1:, :3]
-    assert list(np.flatnonzero(mpc._straight_unsafe(lin, np.arange(len(mpc._pairs_all))))) == [6, 7]
-    return x, mpc
+    mpc = joint(np.ones(8), cube(10.0), 2.5, 3.0, 0.1, MPCSettings())
+    tick = mpc.tick_for(x, x[:, :3])
+    brake = mpc.safety_filter.brake
+    lin = rollout(x, braking_plan(x, brake.steps(x), 3.0, 0.1), 0.1)[:, 1:, :3]
+    i, j = mpc.pairs.index.T
+    gap = (np.linalg.norm(lin[i] - lin[j], axis=-1) - tick.required()[:, None]).min(axis=1)
+    assert list(np.flatnonzero(brake.straight_unsafe(lin, np.arange(len(mpc.pairs)), gap))) == [6, 7]
+    return x, tick, brake
 
 
 def test_braking_plan_steers_only_the_drones_straight_braking_leaves_unsafe():
     """Only the two steer (the braking QP over them, the others fixed obstacles), and the plan passes the
     true check over all drones."""
-    x, mpc = head_on_among_hovering(3.3)
-    plan = mpc._brake_plan(x, accept=lambda u: mpc._check(x, u).ok)
-    assert plan is not None and mpc._check(x, plan).ok
-    assert mpc.counters['brake_qp_subset'] == 1
+    x, tick, brake = head_on_among_hovering(3.3)
+    plan = brake.plan(x, tick, accept=lambda u: tick.check(x, u).ok)
+    assert plan is not None and tick.check(x, plan).ok
+    assert tick.counters['brake_qp_subset'] == 1
     assert np.all(plan[:6] == 0.0)                             # the hovering drones stay put (they brake straight)
     assert np.abs(plan[6:, :, 1:]).max() > 0.1                # the two swerve out of the line
 
@@ -188,10 +197,10 @@ def test_braking_plan_steers_only_the_drones_straight_braking_leaves_unsafe():
 def test_braking_plan_moves_the_others_when_the_two_alone_cannot_stop():
     """Hovering drones 2.8 m off the line leave the two no room: the QP over the two is infeasible, the
     one over all drones moves the hovering ones aside."""
-    x, mpc = head_on_among_hovering(2.8)
-    plan = mpc._brake_plan(x, accept=lambda u: mpc._check(x, u).ok)
-    assert plan is not None and mpc._check(x, plan).ok
-    assert mpc.counters['brake_qp_subset'] == 0
+    x, tick, brake = head_on_among_hovering(2.8)
+    plan = brake.plan(x, tick, accept=lambda u: tick.check(x, u).ok)
+    assert plan is not None and tick.check(x, plan).ok
+    assert tick.counters['brake_qp_subset'] == 0
     assert np.abs(plan[:6]).max() > 0.01
 
 
@@ -203,9 +212,9 @@ def test_past_its_deadline_a_tick_skips_the_braking_qp_and_stays_verified():
     from drone_density_ros.core.engine import Engine
     eng = Engine(load_scenario(CONFIG / 'paper_cube5_n7.yaml'))
     for _ in range(300):                                       # the first tick that needs the braking QP
-        before = copy.deepcopy(eng.mpc)
+        before = copy.deepcopy(eng.controller)
         res = eng.control()
-        if eng.mpc.counters['certified_brake_qp'] > before.counters['certified_brake_qp']:
+        if eng.controller.counters['certified_brake_qp'] > before.counters['certified_brake_qp']:
             break
         eng.plant_step(res.u0)
     else:
@@ -240,9 +249,9 @@ def test_nan_states_are_refused_before_any_solver_runs():
 
 def test_zero_drones_and_zero_horizon_are_refused():
     with pytest.raises(ValueError, match='N = 0'):
-        JointMPC(np.zeros(0), cube(5.0), 2.5, 3.0, 0.1, MPCSettings())
+        joint(np.zeros(0), cube(5.0), 2.5, 3.0, 0.1, MPCSettings())
     with pytest.raises(ValueError, match='mpc.horizon'):
-        JointMPC(np.ones(2), cube(5.0), 2.5, 3.0, 0.1, MPCSettings(horizon=0))
+        joint(np.ones(2), cube(5.0), 2.5, 3.0, 0.1, MPCSettings(horizon=0))
     with pytest.raises(ConfigError, match='mpc.horizon: must be >= 1'):
         scenario_from_dict({'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0,
                             'drones': {'count': 2, 'radius': 1.0}, 'mpc': {'horizon': 0}})

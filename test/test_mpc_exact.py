@@ -1,4 +1,4 @@
-"""The ``exact`` MPC back-end (CasADi + IPOPT, core/mpc_exact.py): closed loops, optimality, safety."""
+"""The ``exact`` MPC back-end (CasADi + IPOPT, core/backends/exact_nlp.py): closed loops, optimality, safety."""
 
 from functools import cache
 
@@ -9,8 +9,9 @@ from conftest import CONFIG
 
 from drone_density_ros.core.engine import Engine, simulate
 from drone_density_ros.core.mpc import JointMPC
-from drone_density_ros.core.mpc_exact import ExactNLP
+from drone_density_ros.core.backends.exact_nlp import ExactNLP
 from drone_density_ros.core.prediction import rollout
+from drone_density_ros.core.problem import MPCProblem
 from drone_density_ros.core.safety import check_plan
 from drone_density_ros.core.scenario import load_scenario, scenario_from_dict
 
@@ -45,9 +46,7 @@ def plan_cost(sc, states, inputs):
 
 
 def exact_nlp(sc, **kw):
-    m = sc.mpc
-    return ExactNLP(sc.radii, sc.domain, m.horizon, sc.dt, sc.v_max, sc.u_max, m.q_position, m.q_velocity, m.r_input,
-                    m.q_terminal, terminal_rest=m.terminal == 'rest', **kw)
+    return ExactNLP(MPCProblem.from_scenario(sc), **kw)
 
 
 def check(sc, states, inputs):
@@ -77,7 +76,7 @@ def test_without_tie_break_the_exact_problem_parks_at_the_symmetric_standstill()
     # the head-on pair settle pressed together, and the warm-start nudge cannot move a unique optimum.
     sc = load_scenario(CONFIG / 'paper_cube5_n2.yaml').replace(mpc={'solver': 'exact'})
     mpc = JointMPC.from_scenario(sc)
-    mpc.backend = exact_nlp(sc, symmetry_bias=0.0)
+    mpc.backend.nlp = exact_nlp(sc, symmetry_bias=0.0)
     eng = Engine(sc, controller=mpc)
     outcome = eng.outcome()
     while outcome is None:
@@ -100,7 +99,7 @@ def mid_swap_ticks():
             res = eng.control()
             if t in ticks:
                 assert res.status == 'solved'
-                out.append((sc, eng.state.copy(), res.plan_inputs.copy(), eng.mpc.kept_pairs(eng.state)))
+                out.append((sc, eng.state.copy(), res.plan_inputs.copy(), eng.controller.kept_pairs(eng.state)))
             eng.plant_step(res.u0)
     return out
 
@@ -188,7 +187,7 @@ def test_terminal_rest_and_sphere_airspace():
     sc = sphere_n2().replace(mpc={'terminal': 'rest', 'horizon': 12})
     x = np.hstack([sc.starts, np.zeros((2, 3))])
     nlp = exact_nlp(sc)
-    assert nlp.terminal_rest
+    assert nlp.problem.terminal_rest
     sol = nlp.solve(x, sc.goals, np.zeros((2, 12, 3)), nlp.pairs, np.array([0]))
     assert sol.status == 'Solve_Succeeded'
     traj = rollout(x, sol.inputs, sc.dt)

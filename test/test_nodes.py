@@ -92,43 +92,6 @@ def test_composed_lockstep_graph_matches_engine(tmp_path):
     assert np.abs(traj['inputs'] - engine.inputs).max() <= 1e-9
 
 
-def test_shared_clock_subscription_sets_every_composed_clock():
-    """share_clock_subscription leaves one /clock subscription in the process, and it moves every node's clock."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-    from rosgraph_msgs.msg import Clock
-
-    from drone_density_ros.nodes.common import GraphNode, s_to_stamp
-    from drone_density_ros.nodes.swarm import share_clock_subscription
-
-    isolated_env()
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    sim = [Parameter('use_sim_time', value=True)]
-    nodes = [GraphNode(f'n{k}', context=ctx, parameter_overrides=sim) for k in range(3)]
-    wall = GraphNode('wall_clock_node', context=ctx)
-    clock_pub = wall.create_publisher(Clock, '/clock', 10)
-    ex = SingleThreadedExecutor(context=ctx)
-    for n in nodes + [wall]:
-        ex.add_node(n)
-    try:
-        assert wall.count_subscribers('/clock') == 3
-        assert share_clock_subscription(nodes + [wall]) == 2
-        assert wall.count_subscribers('/clock') == 1
-        assert sum(len([s for s in n.subscriptions if s.topic_name == '/clock']) for n in nodes) == 1
-        end = time.monotonic() + 20
-        while time.monotonic() < end and not all(n.get_clock().now().nanoseconds == 7_250_000_000 for n in nodes):
-            clock_pub.publish(Clock(clock=s_to_stamp(7.25)))
-            ex.spin_once(timeout_sec=0.05)
-        assert [n.get_clock().now().nanoseconds for n in nodes] == [7_250_000_000] * 3
-        assert wall.get_clock().now().nanoseconds > 10**18           # the wall-time node keeps system time
-    finally:
-        for n in nodes + [wall]:
-            n.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-
-
 def test_monitor_reports_which_pair_when_and_how_deep():
     """Odometry with two drones overlapping: the monitor names the pair, the stamp and the depth, closes the event
     when they part, and sees a second one between states of different stamps (carried at constant velocity).
@@ -234,6 +197,30 @@ def test_coordinator_answers_ros_args_and_params_file(tmp_path):
         c.stop()
 
 
+def test_coordinator_topics_follow_its_namespace_and_remaps():
+    """The central nodes' names are relative too: a coordinator in /fleet reads /fleet/drone_<i>/odom, publishes the goals
+    under /fleet (one remapped) and its statistics as /fleet/coordinator/stats."""
+    from geometry_msgs.msg import PoseStamped
+
+    from drone_density_ros.nodes.common import LATCHED
+    env = isolated_env()
+    c = Proc([exe('coordinator'), '--ros-args', '-r', '__ns:=/fleet', '-r', 'drone_1/goal:=drone_1/target',
+              '-p', f'scenario:={CONFIG / "paper_cube5_n2.yaml"}'], env)
+    probe = Probe('fleet_probe')
+    try:
+        probe.collect(PoseStamped, '/fleet/drone_0/goal', LATCHED)
+        probe.collect(PoseStamped, '/fleet/drone_1/target', LATCHED)
+        assert probe.wait(lambda: probe.msgs['/fleet/drone_0/goal'] and probe.msgs['/fleet/drone_1/target'], timeout=60), \
+            c.output
+        node = probe.node
+        assert node.count_subscribers('/fleet/drone_0/odom') == 1 and node.count_subscribers('/drone_0/odom') == 0
+        assert node.count_publishers('/fleet/drone_1/cmd_accel') == 1 and node.count_publishers('/fleet/coordinator/stats') == 1
+        assert node.count_publishers('/fleet/drone_1/goal') == 0
+    finally:
+        probe.close()
+        c.stop()
+
+
 @pytest.mark.parametrize('arg,name', [('horizon:=500', "'horizon'"), ('stale_timeout_s:=-1.0', "'stale_timeout_s'"),
                                       ('solver:=magic', "'solver'")])
 def test_out_of_range_parameter_is_refused_by_name(arg, name):
@@ -244,18 +231,26 @@ def test_out_of_range_parameter_is_refused_by_name(arg, name):
     assert name in out.stderr and 'Traceback' not in out.stderr
 
 
+def watched_drone_sim(ros_args, probe_name, odom_topic):
+    """A drone_sim process started with these ``--ros-args``, and a probe collecting odometry on ``odom_topic``."""
+    from nav_msgs.msg import Odometry
+
+    from drone_density_ros.nodes.common import RELIABLE
+    sim = Proc([exe('drone_sim'), '--ros-args', *ros_args, '-p', 'start:=[1.0,2.0,3.0]', '-p', 'physics_dt:=0.05'],
+               isolated_env())
+    probe = Probe(probe_name)
+    probe.collect(Odometry, odom_topic, RELIABLE)
+    return sim, probe
+
+
 def test_drone_sim_ignores_and_counts_bad_commands():
-    env = isolated_env()
-    sim = Proc([exe('drone_sim'), '--ros-args', '-r', '__ns:=/drone_0', '-p', 'drone_id:=0', '-p', 'start:=[1.0,2.0,3.0]',
-                '-p', 'physics_dt:=0.05', '-p', 'cmd_timeout_s:=5.0'], env)
-    probe = Probe('cmd_probe')
+    sim, probe = watched_drone_sim(['-r', '__ns:=/drone_0', '-p', 'drone_id:=0', '-p', 'cmd_timeout_s:=5.0'], 'cmd_probe',
+                                   '/drone_0/odom')
     try:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import AccelStamped
-        from nav_msgs.msg import Odometry
 
         from drone_density_ros.nodes.common import RELIABLE
-        probe.collect(Odometry, '/drone_0/odom', RELIABLE)
         probe.collect(DiagnosticArray, '/diagnostics')
         assert probe.wait(lambda: len(probe.msgs['/drone_0/odom']) > 3, timeout=60), sim.output
         pub = probe.node.create_publisher(AccelStamped, '/drone_0/cmd_accel', RELIABLE)
@@ -284,16 +279,39 @@ def test_drone_sim_ignores_and_counts_bad_commands():
         sim.stop()
 
 
+def test_drone_sim_topics_follow_its_namespace_and_remaps():
+    """Relative names: in namespace /fleet/drone_3 with odom remapped, the odometry is on /fleet/drone_3/odometry and the
+    commands are read from /fleet/drone_3/cmd_accel; the frames keep their drone_<i> names."""
+    from nav_msgs.msg import Odometry
+
+    from drone_density_ros.nodes.common import RELIABLE
+    sim, probe = watched_drone_sim(['-r', '__ns:=/fleet/drone_3', '-r', 'odom:=odometry', '-p', 'drone_id:=3'],
+                                   'namespace_probe', '/fleet/drone_3/odometry')
+    try:
+        probe.collect(Odometry, '/drone_3/odom', RELIABLE)
+        assert probe.wait(lambda: len(probe.msgs['/fleet/drone_3/odometry']) > 3, timeout=60), sim.output
+        m = probe.msgs['/fleet/drone_3/odometry'][-1]
+        assert (m.header.frame_id, m.child_frame_id) == ('world', 'drone_3/base_link')
+        assert m.pose.pose.position.z == 3.0
+        assert probe.node.count_subscribers('/fleet/drone_3/cmd_accel') == 1
+        assert probe.node.count_subscribers('/fleet/drone_3/cmd_plan') == 1
+        assert probe.node.count_publishers('/fleet/drone_3/odom') == 0 and not probe.msgs['/drone_3/odom']
+        assert 'odometry on /fleet/drone_3/odometry' in sim.output
+    finally:
+        probe.close()
+        sim.stop()
+
+
 def test_killed_drone_is_reported_within_a_second_and_the_others_stay_separated(tmp_path):
     from std_msgs.msg import String
 
-    from drone_density_ros.nodes.swarm import ProcessGraph, build_parser, node_specs
+    from drone_density_ros.nodes.bringup import ProcessGraph
+    from drone_density_ros.nodes.graph import GraphOptions, graph_spec
     env = isolated_env()
     scenario = CONFIG / 'paper_cube5_n4.yaml'
     sc = load_scenario(scenario)
-    args = build_parser().parse_args([str(scenario), '--clock', 'lockstep', '--no-record'])
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-    graph = ProcessGraph(node_specs(str(scenario), sc, args), tmp_path)
+    graph = ProcessGraph(graph_spec(str(scenario), sc, GraphOptions(clock='lockstep')).nodes, tmp_path)
     probe = Probe('fault_probe', use_sim_time=True)
     try:
         probe.collect(String, '/coordinator/stats', 200)
@@ -378,3 +396,11 @@ def test_diagnostics_rate_is_once_per_period_and_at_once_on_a_change():
             [(0.0, 'ok'), (0.1, 'ok'), (0.9, 'ok'), (1.0, 'ok'), (1.3, 'stale 2'), (1.4, 'stale 2'), (2.3, 'stale 2'),
              (2.4, 'ok'), (0.5, 'ok')]]
     assert [t for t, _, due in seen if due] == [0.0, 1.0, 1.3, 2.3, 2.4, 0.5]   # 0.5: the clock went back
+
+
+def test_replay_republishes_recorded_topics_relative_to_its_namespace():
+    from drone_density_ros.nodes.replay import republished_name
+
+    assert [republished_name(t) for t in ('/drone_0/odom', '/coordinator/stats', '/run2/monitor/summary')] == \
+        ['drone_0/odom', 'coordinator/stats', 'run2/monitor/summary']
+    assert [republished_name(t) for t in ('/tf', '/tf_static', '/diagnostics')] == ['/tf', '/tf_static', '/diagnostics']

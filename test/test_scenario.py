@@ -10,7 +10,7 @@ from conftest import CONFIG
 from drone_density_ros.core.scenario import (GENERATORS, Scenario, generate_drones, load_scenario,
                                              scenario_from_dict, validate_drones)
 from drone_density_ros.core.domain import Sphere, cube
-from drone_density_ros.core.validation import ConfigError
+from drone_density_ros.core.config_checks import ConfigError
 
 BASE = {
     'name': 't', 'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0, 'dt': 0.1,
@@ -114,7 +114,7 @@ def test_wrong_types():
     assert 'v_max: must be a number' in err(with_(['v_max'], 'fast'))
     assert 'mpc.horizon: must be an integer' in err(with_(['mpc'], {'horizon': 2.5}))
     assert 'drones[1].start: must be a list of 3 numbers' in err(with_(['drones', 1, 'start'], 'origin'))
-    assert 'mpc.solver: must be one of' in err(with_(['mpc'], {'solver': 'magic'}))
+    assert "mpc.solver: unknown back-end 'magic': one of 'fast', 'exact'" in err(with_(['mpc'], {'solver': 'magic'}))
     assert 'drones: must be a mapping' in err(with_(['drones'], 'six'))
 
 

@@ -33,7 +33,7 @@ import numpy as np
 import yaml
 
 from ..core.scenario import Scenario, scenario_from_dict
-from ..core.validation import ConfigError
+from ..core.config_checks import ConfigError
 from ..io import BagReadError, read_bag, topic_summary
 from ..io.bag_files import bag_files, has_footer, read_metadata_yaml
 

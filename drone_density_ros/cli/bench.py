@@ -16,7 +16,8 @@ import argparse
 import sys
 
 from ..core.engine import simulate
-from ..core.scenario import SOLVERS, scenario_from_dict
+from ..core.registry import BACKENDS
+from ..core.scenario import scenario_from_dict
 from .common import cli_main, dump_json
 
 #: Paper reference (Section 5.3.1 and DESIGN notes): its SLSQP controller's time per step.
@@ -48,7 +49,7 @@ def case_scenario(case: dict, solver: str, seed: int = 0):
         'name': f"cube{case['side']:g}_{case['gen']}_n{case['n']}_h{case['h']}",
         'domain': {'type': 'cube', 'side': case['side']}, 'v_max': 2.5, 'u_max': 3.0, 'dt': 0.1,
         'drones': {'count': case['n'], 'radius': 1.0, 'generator': case['gen'], 'seed': seed},
-        'mpc': {'horizon': case['h'], 'solver': solver, 'safety_filter': case['filter']},
+        'mpc': {'horizon': case['h'], 'solver': solver, 'safety_filter': 'braking' if case['filter'] else 'none'},
         'run': {'time_limit_s': case['limit']}})
 
 
@@ -56,7 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The command-line options of ``bench``."""
     p = argparse.ArgumentParser(prog='bench', description=__doc__.split('\n\n')[0].replace('``', ''))
     p.add_argument('--quick', action='store_true', help='three short runs (N = 2, 7 in [0,5]^3; N = 25 for 6 s)')
-    p.add_argument('--solver', choices=SOLVERS, default='fast', help='MPC back-end (default fast)')
+    p.add_argument('--solver', default='fast', help=f"MPC back-end ({', '.join(BACKENDS.names())}, or a plug-in "
+                   "'package.module:Factory'; default fast)")
     p.add_argument('--json', metavar='FILE', help='write one record per run to FILE')
     p.add_argument('--only', metavar='N', type=int, action='append', help='only runs with this many drones (repeatable)')
     return p

@@ -14,7 +14,7 @@ import sys
 from ..core import bounds as B
 from ..core.domain import Sphere, cube
 from ..core.scenario import load_scenario
-from ..core.validation import ConfigError
+from ..core.config_checks import ConfigError
 from .common import cli_main, dump_json
 
 #: The (U_max, V_max) rows of Tables 1 and 2 [m/s^2, m/s].

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.validation import ConfigError
+from ..core.config_checks import ConfigError
 
 __all__ = ['cli_main', 'to_jsonable', 'dump_json']
 

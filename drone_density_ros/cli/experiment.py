@@ -15,7 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
-from ..core.validation import ConfigError
+from ..core.config_checks import ConfigError
 from ..experiments import EXPERIMENTS, experiment_module
 from ..experiments.executor import WorkerPoolBroken
 from ..experiments.session import ExperimentOptions

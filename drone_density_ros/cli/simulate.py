@@ -14,8 +14,9 @@ import sys
 from pathlib import Path
 
 from ..core.engine import simulate
-from ..core.scenario import SOLVERS, TERMINALS, load_scenario
-from ..core.validation import ConfigError
+from ..core.registry import BACKENDS
+from ..core.scenario import TERMINALS, load_scenario
+from ..core.config_checks import ConfigError
 from .common import cli_main, dump_json
 
 
@@ -24,7 +25,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='simulate', description=__doc__.split('\n\n')[0].replace('``', ''),
                                 epilog='Example: simulate config/default.yaml --solver fast --out runs/default --json')
     p.add_argument('scenario', help='scenario YAML file (see README, "Scenario format")')
-    p.add_argument('--solver', choices=SOLVERS, help='MPC back-end (default: the scenario\'s mpc.solver)')
+    p.add_argument('--solver', help=f"override mpc.solver: the MPC back-end ({', '.join(BACKENDS.names())}, or a "
+                   "plug-in 'package.module:Factory')")
     p.add_argument('--horizon', type=int, help='override mpc.horizon [steps]')
     p.add_argument('--terminal', choices=TERMINALS, help='override mpc.terminal (rest = recursively feasible)')
     p.add_argument('--time-limit', type=float, help='override run.time_limit_s [s of simulated time]')
@@ -36,17 +38,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def apply_overrides(scenario, args):
-    """The scenario with the command-line overrides applied."""
-    mpc = {k: v for k, v in (('solver', args.solver), ('horizon', args.horizon), ('terminal', args.terminal),
-                             ('seed', args.seed)) if v is not None}
-    if args.horizon is not None and args.horizon < 1:
-        raise ConfigError('--horizon', f'must be >= 1, got {args.horizon}')
-    run = {}
-    if args.time_limit is not None:
-        if not args.time_limit > 0:
-            raise ConfigError('--time-limit', f'must be positive, got {args.time_limit}')
-        run['time_limit_s'] = args.time_limit
-    return scenario.replace(mpc=mpc, run=run) if (mpc or run) else scenario
+    """The scenario with the command-line overrides applied, each validated by the scenario's own field check
+    (an error names the flag and the field: ``--horizon (mpc.horizon): must be <= 200, got 100000``).
+    """
+    flags = {'solver': '--solver', 'horizon': '--horizon', 'terminal': '--terminal', 'seed': '--seed',
+             'time_limit_s': '--time-limit'}
+    mpc = {k: getattr(args, k) for k in ('solver', 'horizon', 'terminal', 'seed') if getattr(args, k) is not None}
+    run = {'time_limit_s': args.time_limit} if args.time_limit is not None else {}
+    if not (mpc or run):
+        return scenario
+    try:
+        return scenario.replace(mpc=mpc, run=run)
+    except ConfigError as exc:
+        key = exc.field.rpartition('.')[2]
+        raise ConfigError(f'{flags.get(key, key)} ({exc.field})', exc.problem) from None
 
 
 def format_summary(s: dict) -> str:

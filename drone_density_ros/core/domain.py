@@ -241,7 +241,7 @@ def domain_from_dict(spec: Any, field: str = 'domain') -> Domain:
     Forms: ``{type: cube, side: L[, origin: [x, y, z]]}``, ``{type: box, lower: [...],
     upper: [...]}``, ``{type: sphere, radius: R[, centre: [x, y, z]]}`` (``center`` accepted).
     """
-    from .validation import ConfigError, expect_mapping, expect_number, expect_vector, reject_unknown
+    from .config_checks import ConfigError, expect_mapping, expect_number, expect_vector, reject_unknown
 
     spec = expect_mapping(spec, field)
     kind = spec.get('type')

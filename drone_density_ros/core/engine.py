@@ -1,7 +1,8 @@
 """Headless lock-step closed loop: the same step the ROS graph runs, without ROS.
 
-Each tick: classify the state (:func:`.metrics.classify`), solve the joint MPC
-(:class:`.mpc.JointMPC`) on the true states, apply the first input to the plant (the exact
+Each tick: classify the state (:func:`.metrics.classify`), call the controller (any
+:class:`.controller.Controller`; by default the scenario's, :func:`.controller.make_controller`)
+on the true states, apply the first input to the plant (the exact
 double integrator with its physical limits, :class:`.dynamics.DoubleIntegrator`), advance
 the simulated clock by dt. Deterministic for a given scenario and MPC seed.
 """
@@ -16,7 +17,7 @@ import numpy as np
 
 from .dynamics import DoubleIntegrator
 from .metrics import ProgressTracker, classify, goal_distances, trajectory_metrics
-from .mpc import JointMPC, MPCResult
+from .controller import Controller, MPCResult, make_controller
 from .safety import min_separation, violations
 from .scenario import Scenario
 
@@ -122,9 +123,9 @@ class Engine:
     :meth:`control`, each drone simulator applies :meth:`plant_step` to its own state.
     """
 
-    def __init__(self, scenario: Scenario, controller: JointMPC | None = None):
+    def __init__(self, scenario: Scenario, controller: Controller | None = None):
         self.scenario = scenario
-        self.mpc = controller or JointMPC.from_scenario(scenario)
+        self.controller = controller if controller is not None else make_controller(scenario)
         self.plant = DoubleIntegrator(scenario.v_max, scenario.u_max, scenario.dt)
         self.goals = scenario.goals.copy()
         self.tracker = ProgressTracker(self.goals, scenario.run, scenario.dt)
@@ -139,8 +140,8 @@ class Engine:
         return classify(self.state, self.goals, self.t, self.scenario.run, self.tracker, self.no_plan_streak)
 
     def control(self) -> MPCResult:
-        """Solve the joint MPC for the current state."""
-        res = self.mpc.solve(self.state, self.goals)
+        """Call the controller for the current state."""
+        res = self.controller.solve(self.state, self.goals)
         self.no_plan_streak = 0 if res.verified else self.no_plan_streak + 1
         return res
 
@@ -153,11 +154,11 @@ class Engine:
         return u_over, v_over
 
 
-def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, controller: JointMPC | None = None) -> RunResult:
+def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, controller: Controller | None = None) -> RunResult:
     """Run ``scenario`` in lock-step until its outcome is decided (simulated time only).
 
     ``on_tick(engine, result)`` is called after every controller call (progress display);
-    ``controller`` replaces the scenario's own :class:`.mpc.JointMPC` (e.g. another back-end).
+    ``controller`` replaces the scenario's own (:func:`.controller.make_controller`).
     """
     eng = Engine(scenario, controller)
     sc = scenario

@@ -84,19 +84,28 @@ class PlanCheck:
 
 
 def check_plan(states: np.ndarray, inputs: np.ndarray, radii: np.ndarray, domain: Domain, v_max: float,
-               u_max: float, dt: float, tol: float = SEPARATION_TOL_M, need: np.ndarray | None = None) -> PlanCheck:
-    """Roll ``inputs`` (N, H, 3) out exactly from ``states`` (N, 6) and check every constraint.
+               u_max: float, dt: float, tol: float = SEPARATION_TOL_M, need: np.ndarray | None = None,
+               pairs: np.ndarray | None = None) -> PlanCheck:
+    """Roll ``inputs`` (N, H, 3) [m/s^2] out exactly from ``states`` (N, 6) [m, m/s] and check every constraint.
 
     Separation, speed and airspace are checked at h = 1..H, the input norm at h = 0..H-1;
-    relative tolerance 1e-6 on the norms, ``tol`` [m] on distances. ``need`` (P,) replaces
-    r_k + r_l per pair (upper-triangle order) where a pair may not be held to it (see
-    :meth:`.mpc.JointMPC.solve`, frozen drones); it is never larger than r_k + r_l.
+    relative tolerance 1e-6 on the norms, ``tol`` [m] on distances. ``pairs`` (M, 2) restricts
+    the separation check to those drone pairs (the same check on a subset, for callers that
+    know the other pairs cannot fail: the braking QP of :mod:`.braking`); default every pair
+    k < l. ``need`` replaces r_k + r_l per checked pair ((P,) in upper-triangle order, or (M,)
+    with ``pairs``) where a pair may not be held to it (frozen drones, see
+    :meth:`.mpc.JointMPC.solve`); it is never larger than r_k + r_l.
     """
     traj = rollout(states, inputs, dt)
     pos = traj[:, 1:, :3]                                     # (N, H, 3)
     r = np.asarray(radii, float)
-    sep = separation_margins(np.swapaxes(pos, 0, 1), r)       # (H, pairs)
-    if need is not None and sep.size:
+    if pairs is not None:
+        k, m = np.asarray(pairs, int).reshape(-1, 2).T
+        d = r[k] + r[m] if need is None else np.minimum(need, r[k] + r[m])
+        sep = (np.linalg.norm(pos[k] - pos[m], axis=-1) - d[:, None]).T      # (H, M)
+    else:
+        sep = separation_margins(np.swapaxes(pos, 0, 1), r)   # (H, pairs)
+    if need is not None and sep.size and pairs is None:
         i, j = np.triu_indices(len(r), 1)
         sep = sep + (r[i] + r[j] - np.minimum(need, r[i] + r[j]))[None, :]
     min_sep = float(sep.min()) if sep.size else float('inf')

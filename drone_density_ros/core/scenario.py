@@ -19,7 +19,7 @@ control period, the MPC settings and the run settings. Example (``config/default
     run: {time_limit_s: 60.0, goal_tolerance_m: 0.1}
 
 Loading validates everything and either returns a complete :class:`Scenario` or raises
-:class:`~.validation.ConfigError` naming the field and the problem; nothing is half-loaded.
+:class:`~.config_checks.ConfigError` naming the field and the problem; nothing is half-loaded.
 """
 
 from __future__ import annotations
@@ -35,14 +35,14 @@ import numpy as np
 
 from .bounds import DELTA3, ball_volume, packing_number
 from .domain import Domain, domain_from_dict
-from .validation import (ConfigError, expect_bool, expect_choice, expect_int, expect_mapping,
+from .registry import BACKENDS, SAFETY_FILTERS
+from .config_checks import (ConfigError, expect_choice, expect_int, expect_mapping,
                          expect_number, expect_str, expect_vector, reject_unknown)
 
 __all__ = ['DroneSpec', 'MPCSettings', 'RunSettings', 'Scenario', 'GENERATORS', 'load_scenario',
-           'scenario_from_dict', 'generate_drones', 'validate_drones', 'SOLVERS', 'TERMINALS']
+           'scenario_from_dict', 'generate_drones', 'validate_drones', 'TERMINALS']
 
 GENERATORS = ('antipodal', 'random', 'opposite_faces', 'crossing')
-SOLVERS = ('fast', 'exact')
 TERMINALS = ('none', 'rest')
 
 
@@ -71,8 +71,10 @@ class MPCSettings:
         ``'none'`` (the paper) or ``'rest'``: v(H) = 0, which makes the receding-horizon
         problem recursively feasible (at the price of speed when H dt < v_max/u_max).
     solver : str
-        ``'fast'`` (convexified QP, separation linearised around the previous plan) or
-        ``'exact'`` (nonconvex problem through CasADi + IPOPT).
+        The back-end that proposes the nominal plans, a name of
+        :data:`.registry.BACKENDS`: ``'fast'`` (convexified QP, separation linearised around
+        the previous plan) or ``'exact'`` (nonconvex problem through CasADi + IPOPT), or a
+        plug-in (``'package.module:Factory'``, see :mod:`.registry`).
     max_sqp_iterations : int
         Re-linearisations per tick for the fast solver (at most).
     sqp_tolerance_m : float
@@ -93,14 +95,18 @@ class MPCSettings:
         unseeded random 0.05 m/s^2 nudge instead): the largest tilt [rad] of the linearised
         separation normals toward a seeded direction per pair (``fast``), and, times 5, the
         weight of the seeded per-pair tie-break term near contact in the cost (``exact``,
-        see :mod:`.mpc_exact`). 0 turns both off.
+        see :mod:`.backends.exact_nlp`). 0 turns both off.
     seed : int
         Seed of the symmetry break.
-    safety_filter : bool
-        Accept a nominal plan only if, from the state its first input leads to, a verified
-        plan to rest exists (straight braking, else a braking QP); it becomes the backup
-        the controller falls back to. Keeps the loop out of states from which no safe
-        input exists, which a short horizon without terminal condition otherwise reaches.
+    safety_filter : str
+        What decides which plan is applied, a name of :data:`.registry.SAFETY_FILTERS`:
+        ``'braking'`` (default) accepts a nominal plan only if, from the state its first
+        input leads to, a verified plan to rest exists (straight braking, else a braking QP);
+        it becomes the backup the controller falls back to. Keeps the loop out of states
+        from which no safe input exists, which a short horizon without terminal condition
+        otherwise reaches. ``'none'``: the paper's problem (a checked plan is its own backup).
+        The booleans of earlier versions are read as ``true`` = ``'braking'``, ``false`` =
+        ``'none'``. See :mod:`.safety_filter`.
     """
 
     horizon: int = 5
@@ -115,7 +121,7 @@ class MPCSettings:
     separation_margin_m: float = 0.0
     symmetry_break: float = 0.1
     seed: int = 0
-    safety_filter: bool = True
+    safety_filter: str = 'braking'
 
 
 @dataclass(frozen=True)
@@ -184,10 +190,15 @@ class Scenario:
         return np.hstack([self.starts, np.zeros((self.n, 3))])
 
     def replace(self, **changes) -> Scenario:
-        """A copy with fields changed (``mpc`` and ``run`` may be given as dicts of changes)."""
-        for key in ('mpc', 'run'):
+        """A copy with fields changed. ``mpc`` and ``run`` may be given as dicts of changes, which are
+        validated by the same field checks as the file (so ``ConfigError`` names e.g. ``mpc.horizon``).
+        """
+        for key, checks in (('mpc', _MPC_CHECKS), ('run', _RUN_CHECKS)):
             if isinstance(changes.get(key), Mapping):
-                changes[key] = dataclasses.replace(getattr(self, key), **changes[key])
+                spec = changes[key]
+                reject_unknown(spec, checks, key)
+                changes[key] = dataclasses.replace(getattr(self, key),
+                                                   **{k: checks[k](v, f'{key}.{k}') for k, v in spec.items()})
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
@@ -245,14 +256,21 @@ _MPC_CHECKS = {
     'r_input': lambda v, f: expect_number(v, f, positive=True),
     'q_terminal': lambda v, f: expect_number(v, f, nonnegative=True),
     'terminal': lambda v, f: expect_choice(v, f, TERMINALS),
-    'solver': lambda v, f: expect_choice(v, f, SOLVERS),
+    'solver': lambda v, f: BACKENDS.check(v, f),
     'max_sqp_iterations': lambda v, f: expect_int(v, f, minimum=1, maximum=50),
     'sqp_tolerance_m': lambda v, f: expect_number(v, f, nonnegative=True),
     'separation_margin_m': lambda v, f: expect_number(v, f, nonnegative=True),
     'symmetry_break': lambda v, f: expect_number(v, f, nonnegative=True),
     'seed': lambda v, f: expect_int(v, f, minimum=0),
-    'safety_filter': lambda v, f: expect_bool(v, f),
+    'safety_filter': lambda v, f: SAFETY_FILTERS.check(_filter_name(v), f),
 }
+
+def _filter_name(value: Any) -> Any:
+    """``mpc.safety_filter``: a name, or the boolean of earlier versions (true = braking, false = none)."""
+    if isinstance(value, bool):
+        return 'braking' if value else 'none'
+    return value
+
 
 _RUN_CHECKS = {
     'time_limit_s': lambda v, f: expect_number(v, f, positive=True),

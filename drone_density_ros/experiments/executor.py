@@ -17,7 +17,7 @@ from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 
-from ..core.validation import ConfigError
+from ..core.config_checks import ConfigError
 from .cache import RunCache
 from .progress import Progress
 from .spec import RunSpec, code_version

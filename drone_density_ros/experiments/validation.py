@@ -32,7 +32,7 @@ from pathlib import Path
 from ..core import bounds as B
 from ..core.domain import cube
 from ..core.packing import best_packing
-from ..core.validation import ConfigError
+from ..core.config_checks import ConfigError
 from . import paper
 from .aggregate import group_by, reached, simulated
 from .report import fmt, load_runs, md_table, median, outcome_sentence, pct, write_csv, write_text

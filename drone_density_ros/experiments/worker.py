@@ -68,7 +68,7 @@ def execute(spec: RunSpec) -> dict:
     """Run one spec and return its result record (see the module docstring); never raises."""
     t0 = time.perf_counter()
     try:
-        from ..core.validation import ConfigError
+        from ..core.config_checks import ConfigError
         try:
             from ..core.scenario import scenario_from_dict
             sc = scenario_from_dict(spec.scenario)

@@ -19,13 +19,16 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
+from ..core.timing import s_to_ns
 from ..io.odom_cdr import OdomCodecError, decode_odom
 
 __all__ = [
-    'GraphNode', 'WORLD_FRAME', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic', 'base_frame',
+    'GraphNode', 'WORLD_FRAME', 'ODOM', 'CMD_ACCEL', 'CMD_PLAN', 'GOAL', 'PLAN', 'STATS_TOPIC', 'TICK_TOPIC', 'MISSING_TOPIC',
+    'SUMMARY_TOPIC', 'OUTCOME_TOPIC', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic',
+    'base_frame',
     'RELIABLE', 'ODOM_LATEST', 'RELIABLE_DEEP',
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
-    'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s',
+    'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s', 'stamp_to_ns', 'ns_to_stamp',
     's_to_stamp', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg', 'drone_sim_counters',
     'run_node', 'DIAGNOSTICS_PERIOD_S', 'DiagnosticsRate',
     'json_default',
@@ -67,34 +70,60 @@ SENSOR = qos_profile_sensor_data
 CLOCK_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
+# Topic names are relative (or private, ``~/...``) and resolve in the node's namespace, so namespaces and
+# ``--ros-args -r`` remaps shape the graph as ROS users expect; in the default graph (central nodes in ``/``,
+# drone ``i`` in ``/drone_<i>``) they resolve to ``/drone_<i>/odom``, ``/coordinator/stats``, ... Only the
+# ROS-wide topics are absolute: ``/clock``, ``/tf``, ``/diagnostics``.
+ODOM = 'odom'
+"""A drone's odometry, nav_msgs/Odometry (in its namespace)."""
+CMD_ACCEL = 'cmd_accel'
+"""A drone's acceleration command, geometry_msgs/AccelStamped (in its namespace)."""
+CMD_PLAN = 'cmd_plan'
+"""A drone's certified input sequence, trajectory_msgs/MultiDOFJointTrajectory (in its namespace)."""
+GOAL = 'goal'
+"""A drone's goal, geometry_msgs/PoseStamped (in its namespace)."""
+PLAN = 'plan'
+"""The coordinator's predicted positions of a drone, nav_msgs/Path (in its namespace)."""
+STATS_TOPIC = 'coordinator/stats'
+"""The coordinator's per-tick statistics (its ``~/stats``), std_msgs/String JSON."""
+TICK_TOPIC = 'coordinator/tick'
+"""Lock-step: the coordinator's tick announcements (its ``~/tick``), std_msgs/Header."""
+MISSING_TOPIC = 'sim_clock/missing'
+"""Lock-step: the drones the clock no longer waits for (its ``~/missing``), std_msgs/String JSON, latched."""
+SUMMARY_TOPIC = 'monitor/summary'
+"""The monitor's evaluations (its ``~/summary``), std_msgs/String JSON."""
+OUTCOME_TOPIC = 'monitor/outcome'
+"""The run outcome (the monitor's ``~/outcome``), std_msgs/String, latched."""
+
+
 def drone_ns(i: int) -> str:
-    """Namespace of drone i: ``drone_<i>``."""
+    """Namespace of drone i, relative: ``drone_<i>``."""
     return f'drone_{i}'
 
 
 def odom_topic(i: int) -> str:
-    """``/drone_<i>/odom`` (nav_msgs/Odometry)."""
-    return f'/{drone_ns(i)}/odom'
+    """``drone_<i>/odom`` (nav_msgs/Odometry), relative: ``/drone_<i>/odom`` in the root namespace."""
+    return f'{drone_ns(i)}/{ODOM}'
 
 
 def cmd_topic(i: int) -> str:
-    """``/drone_<i>/cmd_accel`` (geometry_msgs/AccelStamped)."""
-    return f'/{drone_ns(i)}/cmd_accel'
+    """``drone_<i>/cmd_accel`` (geometry_msgs/AccelStamped), relative."""
+    return f'{drone_ns(i)}/{CMD_ACCEL}'
 
 
 def goal_topic(i: int) -> str:
-    """``/drone_<i>/goal`` (geometry_msgs/PoseStamped)."""
-    return f'/{drone_ns(i)}/goal'
+    """``drone_<i>/goal`` (geometry_msgs/PoseStamped), relative."""
+    return f'{drone_ns(i)}/{GOAL}'
 
 
 def cmd_plan_topic(i: int) -> str:
-    """``/drone_<i>/cmd_plan`` (trajectory_msgs/MultiDOFJointTrajectory): the certified input sequence."""
-    return f'/{drone_ns(i)}/cmd_plan'
+    """``drone_<i>/cmd_plan`` (trajectory_msgs/MultiDOFJointTrajectory): the certified input sequence, relative."""
+    return f'{drone_ns(i)}/{CMD_PLAN}'
 
 
 def plan_topic(i: int) -> str:
-    """``/drone_<i>/plan`` (nav_msgs/Path): the coordinator's predicted positions."""
-    return f'/{drone_ns(i)}/plan'
+    """``drone_<i>/plan`` (nav_msgs/Path): the coordinator's predicted positions, relative."""
+    return f'{drone_ns(i)}/{PLAN}'
 
 
 def base_frame(i: int) -> str:
@@ -184,16 +213,26 @@ def stamp_to_s(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def s_to_stamp(t: float):
-    """Seconds -> builtin_interfaces/Time (rounded to the nanosecond)."""
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_to_stamp(ns: int):
+    """Integer nanoseconds -> builtin_interfaces/Time."""
     from builtin_interfaces.msg import Time
 
-    ns = int(round(t * 1e9))
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+def s_to_stamp(t: float):
+    """Seconds -> builtin_interfaces/Time (rounded to the nanosecond)."""
+    return ns_to_stamp(s_to_ns(t))
+
+
 def subscribe_odom(node, i: int, callback, qos):
-    """Subscribe ``/drone_<i>/odom`` as serialized messages: ``callback(i, stamp [s], state)``.
+    """Subscribe drone i's odometry (``drone_<i>/odom``, resolved in the node's namespace and remapped) as
+    serialized messages: ``callback(i, stamp [s], state)``.
 
     The state is (position, linear velocity) [m, m/s; world]: the twist is the world-frame
     velocity (the body frame is kept aligned with ``world``, orientation identity). Read
@@ -201,7 +240,7 @@ def subscribe_odom(node, i: int, callback, qos):
     message). A message that is not Odometry, or not in the ``world`` frame, is dropped with
     a throttled error naming the topic.
     """
-    topic = odom_topic(i)
+    topic = node.resolve_topic_name(odom_topic(i))            # for the messages: the name it resolves to
 
     def on_raw(buf):
         try:
@@ -215,7 +254,7 @@ def subscribe_odom(node, i: int, callback, qos):
             return
         callback(i, t, x)
 
-    return node.create_subscription(Odometry, topic, on_raw, qos, raw=True)
+    return node.create_subscription(Odometry, odom_topic(i), on_raw, qos, raw=True)
 
 
 def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):
@@ -354,13 +393,13 @@ def run_node(make_node, argv=None, prog: str = '', summary: str = '', params: li
              example: str = '') -> int:
     """Standard main: ``--help``, rclpy init, build the node, spin, clean shutdown.
 
-    A :class:`ParameterError` or :class:`~..core.validation.ConfigError` from the node's
+    A :class:`ParameterError` or :class:`~..core.config_checks.ConfigError` from the node's
     construction is printed as one line and exits 2.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from ..core.validation import ConfigError
+    from ..core.config_checks import ConfigError
 
     argv = sys.argv if argv is None else argv
     user = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]

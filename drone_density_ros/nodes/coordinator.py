@@ -1,25 +1,28 @@
 """``coordinator``: the 10 Hz joint-MPC coordinator (paper Section 3.2) as a ROS node.
 
-Subscribes every drone's ``/drone_<i>/odom`` and ``/drone_<i>/goal`` (goals may change
-while running; the scenario's goals are published there, latched, at start), solves the
-joint MPC of :mod:`..core.mpc` every control period of ROS time, and publishes each
-drone's first input on ``/drone_<i>/cmd_accel`` and the certified input sequence it belongs
-to (that input, then the verified stop) on ``/drone_<i>/cmd_plan`` (real time only: in lock-step the drones
-step on ``cmd_accel``), the predicted plans on ``/drone_<i>/plan``
-(nav_msgs/Path), and its statistics: ``/coordinator/stats`` (JSON per tick),
-``/coordinator/solve_time_ms``, ``/coordinator/status``, ``/diagnostics``.
+Subscribes every drone's ``drone_<i>/odom`` and ``drone_<i>/goal`` (goals may change
+while running; the scenario's goals are published there, latched, at start), calls the
+scenario's controller (:func:`..core.controller.make_controller`: the joint MPC of
+:mod:`..core.mpc`) every control period of ROS time, and publishes each
+drone's first input on ``drone_<i>/cmd_accel`` and the certified input sequence it belongs
+to (that input, then the verified stop) on ``drone_<i>/cmd_plan`` (real time only: in lock-step the drones
+step on ``cmd_accel``), the predicted plans on ``drone_<i>/plan``
+(nav_msgs/Path), and its statistics: ``~/stats`` (JSON per tick),
+``~/solve_time_ms``, ``~/status``, ``/diagnostics``. Names are relative and private (in the
+default graph ``/drone_<i>/odom``, ``/coordinator/stats``, ...), so a namespace or a remap moves them.
+The real-time timing policy (command lead, publish margin, solve deadline, ROS time from the
+/clock messages) is :mod:`..core.timing`; this node does the I/O.
 
 It commands nothing before it has every drone's state. A drone whose odometry is older
 than the newest of the others by ``stale_timeout_s`` is reported (log and diagnostics ERROR) and kept in the problem
 as a static obstacle at its last known position, never silently dropped. In lock-step
 (``lockstep: true``, with ``sim_clock``) it solves once per clock tick, as soon as every
-live drone's state for that tick has arrived, and then announces ``/coordinator/tick``.
+live drone's state for that tick has arrived, and then announces ``~/tick``.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import time
 
 import numpy as np
@@ -31,11 +34,13 @@ from std_msgs.msg import Float64, Header, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.metrics import stale_drones
-from ..core.mpc import FALLBACKS, JointMPC
+from ..core.controller import FALLBACKS, make_controller
 from ..core.prediction import propagate
-from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate, GraphNode, Param,
-                     ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters, drone_sim_counters, goal_topic,
-                     heard, input_plan_msg, json_default, plan_topic, run_node, s_to_stamp, stamp_to_s, subscribe_odom)
+from ..core.timing import ClockEstimate, CommandTiming, Tick
+from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate,
+                     GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
+                     drone_sim_counters, goal_topic, heard, input_plan_msg, json_default, ns_to_stamp, plan_topic, run_node,
+                     s_to_stamp, stamp_to_ns, stamp_to_s, subscribe_odom)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -54,12 +59,6 @@ PARAMS = SWARM_PARAMS + [
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
-DELIVERY_WALL_S = 0.025
-"""Real time: the wall time [s] the default publish margin leaves at least for commands to reach the drones."""
-
-PUBLISH_RESERVE = 0.15
-"""Real time: the part of a control period kept for publishing a tick's commands after the solve."""
-
 
 class Coordinator(GraphNode):
     """The coordinator node (see the module docstring)."""
@@ -72,21 +71,19 @@ class Coordinator(GraphNode):
         self.n, self.dt = sc.n, sc.dt
         self.lockstep = bool(p['lockstep'])
         self.stale_timeout = p['stale_timeout_s']
-        self.lead = 0.0 if self.lockstep else (2 * self.dt if p['command_lead_s'] < 0 else p['command_lead_s'])
-        self.margin_fixed = p['publish_margin_s'] >= 0       # else: half a period, at least DELIVERY_WALL_S of wall time
-        self.publish_margin = p['publish_margin_s'] if self.margin_fixed else 0.5 * self.dt
-        self.max_lead = max(self.lead, 5 * self.dt if p['max_command_lead_s'] < 0 else p['max_command_lead_s'])
-        self.drone_late: dict[str, int] = {}       # late commands each drone reported (its /diagnostics)
-        if not self.lockstep and self.publish_margin >= self.lead:
-            raise ParameterError(f"parameter 'publish_margin_s' = {self.publish_margin:g}: must be below the command lead "
-                                 f"({self.lead:g} s), or no tick could ever be published")
+        try:
+            self.timing = CommandTiming(self.dt, lockstep=self.lockstep, command_lead_s=p['command_lead_s'],
+                                        publish_margin_s=p['publish_margin_s'], max_command_lead_s=p['max_command_lead_s'])
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
         self.sent: list[list] = [[] for _ in range(sc.n)]   # (t_effective, inputs (K, 3), dt) per drone: the prediction
         self.late_ticks = 0
-        self.mpc = JointMPC.from_scenario(sc)
+        self.controller = make_controller(sc)
         self.goals = sc.goals.copy()
         self.states = [None] * self.n              # latest (stamp [s], state) per drone
         self.tick = 0
-        self.last_tick_t: float | None = None
+        self.last_tick_t: float | None = None      # ROS time of the last tick [s] (lock-step: of its /clock)
+        self.last_tick_k: int | None = None        # real time: index of the last tick
         self.last_cmds: list | None = None
         self.clock_t: float | None = None              # lock-step: no tick before the first /clock
         self.t_start: float | None = None
@@ -96,10 +93,10 @@ class Coordinator(GraphNode):
                               for i in range(self.n)]
         self.plan_pubs = [self.create_publisher(Path, plan_topic(i), 10) for i in range(self.n)]
         self.goal_pubs = [self.create_publisher(PoseStamped, goal_topic(i), LATCHED) for i in range(self.n)]
-        self.stats_pub = self.create_publisher(String, '/coordinator/stats', HISTORY_PUB)
-        self.status_pub = self.create_publisher(String, '/coordinator/status', 10)
-        self.time_pub = self.create_publisher(Float64, '/coordinator/solve_time_ms', 10)
-        self.tick_pub = self.create_publisher(Header, '/coordinator/tick', RELIABLE)
+        self.stats_pub = self.create_publisher(String, '~/stats', HISTORY_PUB)
+        self.status_pub = self.create_publisher(String, '~/status', 10)
+        self.time_pub = self.create_publisher(Float64, '~/solve_time_ms', 10)
+        self.tick_pub = self.create_publisher(Header, '~/tick', RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.diag_rate = DiagnosticsRate()
         for i in range(self.n):
@@ -109,14 +106,11 @@ class Coordinator(GraphNode):
             for i in range(self.n):
                 self.goal_pubs[i].publish(self._goal_msg(self.goals[i]))
         self.missing: set[int] = set()
-        self.clock_seen: list[tuple[float, float]] = []   # (publication system time [s], ROS time [s]) of /clock
-        self.clock_rate = 1.0                              # ROS seconds per wall second (from /clock, when simulated)
-        self._clock_fit_of = None                          # the /clock sample the fit below was made with
-        self._clock_fit: tuple = (0.0, None, 0.0)          # (ROS time [s], its system time [s] or None, rate)
+        self.clock_estimate = ClockEstimate()              # ROS time from the /clock messages' publication times
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
-            self.create_subscription(String, '/sim_clock/missing', self.on_missing, LATCHED)
+            self.create_subscription(String, MISSING_TOPIC, self.on_missing, LATCHED)
         else:
             if self.use_sim_time:
                 self.create_subscription(Clock, '/clock', self.on_clock_seen, CLOCK_SUB)
@@ -138,50 +132,24 @@ class Coordinator(GraphNode):
         msg.pose.orientation.w = 1.0
         return msg
 
-    def _margin(self) -> float:
-        """The publish margin in force [s of ROS time]: the parameter (or the grown value) as it is; by default
-        half a control period but at least ``DELIVERY_WALL_S`` of wall time at the clock's rate (delivery to
-        the drones takes wall time: at 4x real time half a period is 12.5 ms, which separate processes on a
-        loaded machine miss), and always a quarter period short of the command lead.
-        """
-        if self.margin_fixed:
-            return self.publish_margin
-        return min(max(self.publish_margin, DELIVERY_WALL_S * self.clock_rate), self.lead - 0.25 * self.dt)
-
     def on_clock_seen(self, msg: Clock, info) -> None:
         """Real time on a simulated clock: remember when (the publisher's system time, from the DDS
-        source timestamp) which ROS time was published, for :meth:`ros_now_s`.
+        source timestamp) which ROS time was published, for :meth:`ros_now_ns`.
         """
-        self.clock_seen.append((info['source_timestamp'] * 1e-9, stamp_to_s(msg.clock)))
-        if len(self.clock_seen) > 2000:
-            del self.clock_seen[:1000]
+        self.clock_estimate.add(info['source_timestamp'], stamp_to_ns(msg.clock))
 
-    def ros_now_s(self) -> float:
-        """ROS time now, also in the middle of a long callback.
+    def ros_now_ns(self) -> int:
+        """ROS time now [ns], also in the middle of a long callback.
 
         With ``use_sim_time`` the node's clock only moves when the executor takes a /clock
         message, which it cannot do while this node is solving, and takes late when the
         machine is busy; so ROS time is extrapolated from the /clock messages' publication
-        times (DDS source timestamps, this host's system clock) at the clock's rate measured
-        over the last few seconds. A latency estimate for the late-tick check and the tick
-        time only, never a timer: every decision stays on ROS time.
+        times (:class:`..core.timing.ClockEstimate`). A latency estimate for the late-tick check
+        and the tick time only, never a timer: every decision stays on ROS time.
         """
-        seen = self.clock_seen
-        if not self.use_sim_time or len(seen) < 2:
-            return self.now_s()
-        if self._clock_fit_of is not seen[-1]:             # fit once per new /clock sample, not per call
-            self._clock_fit_of = seen[-1]
-            w = np.array([c[0] for c in seen])
-            t = np.array([c[1] for c in seen])
-            keep = (w >= w[-1] - 5.0) & (t > t.min())     # not the messages of a clock held before it started
-            w, t = w[keep], t[keep]
-            if len(w) < 2 or w[-1] - w[0] <= 0 or t[-1] <= t[0]:
-                self._clock_fit = (float(t[-1]) if len(t) else 0.0, None, 0.0)
-            else:
-                self.clock_rate = float((t[-1] - t[0]) / (w[-1] - w[0]))
-                self._clock_fit = (float(t[-1]), float(w[-1]), self.clock_rate)
-        t_last, w_last, rate = self._clock_fit
-        return max(self.now_s(), t_last if w_last is None else t_last + rate * (time.time() - w_last))
+        now = self.get_clock().now().nanoseconds
+        estimate = self.clock_estimate.now_ns(time.time_ns()) if self.use_sim_time else None
+        return now if estimate is None else max(now, estimate)
 
     def on_odom(self, i: int, t: float, x: np.ndarray) -> None:
         """Store drone i's state x (position, velocity) [m, m/s] stamped t [s]; in lock-step, try the tick."""
@@ -216,27 +184,19 @@ class Coordinator(GraphNode):
         self._maybe_lockstep_tick()
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
-        """Real time: a drone reporting more late commands makes the commands take effect one period later.
-
-        A command that reaches a drone after it was due is dropped there, and that drone then
-        follows an older certified plan than the others (not certified together); a longer
-        lead gives the graph more time to deliver. It only grows, up to ``max_command_lead_s``
-        (commands must keep increasing stamps), and the publish margin grows with it.
+        """Real time: a drone reporting more late commands makes the commands take effect one period later
+        (:meth:`..core.timing.CommandTiming.report_late_commands`: up to ``max_command_lead_s``, the publish
+        margin growing with it).
         """
-        grew = False
-        for name, counts in drone_sim_counters(msg).items():
-            late = counts.get('late_commands', 0)
-            grew = grew or late > self.drone_late.get(name, 0)
-            self.drone_late[name] = max(late, self.drone_late.get(name, 0))
-        if grew and self.lead + self.dt <= self.max_lead + 1e-9:
-            self.publish_margin = self._margin() + self.dt      # the margin in force, a period more, fixed from now
-            self.margin_fixed = True
-            self.lead += self.dt
-            self.get_logger().warning(f'drones report {sum(self.drone_late.values())} commands that reached them late; '
-                                      f'commands now take effect {self.lead:.2f} s after the tick')
-        elif grew:
-            self.get_logger().error(f'drones report {sum(self.drone_late.values())} late commands at the longest lead '
-                                    f'({self.lead:.2f} s): they follow different plans, separation is not certified',
+        late = {name: counts.get('late_commands', 0) for name, counts in drone_sim_counters(msg).items()}
+        grown = self.timing.report_late_commands(late, self.clock_estimate.rate)
+        total = self.timing.late_commands_total
+        if grown == 'grown':
+            self.get_logger().warning(f'drones report {total} commands that reached them late; '
+                                      f'commands now take effect {self.timing.lead_s:.2f} s after the tick')
+        elif grown == 'at_max':
+            self.get_logger().error(f'drones report {total} late commands at the longest lead '
+                                    f'({self.timing.lead_s:.2f} s): they follow different plans, separation is not certified',
                                     throttle_duration_sec=5.0)
 
     def on_missing(self, msg: String) -> None:
@@ -249,14 +209,14 @@ class Coordinator(GraphNode):
 
     def on_timer(self) -> None:
         """Real time: one control tick every dt of ROS time, on the grid t = k dt the simulators step on."""
-        t = math.floor(self.ros_now_s() / self.dt + 1e-6) * self.dt      # the tick of now, not of the last /clock taken
-        if self.last_tick_t is not None and t <= self.last_tick_t + 1e-9:
+        k = self.timing.tick_index(self.ros_now_ns())      # the tick of now, not of the last /clock taken
+        if self.last_tick_k is not None and k <= self.last_tick_k:
             return
         if any(s is None for s in self.states):
             missing = [i for i, s in enumerate(self.states) if s is None]
             self.get_logger().warning(f'waiting for odometry of drones {missing}', throttle_duration_sec=2.0)
             return
-        self._control(t)
+        self._control(self.timing.tick(k))
 
     def _maybe_lockstep_tick(self) -> None:
         t = self.clock_t
@@ -269,11 +229,12 @@ class Coordinator(GraphNode):
         fresh = [abs(s[0] - t) < 1e-6 for s in self.states]
         gone = [i in self.missing or t - s[0] > self.stale_timeout for i, s in enumerate(self.states)]
         if all(f or g for f, g in zip(fresh, gone)):
-            self._control(t)
+            self._control(self.timing.tick_at(t))
 
     # -- the tick ------------------------------------------------------------------------------------
-    def _control(self, t: float) -> None:
-        t_eff = t + self.lead
+    def _control(self, tick: Tick) -> None:
+        t, t_eff = tick.t_s, tick.effective_s
+        lead = self.timing.lead_s
         stamps = np.array([s[0] for s in self.states])
         stale = stale_drones(stamps, self.stale_timeout) | np.array(
             [i in self.missing and t - s[0] > 1e-6 for i, s in enumerate(self.states)])
@@ -281,7 +242,7 @@ class Coordinator(GraphNode):
             self.get_logger().warning(f'tick at t = {t:.2f} s: the newest odometry is {t - stamps.max():.2f} s old (this '
                                       'node is behind, or every drone is silent); predicting along the sent plans',
                                       throttle_duration_sec=2.0)
-        if self.lead > 0:
+        if lead > 0:
             x = np.array([s[1] if stale[i] else propagate(s[1], s[0], t_eff, self.sent[i], self.dt, self.scenario.u_max)
                           for i, s in enumerate(self.states)])
         else:
@@ -295,30 +256,27 @@ class Coordinator(GraphNode):
             if not stale[i]:
                 self.get_logger().info(f'drone {i}: odometry back')
                 self.stale_reported.discard(i)
+        # Real time: the optional work of the tick (the braking QP that certifies a new plan) stops at the solve
+        # deadline; the verified backup goes out on time instead (the same motion a withheld tick leaves the drones to).
         deadline = None
-        if self.lead > 0:
-            # Real time: the optional work of the tick (the braking QP that certifies a new plan) stops when it would
-            # make the tick miss its publication deadline or run into the next tick's slot (a tick that overruns its
-            # period makes the timer skip the next one); the verified backup goes out on time instead (the same
-            # motion a withheld tick leaves the drones to), with room for publishing.
-            rate = max(self.clock_rate, 1e-6)
-            due = min(t_eff - self._margin(), t + self.dt) - PUBLISH_RESERVE * self.dt
-            deadline = time.perf_counter() + (due - self.ros_now_s()) / rate
+        if lead > 0:
+            deadline = self.timing.solve_deadline(tick, self.ros_now_ns(), time.perf_counter(), self.clock_estimate.rate)
         try:
-            res = self.mpc.solve(x, self.goals, frozen=stale, deadline_s=deadline)
+            res = self.controller.solve(x, self.goals, frozen=stale, deadline_s=deadline)
         except ValueError as exc:
             self.get_logger().error(f'tick at t = {t:.2f} s skipped: {exc}', throttle_duration_sec=1.0)
             return
-        now = self.ros_now_s()
-        late = self.lead > 0 and now > t_eff - self._margin() + 1e-9
+        now_ns = self.ros_now_ns()
+        late = self.timing.withheld(tick, now_ns, self.clock_estimate.rate)
         if late:
             # Too late to reach every drone before it takes effect: publish nothing, so that all drones carry on
             # along the previous certified plan together (a plan some drones got and others not is no plan).
             self.late_ticks += 1
-            self.get_logger().warning(f'tick at t = {t:.2f} s finished {now - t:.3f} s after it started, too late '
+            self.get_logger().warning(f'tick at t = {t:.2f} s finished {(now_ns - tick.stamp_ns) * 1e-9:.3f} s after it '
+                                      'started, too late '
                                       f'for t = {t_eff:.2f} s ({self.late_ticks} late ticks); not published, the drones '
                                       'follow the previous certified plan', throttle_duration_sec=1.0)
-        stamp = s_to_stamp(t_eff)
+        stamp = ns_to_stamp(tick.effective_ns)
         cmds = []
         for i in range(self.n):
             if stale[i] or late:
@@ -335,8 +293,8 @@ class Coordinator(GraphNode):
             self.cmd_pubs[i].publish(m)
             cmds.append(m)
         self.last_cmds = cmds
-        self.last_tick_t = t
-        self.tick_pub.publish(Header(stamp=s_to_stamp(t), frame_id=WORLD_FRAME))
+        self.last_tick_t, self.last_tick_k = t, tick.index
+        self.tick_pub.publish(Header(stamp=ns_to_stamp(tick.stamp_ns), frame_id=WORLD_FRAME))
         self.tick += 1
         self._publish_plans(res, t_eff)
         self._publish_stats(res, t, stale, published=not late)
@@ -360,15 +318,16 @@ class Coordinator(GraphNode):
     def _publish_stats(self, res, t: float, stale, published: bool = True) -> None:
         if self.t_start is None:
             self.t_start = t
-        stats = {'tick': self.tick, 't': t, 't_start': self.t_start, 't_effective': t + self.lead,
-                 'command_lead_s': self.lead, 'status': res.status,
+        lead = self.timing.lead_s
+        stats = {'tick': self.tick, 't': t, 't_start': self.t_start, 't_effective': t + lead,
+                 'command_lead_s': lead, 'status': res.status,
                  'fallback': res.fallback, 'verified': res.verified,
                  'solver_status': res.solver_status, 'solve_time_ms': res.solve_time_s * 1000.0,
                  'iterations': res.iterations, 'pairs_kept': res.pairs_kept,
                  'min_predicted_margin_m': res.min_predicted_margin_m,
-                 'fallbacks_total': int(sum(self.mpc.counters[k] for k in FALLBACKS)),
-                 'infeasible_streak': self.mpc.infeasible_streak, 'late_ticks': self.late_ticks, 'published': published,
-                 'deadline_skips': int(self.mpc.counters['deadline']),
+                 'fallbacks_total': int(sum(self.controller.counters[k] for k in FALLBACKS)),
+                 'infeasible_streak': self.controller.infeasible_streak, 'late_ticks': self.late_ticks, 'published': published,
+                 'deadline_skips': int(self.controller.counters['deadline']),
                  'stale': [int(i) for i in np.flatnonzero(stale)],
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))

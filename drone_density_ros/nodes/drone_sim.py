@@ -1,10 +1,12 @@
 """``drone_sim``: one simulated drone, the paper's double integrator (Section 3.1) as a ROS node.
 
-Namespace ``drone_<i>``. Subscribes ``cmd_accel`` (geometry_msgs/AccelStamped, frame
-``world``) and ``cmd_plan`` (trajectory_msgs/MultiDOFJointTrajectory: a certified input
-sequence, the coordinator's first input followed by its verified stop), publishes ``odom``
-(nav_msgs/Odometry, frame ``world``, child ``drone_<i>/base_link``, stamped with ROS time)
-and TF ``world -> drone_<i>/base_link``.
+Run it in namespace ``drone_<i>`` (``--ros-args -r __ns:=/drone_<i>``): its topic names are
+relative, so the namespace (and any ``-r`` remap) places them. Subscribes ``cmd_accel``
+(geometry_msgs/AccelStamped, frame ``world``) and ``cmd_plan``
+(trajectory_msgs/MultiDOFJointTrajectory: a certified input sequence, the coordinator's first
+input followed by its verified stop), publishes ``odom`` (nav_msgs/Odometry, frame ``world``,
+child ``drone_<i>/base_link``, stamped with ROS time) and TF ``world -> drone_<i>/base_link``
+on ``/tf``; ``drone_id`` names the frame (tf2 has no tf_prefix) and the diagnostics.
 It enforces its physical limits itself (clamps ||u|| to u_max and ||v|| to v_max, counting
 clamps), ignores non-finite or wrongly framed commands with a throttled error (counted),
 and, when no command is in force (a single acceleration command lasts ``cmd_timeout_s``; a
@@ -37,11 +39,13 @@ from ..core.dynamics import DoubleIntegrator
 from ..core.prediction import brake_straight, command_in_force
 from ..core.scenario import load_scenario
 from ..io.odom_cdr import OdomEncoder
-from .common import (CLOCK_SUB, HISTORY_PUB, RELIABLE, WORLD_FRAME, GraphNode, Param, ParameterError, base_frame,
-                     declare_parameters, heard, input_plan_from_msg, run_node, s_to_stamp, stamp_to_s)
+from .common import (CLOCK_SUB, CMD_ACCEL, CMD_PLAN, HISTORY_PUB, ODOM, RELIABLE, WORLD_FRAME, GraphNode, Param,
+                     ParameterError, base_frame, declare_parameters, heard, input_plan_from_msg, run_node, s_to_stamp,
+                     stamp_to_s)
 
 PARAMS = [
-    Param('drone_id', 0, 'index i of this drone: namespace drone_<i>, frame drone_<i>/base_link', 0, 100000),
+    Param('drone_id', 0, 'index i of this drone: frame drone_<i>/base_link, diagnostics drone_<i>/sim (run it in '
+          'namespace drone_<i>: its topics are relative)', 0, 100000),
     Param('scenario', '', 'scenario YAML: start, radius and limits of drone_id are taken from it'),
     Param('start', [0.0, 0.0, 0.0], 'initial position [m; world] (without a scenario)'),
     Param('radius', 1.0, 'safety radius [m] (reported in diagnostics)', 1e-6, 1e6),
@@ -88,12 +92,11 @@ class DroneSim(GraphNode):
                        'braking_timeouts': 0, 'odom_published': 0}
         self.queue: list = []                       # (stamp [s], inputs (K, 3), step [s]) by stamp, real time
         self.child = base_frame(self.i)
-        ns = f'/drone_{self.i}'
-        self.odom_pub = self.create_publisher(Odometry, f'{ns}/odom', HISTORY_PUB)
+        self.odom_pub = self.create_publisher(Odometry, ODOM, HISTORY_PUB)
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(AccelStamped, f'{ns}/cmd_accel', self.on_cmd, RELIABLE)
-        self.create_subscription(MultiDOFJointTrajectory, f'{ns}/cmd_plan', self.on_plan, RELIABLE)
+        self.create_subscription(AccelStamped, CMD_ACCEL, self.on_cmd, RELIABLE)
+        self.create_subscription(MultiDOFJointTrajectory, CMD_PLAN, self.on_plan, RELIABLE)
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
         else:
@@ -102,7 +105,7 @@ class DroneSim(GraphNode):
         self.odom_encoder = OdomEncoder(WORLD_FRAME, self.child)
         t0 = self.now_s()
         self._publish(round(t0 / self.plant.dt) * self.plant.dt if not self.lockstep else t0)
-        self.get_logger().info(f'drone {self.i} at {np.round(start, 3).tolist()} m, '
+        self.get_logger().info(f'drone {self.i} at {np.round(start, 3).tolist()} m, odometry on {self.odom_pub.topic_name}, '
                                f'{"lock-step" if self.lockstep else f"physics every {self.plant.dt:g} s"}')
 
     # -- helpers ---------------------------------------------------------------------------------

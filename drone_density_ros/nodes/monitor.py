@@ -1,6 +1,6 @@
 """``monitor``: checks separation and computes the paper's bounds live on the current configuration.
 
-Subscribes all ``/drone_<i>/odom`` and ``/drone_<i>/goal`` and ``/coordinator/stats``, and
+Subscribes all ``drone_<i>/odom`` and ``drone_<i>/goal`` and ``coordinator/stats``, and
 publishes, at ``rate_hz`` of ROS time (or once per complete tick in lock-step):
 
 * separation: minimum distance and margin, violations (which pair, when, how deep), the
@@ -14,9 +14,11 @@ publishes, at ``rate_hz`` of ROS time (or once per complete tick in lock-step):
   capacity (Thm 4), as the least time needed to clear it;
 * progress and the run outcome, with the core's definitions (:mod:`..core.metrics`).
 
-Outputs: ``/diagnostics`` (OK/WARN/ERROR with key-values), ``/monitor/markers``
+Outputs: ``/diagnostics`` (OK/WARN/ERROR with key-values), ``~/markers``
 (safety spheres coloured by margin, the airspace), plain ``std_msgs/Float64`` topics under
-``/monitor/`` for plotting, ``/monitor/summary`` (JSON) and ``/monitor/outcome`` (latched).
+``~/`` for plotting, ``~/summary`` (JSON) and ``~/outcome`` (latched): in the default graph
+``/monitor/markers``, ``/monitor/<margin>``, ... (names are relative or private, so a namespace
+or a remap moves them).
 """
 
 from __future__ import annotations
@@ -33,8 +35,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..core import bounds as B
 from ..core.metrics import ProgressTracker, classify, stale_drones
 from ..core.safety import SEPARATION_TOL_M
-from .common import (LATCHED, RELIABLE_DEEP, WORLD_FRAME, DiagnosticsRate, GraphNode, Param, declare_parameters, goal_topic,
-                     heard, json_default, run_node, s_to_stamp, subscribe_odom)
+from .common import (LATCHED, MISSING_TOPIC, RELIABLE_DEEP, STATS_TOPIC, WORLD_FRAME, DiagnosticsRate, GraphNode, Param,
+                     declare_parameters, goal_topic, heard, json_default, run_node, s_to_stamp, subscribe_odom)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -96,18 +98,18 @@ class Monitor(GraphNode):
         self.t0: float | None = None
         self.outcome = 'running'
         self.last_eval_t: float | None = None
-        self.pubs = {k: self.create_publisher(Float64, f'/monitor/{k}', 100) for k in FLOAT_TOPICS}
-        self.summary_pub = self.create_publisher(String, '/monitor/summary', 100)
-        self.outcome_pub = self.create_publisher(String, '/monitor/outcome', LATCHED)
-        self.marker_pub = self.create_publisher(MarkerArray, '/monitor/markers', 100)
+        self.pubs = {k: self.create_publisher(Float64, f'~/{k}', 100) for k in FLOAT_TOPICS}
+        self.summary_pub = self.create_publisher(String, '~/summary', 100)
+        self.outcome_pub = self.create_publisher(String, '~/outcome', LATCHED)
+        self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.diag_rate = DiagnosticsRate()
         for i in range(self.n):
             subscribe_odom(self, i, self.on_odom, RELIABLE_DEEP)
             self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
-        self.create_subscription(String, '/coordinator/stats', self.on_stats, RELIABLE_DEEP)
+        self.create_subscription(String, STATS_TOPIC, self.on_stats, RELIABLE_DEEP)
         self.missing: set[int] = set()
-        self.create_subscription(String, '/sim_clock/missing', self.on_missing, LATCHED)
+        self.create_subscription(String, MISSING_TOPIC, self.on_missing, LATCHED)
         if not self.lockstep:
             self.create_timer(self.period, self.on_timer)
         self.outcome_pub.publish(String(data=self.outcome))

@@ -14,7 +14,8 @@ loses at most about that much data (``bag_check BAG --recover OUT`` repairs the 
 SIGINT / SIGTERM close the file properly. An unwritable folder or a full disk is reported at
 once, with the path, in the log and as an ERROR on ``/diagnostics``; the recorder then stops
 writing and stays alive, so the graph keeps running. Counters (messages received / written
-per topic) are published on the latched ``/recorder/status`` (JSON) and on ``/diagnostics``.
+per topic) are published on the latched ``~/status`` (``/recorder/status`` in the default graph; JSON) and on
+``/diagnostics``.
 
 The node runs composed too: ``Recorder(parameter_overrides=[...])`` in any executor, with
 :meth:`Recorder.close` called before ``destroy_node()``.
@@ -63,7 +64,8 @@ PARAMS = [
 ]
 
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
-STATUS_TOPIC = '/recorder/status'
+STATUS_TOPIC = '~/status'
+"""The recorder's status (private: ``/recorder/status`` for the node ``recorder`` in ``/``)."""
 MAX_HELD = 100000
 """Messages held back while waiting for the first /clock message (beyond: logged at ROS time now)."""
 

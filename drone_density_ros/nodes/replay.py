@@ -7,6 +7,11 @@ so nodes started with ``use_sim_time:=true`` see the recorded time: a fresh moni
 bridge re-lives the run. Between messages the clock advances smoothly at ``--clock-hz``.
 With ``--start S`` the first S seconds are skipped, but the latest message of every latched
 topic before S is still published at the start (late joiners need the goals).
+
+Topics are republished under their recorded names made relative (``/drone_0/odom`` as
+``drone_0/odom``), so in the root namespace they are the recorded ones and with
+``-r __ns:=/run2`` they land under ``/run2``; the ROS-wide topics (:data:`GLOBAL_TOPICS`) stay
+absolute. ``--ros-args -r`` remaps apply as to any node.
 """
 
 from __future__ import annotations
@@ -27,7 +32,11 @@ from ..io import BagReadError
 from ..io.bag_files import bag_files, has_footer
 from .recorder import message_class
 
-__all__ = ['build_parser', 'BagIndex', 'TopicInfo', 'open_bag', 'recorded_qos', 'Player', 'main', 'entry']
+__all__ = ['build_parser', 'BagIndex', 'TopicInfo', 'open_bag', 'recorded_qos', 'republished_name', 'GLOBAL_TOPICS', 'Player',
+           'main', 'entry']
+
+GLOBAL_TOPICS = frozenset({'/clock', '/tf', '/tf_static', '/diagnostics', '/rosout', '/parameter_events'})
+"""ROS-wide topics: republished under their absolute names, whatever the namespace."""
 
 EXAMPLES = """\
 examples:
@@ -178,6 +187,13 @@ def recorded_qos(profiles: list) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+def republished_name(topic: str) -> str:
+    """The name a recorded topic is republished under: relative (resolved in the player's namespace), except the
+    ROS-wide :data:`GLOBAL_TOPICS`.
+    """
+    return topic if topic in GLOBAL_TOPICS else topic.lstrip('/')
+
+
 def _messages(files: list, topics: set[str]):
     """(log_time, topic, data) of the selected topics of all files, in log-time order."""
     def one(f):
@@ -210,7 +226,8 @@ class Player:
         self.pubs = {}
         for name in topics:
             info = index.topics[name]
-            self.pubs[name] = node.create_publisher(message_class(info.type_name), name, recorded_qos(info.profiles))
+            self.pubs[name] = node.create_publisher(message_class(info.type_name), republished_name(name),
+                                                    recorded_qos(info.profiles))
         self.latched = {n for n in topics
                         if recorded_qos(index.topics[n].profiles).durability == DurabilityPolicy.TRANSIENT_LOCAL}
         self.clock_pub = None if args.no_clock else node.create_publisher(

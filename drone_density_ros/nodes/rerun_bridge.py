@@ -1,8 +1,9 @@
 """``rerun_bridge``: stream the running swarm to rerun (the same views as ``analyze``'s recording.rrd).
 
-Discovers and subscribes ``/drone_<i>/odom`` (drawn as spheres of the safety radius, with their
-trails), ``/drone_<i>/plan`` (the coordinator's predicted positions), ``/drone_<i>/goal``, every
-``/monitor/<name>`` Float64 and ``/coordinator/solve_time_ms``, and logs them on rerun's
+Discovers and subscribes ``drone_<i>/odom`` (drawn as spheres of the safety radius, with their
+trails), ``drone_<i>/plan`` (the coordinator's predicted positions), ``drone_<i>/goal``, every
+``monitor/<name>`` Float64 and ``coordinator/solve_time_ms`` in its namespace (in the root
+namespace ``/drone_<i>/odom``, ...; with ``-r __ns:=/run2`` those of a graph under ``/run2``), and logs them on rerun's
 ``sim_time`` timeline (header stamps, else the node's ROS clock: run it with
 ``use_sim_time:=true``). It also logs the smallest pairwise distance and margin whenever every
 drone has reported the same stamp. The logging functions are those of
@@ -117,11 +118,13 @@ class RerunBridge(GraphNode):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def discover(self) -> None:
-        """Subscribe every new drone, plan, goal and monitor topic of the graph."""
+        """Subscribe every new drone, plan, goal and monitor topic of the graph in this node's namespace."""
+        ns = self.get_namespace().rstrip('/')
         for name, types in self.get_topic_names_and_types():
-            if name in self.subscribed:
+            if name in self.subscribed or not name.startswith(ns + '/'):
                 continue
-            m = _DRONE.match(name)
+            local = name[len(ns):]                 # the name as in the root namespace
+            m = _DRONE.match(local)
             if m:
                 i, kind = int(m.group(1)), m.group(2)
                 if kind == 'odom' and 'nav_msgs/msg/Odometry' in types:
@@ -136,8 +139,8 @@ class RerunBridge(GraphNode):
                                              subscription_qos(pubs, 10))
                 else:
                     continue
-            elif (_MONITOR.match(name) or name == '/coordinator/solve_time_ms') and 'std_msgs/msg/Float64' in types:
-                series = 'solver/solve_time_ms' if name == '/coordinator/solve_time_ms' else f'monitor/{name.split("/")[-1]}'
+            elif (_MONITOR.match(local) or local == '/coordinator/solve_time_ms') and 'std_msgs/msg/Float64' in types:
+                series = 'solver/solve_time_ms' if local == '/coordinator/solve_time_ms' else f'monitor/{name.split("/")[-1]}'
                 self.create_subscription(Float64, name, lambda msg, s=series: self.on_scalar(s, msg), STREAM)
             else:
                 continue

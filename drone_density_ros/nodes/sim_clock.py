@@ -8,12 +8,15 @@ so that the coordinator's first tick is seen by the monitor, the recorder and th
 * ``realtime``: ROS time = ``rate`` x elapsed wall time (1.0 = real time, 5.0 = five times
   faster), published every ``publish_period_s`` of wall time;
 * ``lockstep``: the clock advances by one control period only after the coordinator has
-  announced the commands of the current tick (``/coordinator/tick``) and every drone has
+  announced the commands of the current tick (``coordinator/tick``) and every drone has
   published the resulting state (odometry stamped t + dt): fully deterministic, as fast
   as the computation allows. A drone silent for ``lockstep_timeout_s`` of wall time once
   the coordinator is done is declared missing (logged, on ``/diagnostics``) and no longer
-  waited for (announced on ``/sim_clock/missing``, latched), so one dead simulator does
+  waited for (announced on ``~/missing``, latched), so one dead simulator does
   not stop the swarm.
+
+Names: ``/clock`` and ``/diagnostics`` are absolute, the rest relative or private (``drone_<i>/odom``,
+``coordinator/tick``, ``~/missing``: ``/sim_clock/missing`` in the default graph).
 
 This node keeps wall time itself (``use_sim_time`` must be false for it); in lock-step, when
 the clock has not advanced for ``heartbeat_s`` it repeats the current time (every ``heartbeat_s``
@@ -31,8 +34,8 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Empty, Header, String
 
 from ..core.scenario import load_scenario
-from .common import (LATCHED, RELIABLE, GraphNode, Param, ParameterError, declare_parameters, run_node, s_to_stamp, stamp_to_s,
-                     subscribe_odom)
+from .common import (LATCHED, RELIABLE, TICK_TOPIC, GraphNode, Param, ParameterError, declare_parameters, run_node, s_to_stamp,
+                     stamp_to_s, subscribe_odom)
 
 PARAMS = [
     Param('mode', 'realtime', 'realtime (scaled wall time) or lockstep (advance when the tick is complete)',
@@ -47,7 +50,7 @@ PARAMS = [
     Param('lockstep_timeout_s', 5.0, 'wall time after which a silent drone is declared missing in lockstep [s]',
           1e-3, 1e6),
     Param('wait_for_subscribers', [''], 'hold the clock at 0 until each "topic:count" has that many subscribers '
-          '(so every node sees the run from its first tick)'),
+          '(so every node sees the run from its first tick; relative topics resolve in this node\'s namespace)'),
     Param('start_topic', '', 'also hold the clock at 0 until a message arrives on this topic (std_msgs/Empty, latched): '
           'the bring-up sends one once its own subscriptions have matched every publisher (being in the graph is '
           'not being matched: on a busy host the two can be a second apart)'),
@@ -72,7 +75,7 @@ class SimClock(GraphNode):
         self.timeout = p['lockstep_timeout_s']
         self.heartbeat_s = p['heartbeat_s']
         self.pub = self.create_publisher(Clock, '/clock', 10)
-        self.missing_pub = self.create_publisher(String, '/sim_clock/missing', LATCHED)
+        self.missing_pub = self.create_publisher(String, '~/missing', LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.k = 0                                  # lock-step tick index: t = k dt
         self.wall0 = time.monotonic()
@@ -100,7 +103,7 @@ class SimClock(GraphNode):
             self.wait_since = time.monotonic()
             for i in range(self.n):
                 subscribe_odom(self, i, self.on_odom, RELIABLE)
-            self.create_subscription(Header, '/coordinator/tick', self.on_tick, RELIABLE)
+            self.create_subscription(Header, TICK_TOPIC, self.on_tick, RELIABLE)
             self.create_timer(p['heartbeat_s'], self.on_heartbeat)
         else:
             self.create_timer(p['publish_period_s'], self.on_realtime)

@@ -9,8 +9,8 @@ Everything is validated by the core, so errors name the field.
 
 from __future__ import annotations
 
-from ..core.scenario import SOLVERS, TERMINALS, Scenario, load_scenario, scenario_from_dict
-from ..core.validation import ConfigError
+from ..core.scenario import TERMINALS, Scenario, load_scenario, scenario_from_dict
+from ..core.config_checks import ConfigError
 from .common import Param, ParameterError, declare_parameters
 
 SWARM_PARAMS = [
@@ -26,7 +26,7 @@ SWARM_PARAMS = [
     Param('u_max', 3.0, 'acceleration limit [m/s^2] (without a scenario file)', 1e-6, 1e6),
     Param('control_dt', 0.1, 'control period [s] (without a scenario file; else the scenario dt)', 1e-3, 10.0),
     Param('horizon', 0, 'MPC horizon H [steps]; 0 = from the scenario (default 5)', 0, 200),
-    Param('solver', '', 'MPC back-end fast | exact; empty = from the scenario', choices=('',) + SOLVERS),
+    Param('solver', '', "MPC back-end: fast | exact | a plug-in 'package.module:Factory'; empty = from the scenario"),
     Param('terminal', '', 'terminal condition none | rest; empty = from the scenario', choices=('',) + TERMINALS),
 ]
 
@@ -54,4 +54,7 @@ def resolve_swarm(node) -> tuple[Scenario, dict]:
         except ConfigError as exc:
             raise ParameterError(f'parameters: {exc}') from None
     mpc = {k: p[k] for k in ('horizon', 'solver', 'terminal') if p[k]}
-    return (sc.replace(mpc=mpc) if mpc else sc), p
+    try:
+        return (sc.replace(mpc=mpc) if mpc else sc), p
+    except ConfigError as exc:
+        raise ParameterError(f"parameter '{exc.field.rpartition('.')[2]}': {exc.problem}") from None

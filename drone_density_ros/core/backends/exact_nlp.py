@@ -1,6 +1,6 @@
 """The ``exact`` MPC back-end: the nonconvex joint problem of Section 3.2, CasADi + IPOPT.
 
-Multiple-shooting form, the same layout as :mod:`.mpc_fast`: per drone k and step
+Multiple-shooting form, the same layout as :mod:`.qp.clarabel_reference`: per drone k and step
 h = 0..H-1 the variables are u_k(h), p_k(h+1), v_k(h+1) [m/s^2, m, m/s]. The problem is
 
     min  sum_k sum_{h=1..H} q_position ||p_k(h) - g_k||^2 + q_velocity ||v_k(h)||^2
@@ -44,13 +44,11 @@ import time
 import casadi as ca
 import numpy as np
 
-from .domain import Domain
-from .mpc_fast import SEP_MARGIN_M, QPSolution
-from .prediction import rollout
+from ..prediction import rollout
+from ..problem import MPCProblem
+from ..qp.solution import DOMAIN_MARGIN_M, SEP_MARGIN_M, QPSolution
 
 __all__ = ['ExactNLP', 'QPSolution', 'IPOPT_OPTIONS', 'WARM_START_OPTIONS']
-
-_DOMAIN_MARGIN_M = 1e-6
 
 IPOPT_OPTIONS = {
     'print_level': 0,
@@ -73,22 +71,12 @@ _SUCCESS = ('Solve_Succeeded', 'Solved_To_Acceptable_Level')
 
 
 class ExactNLP:
-    """The nonconvex joint MPC for fixed drones, horizon, limits, domain and weights.
+    """The nonconvex joint MPC of one :class:`~.problem.MPCProblem`, CasADi + IPOPT.
 
     Parameters
     ----------
-    radii : array (N,)
-        Safety radii [m].
-    domain : Domain
-        Airspace (box or sphere).
-    horizon, dt : int, float
-        H [steps], step [s].
-    v_max, u_max : float
-        Limits [m/s], [m/s^2] (2-norms).
-    q_position, q_velocity, r_input, q_terminal : float
-        Weights of Section 3.2 and the extra terminal position weight.
-    terminal_rest : bool
-        Add v(H) = 0.
+    problem : MPCProblem
+        Drones (radii [m]), airspace, horizon H [steps], dt [s], limits, weights and terminal rest.
     symmetry_bias : float
         Weight of the tie-break term for pairs near contact [cost units per m]; 0 gives the
         paper's problem exactly (see the module docstring).
@@ -110,25 +98,17 @@ class ExactNLP:
         CasADi's statistics of the last IPOPT call.
     """
 
-    def __init__(self, radii, domain: Domain, horizon: int, dt: float, v_max: float, u_max: float,
-                 q_position: float, q_velocity: float, r_input: float, q_terminal: float = 0.0,
-                 terminal_rest: bool = False, symmetry_bias: float = 0.5, bias_gate_m: float = 0.1, seed: int = 0,
+    def __init__(self, problem: MPCProblem, *, symmetry_bias: float = 0.5, bias_gate_m: float = 0.1, seed: int = 0,
                  warm_start_multipliers: bool = True, ipopt_options: dict | None = None):
-        self.radii = np.asarray(radii, float).reshape(-1)
-        self.n = len(self.radii)
-        self.h = int(horizon)
-        self.dt = float(dt)
-        self.domain = domain
-        self.v_max, self.u_max = float(v_max), float(u_max)
-        self.terminal_rest = bool(terminal_rest)
-        self.weights = (float(q_position), float(q_velocity), float(r_input), float(q_terminal))
+        self.problem = problem
+        self.n, self.h = problem.n, problem.horizon
         self.symmetry_bias = float(symmetry_bias)
         self.bias_gate_m = float(bias_gate_m)
         self.warm_start_multipliers = bool(warm_start_multipliers)
         self.nz = self.n * self.h * 9
         i, j = np.triu_indices(self.n, 1)
         self.pairs = np.stack([i, j], axis=1)
-        self._need = self.radii[i] + self.radii[j] + SEP_MARGIN_M
+        self._need = problem.radii[i] + problem.radii[j] + SEP_MARGIN_M
         w = np.random.default_rng(seed).normal(size=(len(i), 3))
         self._bias_dirs = w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-12)
         opts = dict(IPOPT_OPTIONS)
@@ -139,8 +119,9 @@ class ExactNLP:
 
     # -- construction --------------------------------------------------------------------------------
     def _build(self, ipopt_opts: dict):
-        n, H, dt = self.n, self.h, self.dt
-        qp, qv, r, qt = self.weights
+        prob = self.problem
+        n, H, dt = self.n, self.h, prob.dt
+        qp, qv, r, qt = prob.weights
         npair = len(self.pairs)
         z = ca.SX.sym('z', self.nz)
         par = ca.SX.sym('par', 9 * n + npair)               # x0 (N*6), goals (N*3), tie-break weight per pair
@@ -148,7 +129,7 @@ class ExactNLP:
         cost = 0
         dyn, unorm, vnorm, sph, sep = [], [], [], [], []
         pos = [[None] * H for _ in range(n)]
-        centre = ca.DM(self.domain.center) if self.domain.kind == 'sphere' else None
+        centre = ca.DM(prob.domain.center) if prob.domain.kind == 'sphere' else None
         for k in range(n):
             p_prev, v_prev = par[6 * k:6 * k + 3], par[6 * k + 3:6 * k + 6]
             goal = par[6 * n + 3 * k:6 * n + 3 * k + 3]
@@ -189,22 +170,22 @@ class ExactNLP:
         lbg = np.full(self.ng, -np.inf)
         ubg = np.full(self.ng, np.inf)
         lbg[self._rows['dyn']] = ubg[self._rows['dyn']] = 0.0
-        ubg[self._rows['u']] = self.u_max ** 2
-        ubg[self._rows['v']] = self.v_max ** 2
+        ubg[self._rows['u']] = prob.u_max ** 2
+        ubg[self._rows['v']] = prob.v_max ** 2
         lbx = np.full((n, H, 9), -np.inf)
         ubx = np.full((n, H, 9), np.inf)
-        if self.domain.kind == 'sphere':
-            reach = np.maximum(self.domain.radius - self.radii - _DOMAIN_MARGIN_M, 0.0)
+        if prob.domain.kind == 'sphere':
+            reach = np.maximum(prob.domain.radius - prob.radii - DOMAIN_MARGIN_M, 0.0)
             ubg[self._rows['sphere']] = np.repeat(reach ** 2, H)
-            lo_p = self.domain.center - reach[:, None, None]
-            hi_p = self.domain.center + reach[:, None, None]
+            lo_p = prob.domain.center - reach[:, None, None]
+            hi_p = prob.domain.center + reach[:, None, None]
         else:
-            lo, hi = self.domain.bounding_box
-            rr = self.radii[:, None, None] + _DOMAIN_MARGIN_M
+            lo, hi = prob.domain.bounding_box
+            rr = prob.radii[:, None, None] + DOMAIN_MARGIN_M
             lo_p, hi_p = lo + rr, hi - rr
         lbx[:, :, 3:6] = np.broadcast_to(lo_p, (n, H, 3))
         ubx[:, :, 3:6] = np.broadcast_to(hi_p, (n, H, 3))
-        if self.terminal_rest:
+        if prob.terminal_rest:
             lbx[:, H - 1, 6:9] = ubx[:, H - 1, 6:9] = 0.0
         self._lbg, self._ubg = lbg, ubg
         self._lbx, self._ubx = lbx.ravel(), ubx.ravel()
@@ -224,7 +205,7 @@ class ExactNLP:
 
     def initial_point(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
         """Primal start z (N*H*9,) for states (N, 6) and inputs (N, H, 3): the inputs and their exact roll-out."""
-        traj = rollout(states, inputs, self.dt)
+        traj = rollout(states, inputs, self.problem.dt)
         z = np.empty((self.n, self.h, 9))
         z[:, :, 0:3] = inputs
         z[:, :, 3:9] = traj[:, 1:]
@@ -248,7 +229,7 @@ class ExactNLP:
         n, H = self.n, self.h
         lx = lam_x.reshape(n, H, 9).copy()
         lx[:, :-1] = lx[:, 1:]
-        if self.terminal_rest and H > 1:
+        if self.problem.terminal_rest and H > 1:
             lx[:, H - 2, 6:9] = 0.0          # v(H)'s fixing multiplier does not carry over to v(H-1)
         lg = lam_g.copy()
         for name, width in (('dyn', 6), ('u', 1), ('v', 1), ('sphere', 1)):
@@ -270,7 +251,7 @@ class ExactNLP:
 
         ``pairs_all`` (P, 2) must be all pairs i < j in ``numpy.triu_indices`` order (the rows
         the NLP was built with); ``pair_idx`` indexes the pairs whose separation is enforced.
-        Returns a :class:`~.mpc_fast.QPSolution`: ``status`` is IPOPT's return status,
+        Returns a :class:`~.qp.solution.QPSolution`: ``status`` is IPOPT's return status,
         ``iterations`` counts every IPOPT iteration of this call (a cold retry included),
         ``inputs`` is IPOPT's last point whenever it is finite (the controller verifies it
         against the true constraints), ``active_separation`` lists the kept (k, l, h) whose
@@ -309,7 +290,7 @@ class ExactNLP:
             if kept.any():
                 idx = np.flatnonzero(kept)
                 kp = self.pairs[idx]
-                pos = rollout(x0, inputs, self.dt)[:, 1:, :3]
+                pos = rollout(x0, inputs, self.problem.dt)[:, 1:, :3]
                 slack = np.linalg.norm(pos[kp[:, 0]] - pos[kp[:, 1]], axis=-1) - self._need[idx][:, None]
                 active = [(int(kp[q, 0]), int(kp[q, 1]), int(h) + 1) for q, h in np.argwhere(slack < 1e-6)]
         if status in _SUCCESS and inputs is not None:

@@ -1,4 +1,8 @@
-"""The ``fast`` MPC back-end: the joint problem convexified around a plan, solved as a conic QP.
+"""The reference solver of the convexified joint MPC: the sparse conic QP solved by Clarabel.
+
+Not the controller's solver (that is :class:`.structured.StructuredQP`, which solves the same
+problem to the same optimum, much faster): the tests and ``scripts/bench_qp.py`` check the
+structured solver against this one.
 
 Sparse (multiple-shooting) form: per drone k and step h = 0..H-1 the variables are
 u_k(h), p_k(h+1), v_k(h+1) [m/s^2, m, m/s], tied by the exact double-integrator rows
@@ -7,10 +11,10 @@ A z + s = b, s in K:
 
 * dynamics and (optionally) terminal rest v_k(H) = 0: zero cone;
 * separation linearised around a plan ``p_hat``: with a unit normal n per pair and step,
-  ``n . (p_k(h) - p_l(h)) >= r_k + r_l``. For *any* unit n this half-space lies inside
-  ``||p_k - p_l|| >= r_k + r_l`` (Cauchy-Schwarz), so a feasible QP solution is
+  ``n . (p_k(h) - p_l(h)) >= r_k + r_l + SEP_MARGIN_M``. For *any* unit n this half-space lies
+  inside ``||p_k - p_l|| >= r_k + r_l`` (Cauchy-Schwarz), so a feasible QP solution is
   collision-free on the model: an inner approximation, never an outer one;
-* the airspace: box rows (cube) or a cone ``||p - c|| <= R - r`` (sphere);
+* the airspace: box rows (cube) or a cone ``||p - c|| <= R - r - DOMAIN_MARGIN_M`` (sphere);
 * ``||u_k(h)|| <= u_max`` and ``||v_k(h+1)|| <= v_max``: second-order cones, exact 2-norms.
 
 Clarabel (interior point, sparse LDL) solves it. The assembly is vectorised; only the
@@ -20,76 +24,34 @@ separation rows, the right-hand side and the linear cost change from tick to tic
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .domain import Domain
+from ..problem import MPCProblem
+from .solution import DOMAIN_MARGIN_M, SEP_MARGIN_M, QPSolution
 
-__all__ = ['ConvexQP', 'QPSolution', 'SEP_MARGIN_M']
-
-SEP_MARGIN_M = 1e-5
-"""Added to r_k + r_l in the QP [m], so the solver's tolerance never eats into the true constraint."""
-_DOMAIN_MARGIN_M = 1e-6
+__all__ = ['ClarabelQP']
 
 
-@dataclass
-class QPSolution:
-    """Outcome of one convexified solve.
-
-    Attributes
-    ----------
-    inputs : array (N, H, 3) or None
-        The optimal inputs [m/s^2], None when the solver found no solution.
-    status : str
-        Clarabel's status (``Solved``, ``AlmostSolved``, ``PrimalInfeasible``, ...).
-    iterations : int
-        Interior-point iterations.
-    solve_time_s : float
-        Assembly and solve time [s].
-    active_separation : list of (k, l, h)
-        Separation rows with slack below 1e-6 m.
-    """
-
-    inputs: np.ndarray | None
-    status: str
-    iterations: int
-    solve_time_s: float
-    active_separation: list
-
-
-class ConvexQP:
-    """The convexified joint MPC for fixed drones, horizon, limits, domain and weights.
+class ClarabelQP:
+    """The convexified joint MPC of one :class:`~..problem.MPCProblem`, solved by Clarabel.
 
     Parameters
     ----------
-    radii : array (N,)
-        Safety radii [m].
-    domain : Domain
-        Airspace (box or sphere).
-    horizon, dt : int, float
-        H [steps], step [s].
-    v_max, u_max : float
-        Limits [m/s], [m/s^2] (2-norms).
-    q_position, q_velocity, r_input, q_terminal : float
-        Weights of Section 3.2 (Qp = q_position I, ...) and the extra terminal position weight.
-    terminal_rest : bool
-        Add v(H) = 0.
+    problem : MPCProblem
+        Drones (radii [m]), airspace, horizon H [steps], dt [s], limits, weights and terminal rest.
+
+    Attributes
+    ----------
+    settings : clarabel.DefaultSettings
+        Clarabel's settings (tolerances, ``max_iter`` 80), which a caller may tighten.
     """
 
-    def __init__(self, radii, domain: Domain, horizon: int, dt: float, v_max: float, u_max: float,
-                 q_position: float, q_velocity: float, r_input: float, q_terminal: float = 0.0,
-                 terminal_rest: bool = False):
-        self.radii = np.asarray(radii, float)
-        self.n = len(self.radii)
-        self.h = int(horizon)
-        self.dt = float(dt)
-        self.domain = domain
-        self.v_max, self.u_max = float(v_max), float(u_max)
-        self.terminal_rest = bool(terminal_rest)
-        self.weights = (float(q_position), float(q_velocity), float(r_input), float(q_terminal))
+    def __init__(self, problem: MPCProblem):
+        self.problem = problem
+        self.n, self.h = problem.n, problem.horizon
         self.nz = self.n * self.h * 9
         self._build_static()
         self.settings = clarabel.DefaultSettings()
@@ -103,12 +65,15 @@ class ConvexQP:
         return (np.asarray(k) * self.h + np.asarray(h)) * 9 + np.asarray(c)
 
     def _grid(self):
+        """Drone, step and axis indices (N, H, 3) of every input component."""
         return np.meshgrid(np.arange(self.n), np.arange(self.h), np.arange(3), indexing='ij')
 
     # -- static part: cost, dynamics, airspace, norm cones ---------------------------------------
     def _build_static(self):
-        n, H, dt = self.n, self.h, self.dt
-        qp, qv, r, qt = self.weights
+        """Cost, dynamics (zero cone), airspace rows and norm cones: everything but the separation rows."""
+        prob = self.problem
+        n, H, dt = self.n, self.h, prob.dt
+        qp, qv, r, qt = prob.weights
         k, h, a = (x.ravel() for x in self._grid())
         diag = np.zeros(self.nz)
         diag[self.col(k, h, a)] = 2 * r
@@ -128,7 +93,7 @@ class ConvexQP:
         vals = [np.ones(k.size), np.full(k.size, -0.5 * dt * dt), np.ones(k.size), np.full(k.size, -dt),
                 -np.ones(later.sum()), np.full(later.sum(), -dt), -np.ones(later.sum())]
         self.m_dyn = 2 * n * H * 3
-        if self.terminal_rest:
+        if prob.terminal_rest:
             kk, aa = np.meshgrid(np.arange(n), np.arange(3), indexing='ij')
             rows.append(self.m_dyn + (kk * 3 + aa).ravel())
             cols.append(self.col(kk, H - 1, 6 + aa).ravel())
@@ -142,7 +107,8 @@ class ConvexQP:
         # Airspace box rows (nonnegative): p <= hi - r ; -p <= -(lo + r).
         self.m_box = 0
         soc_rows, soc_cols, soc_vals = [], [], []
-        if self.domain.kind != 'sphere':
+        sphere = prob.domain.kind == 'sphere'
+        if not sphere:
             rb = (k * H + h) * 3 + a
             mb = n * H * 3
             self.A_box = sp.csc_matrix((np.concatenate([np.ones(k.size), -np.ones(k.size)]),
@@ -157,7 +123,7 @@ class ConvexQP:
             soc_cols.append(self.col(k, h, comp + a))
             soc_vals.append(-np.ones(k.size))
             off += 4 * n * H
-        if self.domain.kind == 'sphere':                       # ||p(h+1) - c|| <= R - r
+        if sphere:                                             # ||p(h+1) - c|| <= R - r
             soc_rows.append(off + 4 * blk + 1 + a)
             soc_cols.append(self.col(k, h, 3 + a))
             soc_vals.append(-np.ones(k.size))
@@ -166,16 +132,16 @@ class ConvexQP:
         self.A_soc = sp.csc_matrix((np.concatenate(soc_vals), (np.concatenate(soc_rows), np.concatenate(soc_cols))),
                                    shape=(self.m_soc, self.nz))
         self.b_soc = np.zeros(self.m_soc)
-        self.b_soc[0:4 * n * H:4] = self.u_max
-        self.b_soc[4 * n * H:8 * n * H:4] = self.v_max
-        if self.domain.kind == 'sphere':
+        self.b_soc[0:4 * n * H:4] = prob.u_max
+        self.b_soc[4 * n * H:8 * n * H:4] = prob.v_max
+        if sphere:
             b_s = np.zeros((n, H, 4))
-            b_s[:, :, 0] = (self.domain.radius - self.radii - _DOMAIN_MARGIN_M)[:, None]
-            b_s[:, :, 1:] = -self.domain.center
+            b_s[:, :, 0] = (prob.domain.radius - prob.radii - DOMAIN_MARGIN_M)[:, None]
+            b_s[:, :, 1:] = -prob.domain.center
             self.b_soc[8 * n * H:] = b_s.ravel()
         else:
-            lo, hi = self.domain.bounding_box
-            r_ = self.radii[:, None, None] + _DOMAIN_MARGIN_M
+            lo, hi = prob.domain.bounding_box
+            r_ = prob.radii[:, None, None] + DOMAIN_MARGIN_M
             self.b_box = np.concatenate([np.broadcast_to(hi - r_, (n, H, 3)).ravel(),
                                          np.broadcast_to(-(lo + r_), (n, H, 3)).ravel()])
         self.soc_cones = [clarabel.SecondOrderConeT(4)] * (self.m_soc // 4)
@@ -205,7 +171,8 @@ class ConvexQP:
                            (np.concatenate([row, row]),
                             np.concatenate([self.col(k, hh.ravel(), 3 + aa.ravel()), self.col(l, hh.ravel(), 3 + aa.ravel())]))),
                           shape=(npair * self.h, self.nz))
-        d = (self.radii[pairs[:, 0]] + self.radii[pairs[:, 1]] if need is None else np.asarray(need, float)) + SEP_MARGIN_M
+        radii = self.problem.radii
+        d = (radii[pairs[:, 0]] + radii[pairs[:, 1]] if need is None else np.asarray(need, float)) + SEP_MARGIN_M
         b = -np.repeat(d, self.h)
         return A, b
 
@@ -220,7 +187,7 @@ class ConvexQP:
         x0 = np.asarray(states, float)
         b_zero = np.zeros(self.m_zero)
         rp, rv, k, a = self._dyn_rows0
-        b_zero[rp] = x0[k, a] + self.dt * x0[k, 3 + a]
+        b_zero[rp] = x0[k, a] + self.problem.dt * x0[k, 3 + a]
         b_zero[rv] = x0[k, 3 + a]
         A_sep, b_sep = self.separation_rows(np.asarray(pairs, int).reshape(-1, 2), np.asarray(normals, float), need)
         blocks, rhs = [self.A_zero, A_sep], [b_zero, b_sep]

@@ -1,0 +1,274 @@
+"""Linear algebra of the structured QP: sparse kernels, the Newton matrix, its Cholesky factor, BLAS threads.
+
+Both methods of :class:`.structured.StructuredQP` spend their time in two kinds of kernel:
+
+* products with the sparse constraint matrix G and its transpose (:class:`SparseOp`: G in
+  CSR, G' the same arrays read as CSC, scipy's compiled kernels called directly);
+* dense Cholesky factorisations (LAPACK ``dpotrf`` / ``dpotrs``) of small positive-definite
+  matrices, with OpenBLAS limited to one thread by default (:class:`BlasThreads`): on a
+  shared 2-core machine OpenBLAS threads that wait for each other make them ten times slower.
+
+Newton matrix of the interior point (:class:`NewtonMatrixMixin`)
+-----------------------------------------------------------------
+Each step solves the reduced positive-definite system
+
+    (P + G' W^-2 G) dw = r1 + G' W^-2 r2,      dz = W^-2 (G dw - r2)
+
+(see :mod:`.interior_point`). Its matrix (nx x nx, nx = 3 N H') is block-diagonal per drone
+for the cost, the cones and the box rows: with ``Tall`` the condensed rows T_i of one drone
+(:mod:`.assembly`) and B_i the scaled 3 x 3 block of W^-2 of row i (``(I + 2 w1 w1') / eta^2``
+divided by the cone bound t^2 for a SOC, the orthant weights z/s of the two box rows on the
+diagonal),
+
+    K_kk = P_blk + sum_i sum_{a<=b} B_i[a, b] kron(T_i'T_i, E_ab + E_ba [a<b]),
+
+one matrix product of the (N, 6 nrow) weights against a basis ``Qd`` built once. Each
+separation pair (k, l) adds the coupling ``K_kl = sum_h d_h g_h g_h'`` (g_h = Tp_h (x) n_h,
+d_h = z/s of its row) to the (k, k) and (l, l) blocks and subtracts it in (k, l); a one-drone
+(obstacle) row adds to its drone's block only. Only the upper triangle of the coupling blocks
+is written, which is all ``dpotrf`` reads; one factorisation serves the three right-hand
+sides of an iteration. If it fails, the diagonal is shifted by ``1e-10`` relatively plus
+``1e-12`` and it is tried once more.
+
+Schur complement of the active-set method (:func:`schur_blocks`)
+----------------------------------------------------------------
+``S = A H^-1 A'`` for active gradients A (na, nx) and H^-1 block-diagonal per drone; each row
+of A touches one or two drones, so S is summed per drone over the rows that touch it instead
+of formed densely (na^2 n b flops).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import glob
+import os
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg.lapack import dpotrf
+
+try:                                                           # scipy's compiled sparse kernels (see SparseOp)
+    from scipy.sparse import _sparsetools as _st
+except ImportError:                                            # pragma: no cover
+    _st = None
+
+__all__ = ['SparseOp', 'BlasThreads', 'NewtonMatrixMixin', 'schur_blocks', 'inf_norm', 'DIAG6', 'SYM_A', 'SYM_B']
+
+SYM6 = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))    # the entries a <= b of a symmetric 3 x 3 block
+DIAG6 = [0, 3, 5]                                          # ... and which of them are diagonal
+SYM_A = [a for a, _ in SYM6]
+SYM_B = [b for _, b in SYM6]
+
+
+def inf_norm(a) -> float:
+    """Max norm (0 for an empty array)."""
+    return float(np.abs(a).max()) if a.size else 0.0
+
+
+class SparseOp:
+    """G (CSR) and G' (the same arrays read as CSC) as matrix-vector products on 1-D or (k, n) arrays.
+
+    Calls scipy's compiled kernels (``csr_matvec`` / ``csc_matvec``) directly, which saves the
+    ~10 us of Python dispatch per product that ``csr_matrix.__matmul__`` costs; falls back to
+    scipy.sparse when they are unavailable.
+    """
+
+    def __init__(self, data, indices, indptr, shape):
+        self.m, self.n = shape
+        self.data = np.ascontiguousarray(data, dtype=float)
+        self.indices = np.ascontiguousarray(indices, dtype=np.int64)
+        self.indptr = np.ascontiguousarray(indptr, dtype=np.int64)
+        self.csr = None if _st is not None else sp.csr_matrix((self.data, self.indices, self.indptr), shape=shape)
+
+    def mv(self, x):
+        """G x for x (n,) or (k, n)."""
+        if self.csr is not None:
+            return (self.csr @ x.T).T
+        return self._apply(_st.csr_matvec, self.m, self.n, x)
+
+    def rmv(self, z):
+        """G' z for z (m,) or (k, m)."""
+        if self.csr is not None:
+            return (self.csr.T @ z.T).T
+        return self._apply(_st.csc_matvec, self.n, self.m, z)
+
+    def _apply(self, kernel, n_out, n_in, v):
+        """``kernel(n_out, n_in, indptr, indices, data, v, y)`` (y += G v or G' v) on v (n_in,) or on each row of (k, n_in)."""
+        if v.ndim == 1:
+            y = np.zeros(n_out)
+            kernel(n_out, n_in, self.indptr, self.indices, self.data, np.ascontiguousarray(v), y)
+            return y
+        y = np.zeros((v.shape[0], n_out))
+        for i in range(v.shape[0]):
+            kernel(n_out, n_in, self.indptr, self.indices, self.data, np.ascontiguousarray(v[i]), y[i])
+        return y
+
+    def dense_rows(self, rows, out, scale=None, touch=None, block=1):
+        """Add rows ``rows`` of G (times ``scale`` per row, if given) into the dense ``out`` (len(rows), n).
+
+        ``touch`` (len(rows), n // block), if given, is set True where a row has an entry in a
+        column block.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        start = self.indptr[rows]
+        cnt = self.indptr[rows + 1] - start
+        total = int(cnt.sum())
+        if total == 0:
+            return
+        rid = np.repeat(np.arange(rows.size), cnt)
+        idx = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt - start, cnt)
+        val = self.data[idx] if scale is None else self.data[idx] * np.asarray(scale, float)[rid]
+        col = self.indices[idx]
+        out[rid, col] += val                                   # (row, column) pairs are unique within a row set
+        if touch is not None:
+            touch[rid, col // block] = True
+
+
+class BlasThreads:
+    """Temporarily limit the threads of the OpenBLAS builds loaded by numpy and scipy (no-op if not found).
+
+    Multithreaded BLAS on small dense factorisations pays off little, and on a loaded machine
+    (several ROS processes, or other jobs on the two cores) OpenBLAS threads that wait for each
+    other slow a 375 x 375 Cholesky factorisation down from ~1 ms to tens of ms.
+    """
+
+    _libs = None
+
+    @classmethod
+    def _load(cls):
+        import scipy
+
+        libs = []
+        for mod in (np, scipy):
+            base = os.path.dirname(os.path.dirname(mod.__file__))
+            for path in glob.glob(os.path.join(base, f'{mod.__name__}.libs', '*openblas*.so*')):
+                try:
+                    lib = ctypes.CDLL(path)
+                except OSError:
+                    continue
+                for get, put in (('scipy_openblas_get_num_threads64_', 'scipy_openblas_set_num_threads64_'),
+                                 ('scipy_openblas_get_num_threads', 'scipy_openblas_set_num_threads'),
+                                 ('openblas_get_num_threads', 'openblas_set_num_threads')):
+                    if hasattr(lib, get) and hasattr(lib, put):
+                        libs.append((getattr(lib, get), getattr(lib, put)))
+                        break
+        cls._libs = libs
+
+    @classmethod
+    @contextlib.contextmanager
+    def limit(cls, n):
+        """Context in which every found OpenBLAS uses at most ``n`` threads (None: unchanged)."""
+        if n is None:
+            yield
+            return
+        if cls._libs is None:
+            cls._load()
+        old = [get() for get, _ in cls._libs]
+        for (_, put), k in zip(cls._libs, old):
+            if k > n:
+                put(int(n))
+        try:
+            yield
+        finally:
+            for (_, put), k in zip(cls._libs, old):
+                if k > n:
+                    put(int(k))
+
+
+def schur_blocks(A3, Hinv, touch):
+    """``A H^-1 A'`` (na, na) for A given per drone block, A3 (na, n, b), and H^-1 block-diagonal, (n, b, b);
+    ``touch`` (na, n) marks the nonzero blocks of A.
+
+    Each row of A touches one or two drones, so the product is summed per drone over the rows
+    that touch it (padded to the busiest drone) rather than formed densely (na^2 n b flops).
+    """
+    na, n, b = A3.shape
+    k_id, r_id = np.nonzero(touch.T)                       # sorted by drone, rows ascending
+    cnt = np.bincount(k_id, minlength=n)
+    width = int(cnt.max(initial=0))
+    slot = np.arange(k_id.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    Ak = np.zeros((n, width, b))
+    Ak[k_id, slot] = A3[r_id, k_id]
+    rows = np.full((n, width), na)                         # padding goes to a dummy row na
+    rows[k_id, slot] = r_id
+    Sk = np.matmul(np.matmul(Ak, Hinv), Ak.transpose(0, 2, 1))
+    flat = (rows[:, :, None] * (na + 1) + rows[:, None, :]).ravel()
+    S = np.bincount(flat, weights=Sk.ravel(), minlength=(na + 1) ** 2).reshape(na + 1, na + 1)
+    return np.ascontiguousarray(S[:na, :na])
+
+
+class NewtonMatrixMixin:
+    """The interior point's Newton matrix ``P + G' W^-2 G`` and its Cholesky factor (see the module docstring).
+
+    Part of :class:`.structured.StructuredQP`: :meth:`_newton_static` runs once from
+    :meth:`.assembly.AssemblyMixin._build_static` (it reads ``Tall``, ``nrow``, ``n``, ``hw``);
+    :meth:`_factor` reads the per-solve data of :meth:`.assembly.AssemblyMixin._setup`
+    (separation blocks ``Gk``/``GkT``, incidences ``Eabs``/``Eobs``, ``dup``, ``free``, ...)
+    and the cost block ``Pblk_flat``.
+    """
+
+    def _newton_static(self):
+        """The basis ``Qd`` (6 nrow, (3 H')^2) of the per-drone blocks and the reused dense buffer of the matrix."""
+        hw = self.hw
+        # Newton-matrix map of the per-drone blocks: Kd = sum_i sum_{a<=b} B_i[a, b] kron(T_i'T_i, E_ab + E_ba [a<b])
+        O = np.einsum('ri,rj->rij', self.Tall, self.Tall)
+        Qd = np.zeros((self.nrow, 6, 3 * hw, 3 * hw))
+        for t, (a, b) in enumerate(SYM6):
+            E = np.zeros((3, 3))
+            E[a, b] = E[b, a] = 1.0
+            Qd[:, t] = np.einsum('rij,ab->riajb', O, E).reshape(self.nrow, 3 * hw, 3 * hw)
+        self.Qd = Qd.transpose(1, 0, 2, 3).reshape(6 * self.nrow, -1)          # rows (a<=b, i)
+        n, m3 = self.n, 3 * hw
+        self._mbuf = np.zeros((n, m3, n, m3))
+        st = self._mbuf.strides                                # view of the diagonal blocks (k, :, k, :)
+        self._mdiag = np.lib.stride_tricks.as_strided(self._mbuf, shape=(n, m3, m3), strides=(st[0] + st[2], st[1], st[3]))
+
+    def _newton_matrix(self, Dl, B6):
+        """P + G' W^-2 G, dense (nx, nx) C-ordered, for the orthant weights Dl (ml,) and SOC blocks B6 (6, nq).
+
+        B6 holds the entries (a <= b) of the lower-right 3 x 3 block of W^-2 of each SOC. Only the
+        upper triangle of the coupling blocks (k < l) is written: ``dpotrf`` reads no more.
+        """
+        n, H = self.n, self.h
+        m3 = 3 * self.hw
+        Bw = np.zeros((n, 6, self.nrow))
+        Bw[:, :, :self.nsoc] = (B6.reshape(6, n, self.nsoc) * self.inv_t2).transpose(1, 0, 2)
+        nb = self.nbox
+        if nb:
+            Bw[:, DIAG6, self.p0:] = (Dl[:nb] + Dl[nb:2 * nb]).reshape(n, H, 3).transpose(0, 2, 1)
+        if self.free is not None:
+            Bw[~self.free] = 0.0
+        Kd = Bw.reshape(n, -1) @ self.Qd
+        Kd += self.Pblk_flat
+        M = self._mbuf                                         # reused: no fresh pages to fault in
+        M.fill(0.0)
+        if self.nobs:
+            d_obs = Dl[2 * nb + self.npair * H:].reshape(self.nobs, 1, H)
+            Kd += self.Eobs @ np.matmul(self.GoT * d_obs, self.Go).reshape(self.nobs, -1)
+        if self.npair:
+            Kp = np.matmul(self.GkT * Dl[2 * nb:2 * nb + self.npair * H].reshape(self.npair, 1, H), self.Gk)
+            Kd += self.Eabs @ Kp.reshape(self.npair, -1)
+            if self.both_free is not None:
+                Kp = Kp * self.both_free
+            if self.dup is not None:                           # a pair given twice: sum its blocks
+                uk, ul, inv = self.dup
+                Ku = np.zeros((len(uk), m3, m3))
+                np.add.at(Ku, inv, Kp)
+                M[uk, :, ul, :] = -Ku
+            else:
+                M[self.pk, :, self.pl, :] = -Kp
+        self._mdiag[...] = Kd.reshape(n, m3, m3)
+        return M.reshape(self.nx, self.nx)
+
+    def _factor(self, Dl, B6):
+        """Cholesky factor (lower, Fortran order) of the Newton matrix; a tiny diagonal shift if it fails."""
+        M = self._newton_matrix(Dl, B6)
+        c, info = dpotrf(M.T, lower=1, overwrite_a=1, clean=0)
+        if info == 0:
+            return c
+        M = self._newton_matrix(Dl, B6)
+        d = M.flat[::self.nx + 1]
+        M.flat[::self.nx + 1] = d * (1.0 + 1e-10) + 1e-12
+        c, info = dpotrf(M.T, lower=1, overwrite_a=1, clean=0)
+        return c if info == 0 else None

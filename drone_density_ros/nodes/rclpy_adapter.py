@@ -1,0 +1,68 @@
+"""The package's workarounds on rclpy internals, all in one place (rclpy 7.1, ROS 2 Jazzy).
+
+The composed graph (``swarm --composed``) needs two things rclpy has no public API for, so
+this module relies on these private attributes:
+
+* ``Executor._nodes`` and ``Executor._nodes_lock`` (``rclpy/executors.py``: the set of added
+  nodes and the lock that guards it), which :func:`ordered_executor` reads in ``get_nodes``
+  to serve ready nodes in the order they were added;
+* ``Node._time_source`` (``rclpy/node.py``: the ``TimeSource`` that owns a sim-time node's
+  /clock subscription) with its ``detach_node`` and ``attach_clock``, which
+  :func:`share_clock_subscription` uses to set every clock from one subscription.
+
+``test/test_rclpy_adapter.py`` fails when rclpy renames or changes any of them.
+"""
+
+from __future__ import annotations
+
+__all__ = ['ordered_executor', 'share_clock_subscription']
+
+
+def ordered_executor(context=None):
+    """A SingleThreadedExecutor (of ``context``, default rclpy's) that serves ready nodes in the order they were added.
+
+    rclpy keeps an executor's nodes in a set, so when the coordinator's timer comes due in
+    the same wake-up as 25 simulators' physics timers and their odometry, it may wait for all
+    of them; in order, its tick runs first and the others after it. Relies on
+    ``Executor._nodes`` and ``Executor._nodes_lock``.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    class OrderedExecutor(SingleThreadedExecutor):
+        def __init__(self):
+            super().__init__(context=context)
+            self._order = []
+
+        def add_node(self, node) -> bool:
+            added = super().add_node(node)
+            if node not in self._order:
+                self._order.append(node)
+            return added
+
+        def remove_node(self, node) -> None:
+            super().remove_node(node)
+            if node in self._order:
+                self._order.remove(node)
+
+        def get_nodes(self):
+            with self._nodes_lock:
+                return [n for n in self._order if n in self._nodes]
+
+    return OrderedExecutor()
+
+
+def share_clock_subscription(nodes) -> int:
+    """Feed every sim-time node's clock in this process from the first one's /clock subscription.
+
+    rclpy gives each node with ``use_sim_time`` a /clock subscription of its own, so in one
+    process every clock message is taken once per node (18 takes per lock-step tick with
+    N = 7). The first node's time source now sets all the clocks; put it first in the
+    executor's order so the clocks are set before any other callback of that wake-up. Uses
+    rclpy's ``Node._time_source`` (no public handle): a node without one keeps its own
+    subscription. Returns the number of subscriptions removed.
+    """
+    sim = [n for n in nodes if n.get_parameter('use_sim_time').value and getattr(n, '_time_source', None) is not None]
+    for n in sim[1:]:
+        n._time_source.detach_node()                  # destroys its /clock subscription
+        sim[0]._time_source.attach_clock(n.get_clock())
+    return max(0, len(sim) - 1)

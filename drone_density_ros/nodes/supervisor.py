@@ -1,0 +1,174 @@
+"""The bring-up's supervisor: collects what the run's summary needs and rebuilds the run as a ``RunResult``.
+
+A node of its own (``swarm_supervisor``, in the bring-up's process) that subscribes every drone's
+odometry with its start-up history, the coordinator's statistics, the monitor's summary and
+outcome, and the drones' diagnostics; it gives the clock its go on :data:`.graph.START_TOPIC`
+once all of them are matched. :meth:`Supervisor.result` turns what arrived into the same
+:class:`..core.engine.RunResult` as the headless engine's (``simulate``), plus the graph's extras.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from ..core.engine import RunResult
+from ..core.safety import min_separation, violations
+from .graph import START_TOPIC
+
+__all__ = ['Supervisor']
+
+
+class Supervisor:
+    """Collects what the summary needs and waits for the monitor's outcome (a node of its own)."""
+
+    def __init__(self, sc):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.parameter import Parameter
+        from std_msgs.msg import Empty, String
+
+        from .common import (HISTORY_SUB, LATCHED, OUTCOME_TOPIC, STATS_TOPIC, SUMMARY_TOPIC, GraphNode, drone_sim_counters,
+                             subscribe_odom)
+
+        self.sc = sc
+        self.node = GraphNode('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
+        self.odom: dict[int, dict[int, np.ndarray]] = {i: {} for i in range(sc.n)}
+        self.stats: list[dict] = []
+        # (tick, system time [s]) of the earliest tick's statistics as published (DDS source timestamp): a late
+        # match gets the first ticks from the transient-local history, so their arrival time would be too late
+        self.first_tick: tuple[int, float] | None = None
+        self.outcome: str | None = None
+        self.outcome_summary: dict | None = None
+        self.last_summary: dict | None = None
+        self._counters = drone_sim_counters
+
+        def on_odom(i, t, x):
+            self.odom[i][int(round(t * 1e6))] = x
+
+        self.needed = [subscribe_odom(self.node, i, on_odom, HISTORY_SUB) for i in range(sc.n)]
+        self.needed.append(self.node.create_subscription(String, STATS_TOPIC, self._on_stats, HISTORY_SUB))
+        self.needed.append(self.node.create_subscription(String, SUMMARY_TOPIC, self._on_summary, 50))
+        self.needed.append(self.node.create_subscription(String, OUTCOME_TOPIC, self._on_outcome, LATCHED))
+        self.start_pub = self.node.create_publisher(Empty, START_TOPIC, LATCHED)
+        self.start_msg = Empty()
+        self.start_sent = False
+        self.drone_counts: dict[str, dict[str, int]] = {}     # drone_<i>/sim -> its counters (late commands, ...)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
+
+    def _on_stats(self, m, info):
+        try:
+            st = json.loads(m.data)
+        except ValueError:
+            return
+        self.stats.append(st)
+        tick = int(st.get('tick', 0))
+        if self.first_tick is None or tick < self.first_tick[0]:
+            self.first_tick = (tick, info['source_timestamp'] * 1e-9)
+
+    def send_start_when_matched(self) -> bool:
+        """Give the clock its go once every subscription the summary needs is matched to a publisher
+        (odometry of every drone, the coordinator's statistics, the monitor's summary and outcome);
+        returns whether it has been given.
+        """
+        if not self.start_sent and all(sub.get_publisher_count() > 0 for sub in self.needed):
+            self.start_pub.publish(self.start_msg)
+            self.start_sent = True
+        return self.start_sent
+
+    def run_wall_s(self, fallback: float) -> float:
+        """System time from the first tick's publication until now [s] (``fallback`` before any tick)."""
+        return time.time() - self.first_tick[1] if self.first_tick is not None else fallback
+
+    def _on_summary(self, m):
+        try:
+            s = json.loads(m.data)
+        except ValueError:
+            return
+        self.last_summary = s
+        if s.get('outcome', 'running') != 'running' and self.outcome_summary is None:
+            self.outcome_summary = s
+            self.outcome = s['outcome']
+
+    def _on_diagnostics(self, m):
+        self.drone_counts.update(self._counters(m))
+
+    def _on_outcome(self, m):
+        if m.data != 'running' and self.outcome is None:
+            self.outcome = m.data
+
+    def has_final_states(self) -> bool:
+        """Whether the monitor's deciding summary and every drone's state at its time have arrived
+        (the latched outcome can overtake the summary: they are separate topics).
+        """
+        if not self.outcome_summary:
+            return False
+        key = int(round(float(self.outcome_summary['t']) * 1e6))
+        return all(any(k >= key - 1 for k in self.odom[i]) for i in range(self.sc.n))
+
+    def result(self, wall_s: float, rate: float = 1.0, run_wall_s: float | None = None) -> tuple[RunResult, dict]:
+        """The run as a :class:`RunResult` (same summary code as ``simulate``) plus graph extras.
+
+        ``wall_s``: wall time of the whole bring-up until the outcome [s]; ``run_wall_s``: of the
+        run itself, from the first tick to the outcome [s] (default ``wall_s``).
+        """
+        run_wall_s = wall_s if run_wall_s is None else run_wall_s
+        sc = self.sc
+        stats = sorted({s['tick']: s for s in self.stats}.values(), key=lambda s: s['tick'])
+        t0 = stats[0].get('t_start', stats[0]['t']) if stats else 0.0
+        t_end = self.outcome_summary['t'] if self.outcome_summary else (stats[-1]['t'] + sc.dt if stats else t0)
+        stats = [s for s in stats if s['t'] < t_end - 1e-6]
+        tick_times = [s['t'] for s in stats] + [t_end]
+        states, exact = [], []
+        for t in tick_times:
+            row, key, hit = [], int(round(t * 1e6)), True
+            for i in range(sc.n):
+                keys = [k for k in self.odom[i] if k <= key + 1]
+                # Before a drone's first odometry reached us it was at rest at its start (it waits for commands).
+                row.append(self.odom[i][max(keys)] if keys else sc.initial_state[i])
+                hit = hit and bool(keys) and max(keys) >= key - 1
+            states.append(row)
+            exact.append(hit)
+        st = np.array(states, dtype=float).reshape(-1, sc.n, 6)
+        # Separation only where every drone's state of that very tick arrived (an overloaded supervisor misses
+        # some; pairing states of different times would invent violations); NaN elsewhere.
+        nan = (float('nan'), float('nan'))
+        seps = [min_separation(s[:, :3], sc.radii) if ok else nan for s, ok in zip(st, exact)]
+        viol = [(k, a, b, d) for k, (s, ok) in enumerate(zip(st, exact)) if ok for a, b, d in violations(s[:, :3], sc.radii)]
+        res = RunResult(
+            scenario=sc, outcome=self.outcome or 'unknown', times=np.array(tick_times) - t0, states=st,
+            inputs=np.array([s['u0'] for s in stats], dtype=float).reshape(-1, sc.n, 3),
+            step_s=np.array([s['solve_time_ms'] / 1000.0 for s in stats]), statuses=[s['status'] for s in stats],
+            fallbacks=[s['fallback'] or '' for s in stats], iterations=np.array([s['iterations'] for s in stats]),
+            pairs_kept=np.array([s['pairs_kept'] for s in stats]),
+            min_separation_m=np.array([s[0] for s in seps]), min_margin_m=np.array([s[1] for s in seps]),
+            goal_distance_m=np.linalg.norm(st[:, :, :3] - sc.goals, axis=-1), violations=viol,
+            clamps={'accel': 0, 'speed': 0}, wall_time_s=wall_s)
+        gaps = np.diff(tick_times[:-1]) if len(stats) > 1 else np.zeros(0)
+        # On time: the tick took its slot (no period skipped before it), solved within a period of wall time, and
+        # its commands went out (a tick finished too late for its effective time is withheld: not on time).
+        on_time = sum(1 for k, s in enumerate(stats) if s['solve_time_ms'] <= sc.dt * 1000.0 / rate
+                      and (k == 0 or gaps[k - 1] <= 1.5 * sc.dt) and s.get('published', True))
+        expected = max(1, int(round((tick_times[-2] - t0) / sc.dt)) + 1) if len(stats) else 1
+        span = tick_times[-1] - t0
+        rates = [sum(1 for k in self.odom[i] if t0 * 1e6 - 1 <= k <= t_end * 1e6 + 1) / span for i in range(sc.n)] \
+            if span > 0 else [0.0]
+        extra = {'ticks_on_time_fraction': on_time / expected, 'ticks': len(stats),
+                 'odom_rate_hz_median': float(np.median(rates)), 'odom_rate_hz_min': float(np.min(rates)),
+                 # throughput of the running graph (start-up, i.e. process launch and discovery, is reported apart)
+                 'sim_seconds_per_wall_second': span / run_wall_s if run_wall_s > 0 else 0.0,
+                 'run_wall_s': run_wall_s, 'startup_wall_s': wall_s - run_wall_s,
+                 'stale_drones': sorted({i for s in stats for i in s.get('stale', [])}),
+                 'late_ticks': int(stats[-1].get('late_ticks', 0)) if stats else 0,
+                 # real time: nominal plans not certified because the braking QP would have made the tick late
+                 'deadline_skips': int(stats[-1].get('deadline_skips', 0)) if stats else 0,
+                 'tick_states_complete_fraction': float(np.mean(exact)) if exact else 0.0,
+                 # commands that reached a drone after they were due (real time): that drone then followed an older
+                 # certified plan than the others, which is not certified together (last reports, 1 Hz)
+                 'late_commands': int(sum(c.get('late_commands', 0) for c in self.drone_counts.values()))}
+        if self.last_summary:
+            extra['bounds_live'] = {k: self.last_summary.get(k) for k in (
+                'packing_ratio', 'packing_finite_ratio', 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r',
+                'coverage_rho_dyn', 'conflict_max_degree', 'kappa', 'cut_demand', 'violations')}
+        return res, extra
