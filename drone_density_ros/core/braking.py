@@ -187,7 +187,7 @@ class BrakePlanner:
         # What an iterate can break: the pairs with a steering drone, between the drones they involve.
         can_fail = pr[steer[i] | steer[j]]
         involved = np.union1d(sub, self.pairs.index[can_fail].ravel())
-        x_inv, sub_inv = x[involved], np.searchsorted(involved, sub)
+        x_inv, straight_inv, sub_inv = x[involved], straight[involved], np.searchsorted(involved, sub)
         xs = x[sub]
         qp = self._qp_for(hb, p.radii[sub])
         frozen = tick.frozen[sub] if tick.any_frozen else None
@@ -198,7 +198,7 @@ class BrakePlanner:
             return out
 
         def safe(u):
-            return tick.check(x_inv, full(u, straight[involved], sub_inv), pairs=can_fail, drones=involved).ok
+            return tick.check(x_inv, full(u, straight_inv, sub_inv), pairs=can_fail, drones=involved).ok
 
         for rows_in, rows_obs in ((near[inner], obs_near), (slice(None), slice(None))):
             sol = qp.solve(xs, xs[:, :3], pin[rows_in], normals[inner][rows_in],
