@@ -7,13 +7,13 @@ integrator with each input held over its step of ``dt`` seconds,
     p(t) = p_k + v_k t + a_k t^2 / 2,   t in [0, dt],
 
 the smallest pairwise distance less r_i + r_j and the smallest boundary clearance less r_i
-over *all* t, not only at the steps. Method: 64 samples per step, then for every pair and
-step that comes within 5 cm of contact the exact minimum of the quartic ||dp(t)||^2 (the
-real roots of its cubic derivative, by numpy.roots); for the airspace, the exact extremes of
-each coordinate's parabola (box) or of ||p(t) - c|| (sphere, cubic roots again). The applied
-acceleration is taken from the states, a_k = (v_{k+1} - v_k) / dt (what the plant did, which
-is the commanded input unless it was clamped), and the states are checked for consistency
-with it.
+over *all* t, not only at the steps. Method: 64 samples per step; then, for every pair and
+step that comes within 5 cm of contact or of the step's smallest sampled margin, the exact
+minimum of the quartic ||dp(t)||^2 (the real roots of its cubic derivative, by numpy.roots);
+for the airspace, the exact extremes of each coordinate's parabola (box) or of ||p(t) - c||
+(sphere, cubic roots again). The applied acceleration is taken from the states,
+a_k = (v_{k+1} - v_k) / dt (what the plant did, which is the commanded input unless it was
+clamped), and the states are checked for consistency with it.
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ def separation(states: np.ndarray, radii: np.ndarray, dt: float) -> dict:
         dist = np.linalg.norm(pos, axis=-1) - need[:, None]
         out['sampled_m'] = min(out['sampled_m'], float(dist[:, 0].min()), float(dist[:, -1].min()))
         m = dist.min(axis=1)
-        for p in np.flatnonzero(m < REFINE_WITHIN_M):
+        for p in np.flatnonzero((m < REFINE_WITHIN_M) | (m < m.min() + REFINE_WITHIN_M)):
             m[p] = min(m[p], _min_quartic(dp[p], dv[p], da[p], dt) - need[p])
         if m.min() < out['continuous_m']:
             p = int(np.argmin(m))

@@ -9,7 +9,7 @@ from drone_density_ros.core.engine import simulate
 from drone_density_ros.core.mpc import STATUSES, JointMPC
 from drone_density_ros.core.prediction import braking_plan, rollout
 from drone_density_ros.core.problem import MPCProblem
-from drone_density_ros.core.safety import SEPARATION_TOL_M, check_plan
+from drone_density_ros.core.safety import SEPARATION_TOL_M, check_plan, pair_margins_over_steps
 from drone_density_ros.core.scenario import MPCSettings, load_scenario, scenario_from_dict
 from drone_density_ros.core.config_checks import ConfigError
 
@@ -63,8 +63,8 @@ def test_two_drone_head_on_swap_is_solved():
 def test_exact_head_on_line_is_resolved_by_the_symmetry_break():
     # Perfectly collinear swap: without a symmetry break a local method sits at the saddle.
     sc = scenario_from_dict({'name': 'line', 'domain': {'type': 'cube', 'side': 6.0}, 'v_max': 2.5, 'u_max': 3.0,
-                             'drones': [{'radius': 1.0, 'start': [1.0, 3.0, 3.0], 'goal': [5.0, 3.0, 3.0]},
-                                        {'radius': 1.0, 'start': [5.0, 3.0, 3.0], 'goal': [1.0, 3.0, 3.0]}],
+                             'drones': [{'radius': 1.0, 'start': [1.01, 3.0, 3.0], 'goal': [4.99, 3.0, 3.0]},
+                                        {'radius': 1.0, 'start': [4.99, 3.0, 3.0], 'goal': [1.01, 3.0, 3.0]}],
                              'run': {'time_limit_s': 30.0}})
     res = simulate(sc)
     assert res.outcome == 'reached'
@@ -74,8 +74,8 @@ def test_exact_head_on_line_is_resolved_by_the_symmetry_break():
 
 
 HEAD_ON_U1_V5 = {'name': 'headon', 'domain': {'type': 'cube', 'side': 8.0}, 'v_max': 5.0, 'u_max': 1.0,
-                 'drones': [{'radius': 1.0, 'start': [1.0, 4.0, 4.0], 'goal': [7.0, 4.0, 4.0]},
-                            {'radius': 1.0, 'start': [7.0, 4.0, 4.0], 'goal': [1.0, 4.0, 4.0]}],
+                 'drones': [{'radius': 1.0, 'start': [1.01, 4.0, 4.0], 'goal': [6.99, 4.0, 4.0]},
+                            {'radius': 1.0, 'start': [6.99, 4.0, 4.0], 'goal': [1.01, 4.0, 4.0]}],
                  'mpc': {'horizon': 5}, 'run': {'time_limit_s': 40.0}}
 
 
@@ -176,10 +176,12 @@ def head_on_among_hovering(hover_y):
     mpc = joint(np.ones(8), cube(10.0), 2.5, 3.0, 0.1, MPCSettings())
     tick = mpc.tick_for(x, x[:, :3])
     brake = mpc.safety_filter.brake
-    lin = rollout(x, braking_plan(x, brake.steps(x), 3.0, 0.1), 0.1)[:, 1:, :3]
+    stop = braking_plan(x, brake.steps(x), 3.0, 0.1)
+    traj = rollout(x, stop, 0.1)
     i, j = mpc.pairs.index.T
-    gap = (np.linalg.norm(lin[i] - lin[j], axis=-1) - tick.required()[:, None]).min(axis=1)
-    assert list(np.flatnonzero(brake.straight_unsafe(lin, np.arange(len(mpc.pairs)), gap))) == [6, 7]
+    gap = pair_margins_over_steps(traj, stop, i, j, tick.required(), 0.1).min(axis=1)
+    clear = (cube(10.0).clearance_over_step(traj[:, :-1, :3], traj[:, :-1, 3:], stop, 0.1) - 1.0).min(axis=1)
+    assert list(np.flatnonzero(brake.straight_unsafe(np.arange(len(mpc.pairs)), gap, clear))) == [6, 7]
     return x, tick, brake
 
 
@@ -285,56 +287,3 @@ def test_every_tick_carries_a_certified_way_to_rest(name):
             assert chk.ok
             assert np.abs(rollout(eng.state, b, sc.dt)[:, -1, 3:]).max() <= 1e-9, 'the backup does not end at rest'
         eng.plant_step(res.u0)
-
-
-def test_intersample_dip_bound_holds_for_random_steps():
-    """Two drones whose step ends are at least D apart never come closer than D - bound in between (sampled
-    finely), for random states and inputs within the limits; and the paper's case gives about 2.3 cm."""
-    from drone_density_ros.core.safety import intersample_dip_bound_m
-
-    v_max, u_max, dt, d = 2.5, 3.0, 0.1, 2.0
-    bound = intersample_dip_bound_m(d, v_max, u_max, dt)
-    assert bound == pytest.approx(2.0 - np.sqrt(4.0 - 0.25 ** 2) + 0.0075) and 0.02 < bound < 0.025
-    rng = np.random.default_rng(5)
-    tau = np.linspace(0.0, dt, 201)[:, None]
-    worst = 0.0
-    for _ in range(4000):
-        v = rng.normal(size=(2, 3))
-        v *= (v_max * rng.uniform(0.5, 1.0, (2, 1))) / np.linalg.norm(v, axis=1, keepdims=True)
-        a = rng.normal(size=(2, 3))
-        a *= u_max * rng.uniform(0.0, 1.0, (2, 1)) / np.linalg.norm(a, axis=1, keepdims=True)
-        if np.any(np.linalg.norm(v + a * dt, axis=1) > v_max):
-            continue
-        dv, da = v[0] - v[1], a[0] - a[1]
-        mid = rng.normal(size=3)
-        mid *= rng.uniform(d - 0.05, d + 0.05) / np.linalg.norm(mid)
-        rel = mid + dv * (tau - dt / 2) + 0.5 * da * (tau ** 2 - dt ** 2 / 4)   # relative position over the step
-        dist = np.linalg.norm(rel, axis=1)
-        ends = min(dist[0], dist[-1])
-        if ends < d:
-            continue
-        worst = max(worst, ends - dist.min())
-        assert dist.min() >= ends - intersample_dip_bound_m(ends, v_max, u_max, dt) - 1e-12
-    assert worst > 0.3 * bound                  # the sampled cases really dip (the bound is not vacuous)
-    with pytest.raises(ValueError, match='distance_m'):
-        intersample_dip_bound_m(0.1, v_max, u_max, dt)
-
-
-def test_separation_margin_keeps_pairs_apart_between_steps():
-    """With separation_margin_m = the dip bound, the closed loop of the 4-drone swap stays separated at 20 sub-steps
-    of every control step (the paper's constraint alone holds at the steps only)."""
-    from drone_density_ros.core.safety import intersample_dip_bound_m
-
-    base = load_scenario(CONFIG / 'paper_cube5_n4.yaml')
-    margin = intersample_dip_bound_m(2.0, base.v_max, base.u_max, base.dt)
-    sc = base.replace(mpc={'separation_margin_m': margin})
-    res = simulate(sc)
-    assert_closed_loop_safe(res)
-    sub = np.linspace(0.0, sc.dt, 21)[None, :, None]
-    p, v, u = res.states[:-1, :, None, :3], res.states[:-1, :, None, 3:], res.inputs[:, :, None, :]
-    fine = p + v * sub + 0.5 * u * sub ** 2                 # (T, N, 21, 3): the exact motion inside each step
-    i, j = np.triu_indices(sc.n, 1)
-    d = np.linalg.norm(fine[:, i] - fine[:, j], axis=-1)
-    assert d.min() >= 2.0 - SEPARATION_TOL_M, d.min()
-    with pytest.raises(ConfigError, match='separation_margin_m'):
-        scenario(2, 0, separation_margin_m=-0.1)

@@ -83,7 +83,8 @@ def test_without_tie_break_the_exact_problem_parks_at_the_symmetric_standstill()
         eng.plant_step(eng.control().u0)
         outcome = eng.outcome()
     assert outcome == 'deadlock'
-    assert np.linalg.norm(eng.state[0, :3] - eng.state[1, :3]) == pytest.approx(2.0, abs=1e-3)
+    # pressed together at r_0 + r_1 plus the continuous-time margin the controller plans with
+    assert np.linalg.norm(eng.state[0, :3] - eng.state[1, :3]) == pytest.approx(2.0 + mpc.problem.separation_margin_m, abs=1e-3)
 
 
 # -- one tick ------------------------------------------------------------------------------------------
@@ -132,7 +133,7 @@ def test_exact_solution_satisfies_the_true_constraints(bias):
         traj = rollout(x, sol.inputs, sc.dt)
         for k, l, h in sol.active_separation:
             d = np.linalg.norm(traj[k, h, :3] - traj[l, h, :3])
-            assert d == pytest.approx(sc.radii[k] + sc.radii[l], abs=1e-5)
+            assert d == pytest.approx(sc.radii[k] + sc.radii[l] + nlp.problem.separation_margin_m, abs=1e-5)
 
 
 def test_warm_start_from_previous_multipliers_matches_cold_solution():
@@ -154,8 +155,8 @@ def test_warm_start_from_previous_multipliers_matches_cold_solution():
 def head_on():
     return scenario_from_dict({
         'name': 'head_on', 'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0, 'dt': 0.1,
-        'drones': [{'radius': 1.0, 'start': [1.2, 2.5, 2.5], 'goal': [4.0, 2.5, 2.5]},
-                   {'radius': 1.0, 'start': [3.8, 2.5, 2.5], 'goal': [1.0, 2.5, 2.5]}]})
+        'drones': [{'radius': 1.0, 'start': [1.2, 2.5, 2.5], 'goal': [3.99, 2.5, 2.5]},
+                   {'radius': 1.0, 'start': [3.8, 2.5, 2.5], 'goal': [1.01, 2.5, 2.5]}]})
 
 
 def test_pruned_pairs_are_switched_off_and_kept_pairs_enforced():

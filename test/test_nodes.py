@@ -175,7 +175,7 @@ def test_coordinator_answers_ros_args_and_params_file(tmp_path):
           ros__parameters:
             num_drones: 2
             radius: 1.0
-            goals: [1.0, 1.0, 1.0, 4.0, 4.0, 4.0]
+            goals: [1.01, 1.01, 1.01, 3.99, 3.99, 3.99]
             domain_type: cube
             domain_side: 5.0
             solver: fast
@@ -191,7 +191,7 @@ def test_coordinator_answers_ros_args_and_params_file(tmp_path):
         probe.collect(PoseStamped, '/drone_1/goal', LATCHED)
         assert probe.wait(lambda: probe.msgs['/drone_1/goal'], timeout=20)
         g = probe.msgs['/drone_1/goal'][0]
-        assert (g.pose.position.x, g.pose.position.y, g.header.frame_id) == (4.0, 4.0, 'world')
+        assert (g.pose.position.x, g.pose.position.y, g.header.frame_id) == (3.99, 3.99, 'world')
         probe.close()
     finally:
         c.stop()

@@ -14,8 +14,8 @@ from drone_density_ros.core.config_checks import ConfigError
 
 BASE = {
     'name': 't', 'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0, 'dt': 0.1,
-    'drones': [{'radius': 1.0, 'start': [1.0, 1.0, 1.0], 'goal': [4.0, 4.0, 4.0]},
-               {'radius': 1.0, 'start': [4.0, 4.0, 4.0], 'goal': [1.0, 1.0, 1.0]}],
+    'drones': [{'radius': 1.0, 'start': [1.01, 1.01, 1.01], 'goal': [3.99, 3.99, 3.99]},
+               {'radius': 1.0, 'start': [3.99, 3.99, 3.99], 'goal': [1.01, 1.01, 1.01]}],
 }
 
 

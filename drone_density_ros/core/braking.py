@@ -8,8 +8,9 @@ Straight braking (each drone decelerates at u_max along its velocity,
 terminal rest and the separation linearised around straight braking:
 
     min sum_h ||v_k(h)||^2 + 0.01 ||u_k(h)||^2  s.t. the double integrator, v_k(hb) = 0,
-    n . (p_k(h) - p_l(h)) >= r_k + r_l (n: the normal of the straight-braking plan),
-    ||u|| <= u_max, ||v|| <= v_max, the airspace.
+    n . (p_k(h) - p_l(h)) >= d_kl (n: the normal of the straight-braking plan; d_kl the tick's
+    planning distance, r_k + r_l plus the continuous-time margin), ||u|| <= u_max,
+    ||v|| <= v_max, the airspace (with its margin).
 
 Only the drones that straight braking leaves unsafe need to steer: the QP is solved over
 them alone, every other drone braking straight as a fixed obstacle (one-drone rows), which
@@ -26,7 +27,7 @@ import numpy as np
 
 from .dynamics import clamp_norm
 from .prediction import braking_plan, rollout
-from .safety import SEPARATION_TOL_M
+from .safety import SEPARATION_TOL_M, pair_margins_over_steps
 
 __all__ = ['BrakePlanner', 'BRAKE_QP_CACHE', 'BRAKE_ROW_SLACK_M', 'BRAKE_INPUT_BLOCK']
 
@@ -102,16 +103,21 @@ class BrakePlanner:
         p, allp = self.problem, self.pairs.index
         hb = self.steps(x)
         straight = braking_plan(x, hb, p.u_max, p.dt)
-        lin = rollout(x, straight, p.dt)[:, 1:, :3]
+        traj = rollout(x, straight, p.dt)
+        lin = traj[:, 1:, :3]
         pos = x[:, :3]
         dist = np.linalg.norm(pos[allp[:, 0]] - pos[allp[:, 1]], axis=1)
-        pr = np.flatnonzero(dist <= self.pairs.need + 2 * hb * p.dt * p.v_max)
+        pr = np.flatnonzero(dist <= tick.planning_need + 2 * hb * p.dt * p.v_max)
         dp = lin[allp[pr, 0]] - lin[allp[pr, 1]]
         nrm = np.linalg.norm(dp, axis=-1, keepdims=True)
         normals = np.where(nrm > 1e-9, dp / np.maximum(nrm, 1e-12), self.pairs.tilt_dirs[pr][:, None, :])
-        gap = (nrm[..., 0] - tick.required()[pr][:, None]).min(axis=1, initial=np.inf)   # closest approach less required
+        # closest approach over the straight stop, in continuous time, less the required distance
+        gap = pair_margins_over_steps(traj, straight, allp[pr, 0], allp[pr, 1], tick.required()[pr],
+                                      p.dt).min(axis=1, initial=np.inf)
+        clear = (p.domain.clearance_over_step(traj[:, :-1, :3], traj[:, :-1, 3:], straight, p.dt)
+                 - p.radii[:, None]).min(axis=1, initial=np.inf)
 
-        steer = self.straight_unsafe(lin, pr, gap)
+        steer = self.straight_unsafe(pr, gap, clear)
         if not steer.any():
             return clamp_norm(straight, p.u_max)[0]          # exactly ||u|| <= u_max, as the plant enforces it
         geom = (pr, normals, gap, lin, straight)
@@ -144,17 +150,17 @@ class BrakePlanner:
             self._qps.pop(next(iter(self._qps)))
         return qp
 
-    def straight_unsafe(self, lin: np.ndarray, pr: np.ndarray, gap: np.ndarray) -> np.ndarray:
-        """Drones (N,) bool that straight braking, positions ``lin`` (N, hb, 3) [m], leaves unsafe: in a
-        pair of ``pr`` (indices into all pairs) whose closest approach less its required distance,
-        ``gap`` (len(pr),) [m], is negative, or outside the airspace.
+    def straight_unsafe(self, pr: np.ndarray, gap: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+        """Drones (N,) bool that straight braking leaves unsafe: in a pair of ``pr`` (indices into all pairs)
+        whose closest approach less its required distance, ``gap`` (len(pr),) [m], is negative, or whose
+        ball's least clearance less r_k, ``clearance`` (N,) [m], is (both over the stop in continuous time).
         """
         i, j = self.pairs.index[pr, 0], self.pairs.index[pr, 1]
         close = gap < -SEPARATION_TOL_M
         bad = np.zeros(self.problem.n, bool)
         bad[i[close]] = True
         bad[j[close]] = True
-        bad |= (self.problem.domain.clearance(lin) - self.problem.radii[:, None]).min(axis=1) < -SEPARATION_TOL_M
+        bad |= clearance < -SEPARATION_TOL_M
         return bad
 
     def _subset(self, x, hb, steer, geom, tick, accept):
@@ -172,7 +178,7 @@ class BrakePlanner:
         index = np.full(p.n, -1)
         index[sub] = np.arange(sub.size)
         i, j = self.pairs.index[pr, 0], self.pairs.index[pr, 1]
-        need = tick.required()[pr]
+        need = tick.planning_need[pr]                       # what the QP's rows ask (the checks: tick.required())
         near = gap < BRAKE_ROW_SLACK_M
         inner = steer[i] & steer[j]
         # k steering, l fixed: n . p_k >= need + n . p_l (n oriented from l to k)
@@ -201,8 +207,7 @@ class BrakePlanner:
             return tick.check(x_inv, full(u, straight_inv, sub_inv), pairs=can_fail, drones=involved).ok
 
         for rows_in, rows_obs in ((near[inner], obs_near), (slice(None), slice(None))):
-            sol = qp.solve(xs, xs[:, :3], pin[rows_in], normals[inner][rows_in],
-                           None if tick.relaxed_need is None else need[inner][rows_in], frozen, accept=safe,
+            sol = qp.solve(xs, xs[:, :3], pin[rows_in], normals[inner][rows_in], need[inner][rows_in], frozen, accept=safe,
                            obstacles=(obs_k[rows_obs], obs_n[rows_obs], obs_b[rows_obs]))
             if sol.inputs is None:
                 return None

@@ -140,6 +140,11 @@ class Tick:
     relaxed_need : array (P,) or None
         Required distance of every pair this tick where some pairs may not be held to
         r_k + r_l (a frozen drone already closer: held to its current distance), else None.
+        What the checks hold the plans to.
+    planning_need : array (P,)
+        The distance the solvers plan every pair at [m]: r_k + r_l plus the problem's
+        separation margin, or less for a pair already closer (held to its current distance,
+        never below the required one), so the problem stays feasible from where the drones are.
     kept : array
         Indices into all pairs kept after pruning (:meth:`.pairs.PairGeometry.kept`).
     deadline_s : float or None
@@ -156,6 +161,7 @@ class Tick:
     goals: np.ndarray
     frozen: np.ndarray
     relaxed_need: np.ndarray | None
+    planning_need: np.ndarray
     kept: np.ndarray
     deadline_s: float | None
     counters: Counter

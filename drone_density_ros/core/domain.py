@@ -54,6 +54,18 @@ class Domain:
         """Whether B_radius(p) subset Omega for each row p of ``points`` (shape (..., 3))."""
         return self.clearance(points) >= np.asarray(radius, dtype=float) - tol
 
+    def clearance_over_step(self, p0: np.ndarray, v0: np.ndarray, accel: np.ndarray, duration: float) -> np.ndarray:
+        """The smallest clearance [m] of p(t) = p0 + v0 t + accel t^2 / 2 over t in [0, ``duration``] [s],
+        exactly (continuous time between control steps; :mod:`.segments`), for (..., 3) arrays.
+        """
+        raise NotImplementedError
+
+    def project_inside(self, points: np.ndarray, clearance: float | np.ndarray) -> np.ndarray:
+        """The nearest points [m] of (N, 3) ``points`` with at least ``clearance`` [m] (a number, or one per
+        point) from the boundary; points already there unchanged.
+        """
+        raise NotImplementedError
+
     def admissible_centres(self, radius: float) -> Domain:
         """The region Omega ⊖ B_r of centres whose ball of radius ``radius`` [m] fits inside.
 
@@ -144,6 +156,22 @@ class Box(Domain):
         p = np.asarray(points, dtype=float)
         return np.minimum(p - self.lo, self.hi - p).min(axis=-1)
 
+    def clearance_over_step(self, p0: np.ndarray, v0: np.ndarray, accel: np.ndarray, duration: float) -> np.ndarray:
+        """Exact smallest clearance over a step (see :meth:`Domain.clearance_over_step`): each coordinate is a
+        parabola, whose extremes over [0, T] are at t = 0, t = T or its vertex t = -v0 / a.
+        """
+        p0, v0, a = (np.asarray(x, float) for x in (p0, v0, accel))
+        with np.errstate(divide='ignore', invalid='ignore'):
+            tv = np.where(a != 0.0, -v0 / np.where(a != 0.0, a, 1.0), 0.0)
+        tv = np.clip(tv, 0.0, duration)
+        ends = (p0, p0 + v0 * duration + 0.5 * a * duration * duration, p0 + v0 * tv + 0.5 * a * tv * tv)
+        return np.min([np.minimum(q - self.lo, self.hi - q).min(axis=-1) for q in ends], axis=0)
+
+    def project_inside(self, points: np.ndarray, clearance: float) -> np.ndarray:
+        """Clip each coordinate into [lower + clearance, upper - clearance]."""
+        c = np.asarray(clearance, float)[..., None]
+        return np.clip(np.asarray(points, float), self.lo + c, self.hi - c)
+
     def admissible_centres(self, radius: float) -> Box:
         """The box shrunk by ``radius`` on every side: r <= p - lower <= L - r per axis."""
         if np.any(self.sides <= 2.0 * radius):
@@ -210,6 +238,24 @@ class Sphere(Domain):
         """R - ||p - c|| [m]: B_r(p) inside exactly when ||p - c|| <= R - r."""
         p = np.asarray(points, dtype=float)
         return self.radius - np.linalg.norm(p - self.center, axis=-1)
+
+    def clearance_over_step(self, p0: np.ndarray, v0: np.ndarray, accel: np.ndarray, duration: float) -> np.ndarray:
+        """Exact smallest clearance over a step (see :meth:`Domain.clearance_over_step`): R less the largest
+        distance from the centre, :func:`.segments.norm_extremes`.
+        """
+        from .segments import norm_extremes
+
+        p0 = np.asarray(p0, float)
+        _, far = norm_extremes(p0 - self.center, v0, accel, duration)
+        return self.radius - far.reshape(p0.shape[:-1])
+
+    def project_inside(self, points: np.ndarray, clearance: float) -> np.ndarray:
+        """Pull points radially to at most R - clearance from the centre."""
+        p = np.asarray(points, float)
+        d = p - self.center
+        norm = np.linalg.norm(d, axis=-1, keepdims=True)
+        reach = self.radius - np.asarray(clearance, float)[..., None]
+        return np.where(norm > reach, self.center + d * (reach / np.maximum(norm, 1e-300)), p)
 
     def admissible_centres(self, radius: float) -> Sphere:
         """The concentric sphere of radius R - r."""

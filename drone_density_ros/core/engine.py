@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .dynamics import DoubleIntegrator
-from .metrics import ProgressTracker, classify, goal_distances, trajectory_metrics
+from .metrics import ClosedLoopMargins, ProgressTracker, classify, closed_loop_margins, goal_distances, trajectory_metrics
 from .controller import Controller, MPCResult, make_controller
-from .safety import min_separation, violations
+from .safety import min_separation
 from .scenario import Scenario
 
 __all__ = ['Engine', 'RunResult', 'simulate', 'SUMMARY_KEYS']
@@ -52,8 +52,12 @@ class RunResult:
         sample was not observed: the bring-up's supervisor missed a drone's state).
     goal_distance_m : array (T+1, N)
         Distance of each drone to its goal [m].
+    margins : ClosedLoopMargins
+        Separation and airspace margins at the samples and over every step in continuous time
+        (:func:`.metrics.closed_loop_margins`).
     violations : list of (tick, k, l, depth_m)
-        Separation violations of the closed loop (should be empty).
+        Separation violations of the closed loop in continuous time, at any time of step
+        ``tick`` (should be empty); ``margins.airspace_violations`` likewise for the airspace.
     clamps : dict
         How often the plant clamped the input or the speed (should be zero).
     wall_time_s : float
@@ -77,6 +81,11 @@ class RunResult:
     clamps: dict
     wall_time_s: float
     plans: list = field(default_factory=list)
+    margins: ClosedLoopMargins | None = None
+
+    def _min(self, name: str):
+        values = getattr(self.margins, name) if self.margins is not None else np.zeros(0)
+        return float(np.nanmin(values)) if values.size and not np.all(np.isnan(values)) else None
 
     def summary(self) -> dict:
         """The run's summary (the keys of ``simulate --json``)."""
@@ -92,7 +101,12 @@ class RunResult:
             'sim_time_s': float(self.times[-1]), 'time_to_goal_s': reached_at,
             'min_separation_m': float(np.nanmin(self.min_separation_m)) if sc.n > 1 else None,   # NaN: not observed
             'min_separation_margin_m': float(np.nanmin(self.min_margin_m)) if sc.n > 1 else None,
-            'violations': len(self.violations), 'fallbacks': int(sum(fb.values())), 'fallback_kinds': dict(fb),
+            # continuous time: between the samples, from the inputs the plant applied
+            'min_separation_margin_ct_m': self._min('separation_ct_m') if sc.n > 1 else None,
+            'min_clearance_margin_m': self._min('clearance_m'), 'min_clearance_margin_ct_m': self._min('clearance_ct_m'),
+            'violations': len(self.violations),
+            'airspace_violations': len(self.margins.airspace_violations) if self.margins is not None else 0,
+            'fallbacks': int(sum(fb.values())), 'fallback_kinds': dict(fb),
             'statuses': dict(counts),
             'step_ms_median': float(np.median(step_ms)) if step_ms.size else 0.0,
             'step_ms_p95': float(np.percentile(step_ms, 95)) if step_ms.size else 0.0,
@@ -112,6 +126,10 @@ class RunResult:
         np.savez_compressed(path, times=self.times, states=self.states, inputs=self.inputs, step_s=self.step_s,
                             iterations=self.iterations, pairs_kept=self.pairs_kept, min_separation_m=self.min_separation_m,
                             min_margin_m=self.min_margin_m, goal_distance_m=self.goal_distance_m,
+                            **({} if self.margins is None else {
+                                'min_margin_ct_m': self.margins.separation_ct_m,
+                                'min_clearance_m': self.margins.clearance_m,
+                                'min_clearance_ct_m': self.margins.clearance_ct_m}),
                             statuses=np.array(self.statuses), fallbacks=np.array(self.fallbacks),
                             radii=self.scenario.radii, goals=self.scenario.goals)
 
@@ -163,7 +181,7 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
     eng = Engine(scenario, controller)
     sc = scenario
     states, inputs, step_s, statuses, fallbacks, iters, kept, plans = [eng.state.copy()], [], [], [], [], [], [], []
-    viol, clamps = [], Counter(accel=0, speed=0)
+    clamps = Counter(accel=0, speed=0)
     t_start = time.perf_counter()
     outcome = eng.outcome()
     while outcome is None:
@@ -180,16 +198,17 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
         kept.append(res.pairs_kept)
         if keep_plans:
             plans.append(res.plan_states[:, :, :3])
-        viol += [(eng.tick, k, l, depth) for k, l, depth in violations(eng.state[:, :3], sc.radii)]
         if on_tick is not None:
             on_tick(eng, res)
         outcome = eng.outcome()
     st = np.array(states)
+    u = np.array(inputs).reshape(-1, sc.n, 3)
     seps = [min_separation(s[:, :3], sc.radii) for s in st]
+    margins = closed_loop_margins(st, u, sc.radii, sc.domain, sc.dt, u_max=sc.u_max)
     return RunResult(
         scenario=sc, outcome=outcome, times=np.arange(len(st)) * sc.dt, states=st,
-        inputs=np.array(inputs).reshape(-1, sc.n, 3), step_s=np.array(step_s), statuses=statuses, fallbacks=fallbacks,
+        inputs=u, step_s=np.array(step_s), statuses=statuses, fallbacks=fallbacks,
         iterations=np.array(iters), pairs_kept=np.array(kept),
         min_separation_m=np.array([s[0] for s in seps]), min_margin_m=np.array([s[1] for s in seps]),
-        goal_distance_m=goal_distances(st[:, :, :3], sc.goals), violations=viol, clamps=dict(clamps),
-        wall_time_s=time.perf_counter() - t_start, plans=plans)
+        goal_distance_m=goal_distances(st[:, :, :3], sc.goals), violations=margins.pair_violations,
+        clamps=dict(clamps), wall_time_s=time.perf_counter() - t_start, plans=plans, margins=margins)

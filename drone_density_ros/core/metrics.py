@@ -19,13 +19,16 @@ Definitions (all times are *simulated* seconds, never wall-clock):
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
+from .dynamics import clamp_norm
+from .safety import step_margins
 from .scenario import RunSettings
 
 __all__ = ['OUTCOMES', 'INFEASIBLE_TICKS', 'stale_drones', 'goal_distances', 'is_reached', 'ProgressTracker', 'classify',
-           'jerk_series', 'trajectory_metrics']
+           'jerk_series', 'trajectory_metrics', 'ClosedLoopMargins', 'closed_loop_margins']
 
 OUTCOMES = ('reached', 'deadlock', 'infeasible', 'time_limit')
 INFEASIBLE_TICKS = 10
@@ -152,3 +155,68 @@ def trajectory_metrics(positions: np.ndarray, radii: np.ndarray, dt: float) -> d
     out['jerk_integral_m2ps5'] = float((jn ** 2).sum() * dt)
     out['jerk_mean_mps3'] = float(jn.mean()) if jn.size else 0.0
     return out
+
+
+@dataclass
+class ClosedLoopMargins:
+    """Separation and airspace of a closed-loop trajectory, at the samples and in continuous time.
+
+    Attributes
+    ----------
+    separation_m, clearance_m : array (T+1,)
+        Smallest pair margin ||p_k - p_l|| - (r_k + r_l) and ball clearance - r_k at each
+        sample [m] (NaN where a sample was not observed).
+    separation_ct_m, clearance_ct_m : array (T,)
+        The same over each whole step between samples (continuous time) [m].
+    pair_violations : list of (step, k, l, depth_m)
+        Pairs closer than r_k + r_l during step ``step`` (from sample step - 1 to step).
+    airspace_violations : list of (step, k, depth_m)
+        Safety balls leaving the airspace during a step.
+    """
+
+    separation_m: np.ndarray
+    separation_ct_m: np.ndarray
+    clearance_m: np.ndarray
+    clearance_ct_m: np.ndarray
+    pair_violations: list
+    airspace_violations: list
+
+
+def closed_loop_margins(states: np.ndarray, inputs: np.ndarray | None, radii: np.ndarray, domain, dt: float,
+                        u_max: float | None = None, observed: np.ndarray | None = None) -> ClosedLoopMargins:
+    """:class:`ClosedLoopMargins` of states (T+1, N, 6) [m, m/s] under ``inputs`` (T, N, 3) [m/s^2].
+
+    The input of each step is what the plant applied: the commanded one clamped to ``u_max``
+    (as :class:`.dynamics.DoubleIntegrator` does) or, with ``inputs`` None, the constant
+    acceleration between the samples, (v_{k+1} - v_k) / dt (exact when the plant held one
+    input over the step, an average otherwise). ``observed`` (T+1,) bool marks samples whose
+    states were all seen (the bring-up's supervisor may miss some): steps touching another
+    are NaN and count no violation. :func:`.safety.step_margins` on every step.
+    """
+    st = np.asarray(states, float)
+    t_steps = len(st) - 1
+    ok = np.ones(len(st), bool) if observed is None else np.asarray(observed, bool)
+    if inputs is None:
+        acc = (st[1:, :, 3:] - st[:-1, :, 3:]) / dt
+    else:
+        acc = np.asarray(inputs, float).reshape(t_steps, -1, 3)
+        if u_max is not None:
+            acc = clamp_norm(acc, u_max * (1.0 + 1e-9))[0]
+    nan = float('nan')
+    sep, clear = np.full(len(st), nan), np.full(len(st), nan)
+    sep_ct, clear_ct = np.full(t_steps, nan), np.full(t_steps, nan)
+    pairs, air = [], []
+    if len(st) and ok[0]:
+        first = step_margins(st[0], np.zeros_like(st[0, :, 3:]), st[0], radii, domain, dt)
+        sep[0], clear[0] = first.separation_m, first.clearance_m
+    for k in range(t_steps):
+        if not ok[k + 1]:
+            continue
+        m = step_margins(st[k], acc[k], st[k + 1], radii, domain, dt)
+        sep[k + 1], clear[k + 1] = m.separation_m, m.clearance_m
+        if not ok[k]:
+            continue
+        sep_ct[k], clear_ct[k] = m.separation_ct_m, m.clearance_ct_m
+        pairs += [(k + 1, a, b, d) for a, b, d in m.pair_violations]
+        air += [(k + 1, a, d) for a, d in m.airspace_violations]
+    return ClosedLoopMargins(sep, sep_ct, clear, clear_ct, pairs, air)

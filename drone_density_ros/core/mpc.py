@@ -117,9 +117,11 @@ class JointMPC:
         return x, g
 
     def kept_pairs(self, states: np.ndarray) -> np.ndarray:
-        """Indices into all pairs that can come within r_k + r_l during the horizon (:meth:`.pairs.PairGeometry.kept`)."""
+        """Indices into all pairs that can come within their planning distance (r_k + r_l + the separation margin)
+        during the horizon (:meth:`.pairs.PairGeometry.kept`).
+        """
         p = self.problem
-        return self.pairs.kept(states, p.horizon, p.dt, p.u_max)
+        return self.pairs.kept(states, p.horizon, p.dt, p.u_max, p.separation_margin_m)
 
     def _guess(self, x: np.ndarray) -> np.ndarray:
         """Warm start: the previous plan shifted by one step (padded with braking), else a braking step."""
@@ -135,20 +137,25 @@ class JointMPC:
         """The :class:`~.controller.Tick` of a call (validated states and goals, frozen drones at rest)."""
         x, g = self._check_inputs(states, goals)
         frz = np.zeros(self.n, bool) if frozen is None else np.asarray(frozen, bool).reshape(self.n)
-        relaxed = None
         if frz.any():
             x = x.copy()
             g = g.copy()
             x[frz, 3:] = 0.0
             g[frz] = x[frz, :3]
-            # A drone frozen where it was last seen may already be closer to a moving one than r_k + r_l (the
-            # others planned with it moving on): hold such pairs to their current distance, never closer.
-            i, j = self.pairs.index[:, 0], self.pairs.index[:, 1]
-            dist = np.linalg.norm(x[i, :3] - x[j, :3], axis=1)
-            touch = (frz[i] | frz[j]) & (dist < self.pairs.need)
-            if touch.any():
-                relaxed = np.where(touch, np.maximum(dist - 2 * SEPARATION_TOL_M, 0.0), self.pairs.need)
-        return Tick(self.problem, self.pairs, x, g, frz, relaxed, self.kept_pairs(x), deadline_s, self.counters)
+        i, j = self.pairs.index[:, 0], self.pairs.index[:, 1]
+        dist = np.linalg.norm(x[i, :3] - x[j, :3], axis=1)
+        relaxed = None
+        # A drone frozen where it was last seen may already be closer to a moving one than r_k + r_l (the
+        # others planned with it moving on): hold such pairs to their current distance, never closer.
+        touch = (frz[i] | frz[j]) & (dist < self.pairs.need)
+        if touch.any():
+            relaxed = np.where(touch, np.maximum(dist - 2 * SEPARATION_TOL_M, 0.0), self.pairs.need)
+        required = self.pairs.need if relaxed is None else relaxed
+        # Plan every pair at r_k + r_l + margin, or at its current distance when it is already closer (a fallback
+        # may leave it there): the problem then stays feasible from here; the checks hold it to ``required``.
+        planning = self.pairs.need + self.problem.separation_margin_m
+        planning = np.where(dist < planning, np.maximum(required, dist - 2 * SEPARATION_TOL_M), planning)
+        return Tick(self.problem, self.pairs, x, g, frz, relaxed, planning, self.kept_pairs(x), deadline_s, self.counters)
 
     # -- the tick ------------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None,

@@ -38,8 +38,8 @@ class PairGeometry:
     def __len__(self) -> int:
         return len(self.index)
 
-    def kept(self, states: np.ndarray, horizon: int, dt: float, u_max: float) -> np.ndarray:
-        """Indices into all pairs that can come within r_k + r_l during ``horizon`` steps of ``dt`` [s].
+    def kept(self, states: np.ndarray, horizon: int, dt: float, u_max: float, margin_m: float = 0.0) -> np.ndarray:
+        """Indices into all pairs that can come within r_k + r_l + ``margin_m`` during ``horizon`` steps of ``dt`` [s].
 
         Under ||u|| <= u_max a drone stays within u_max (h dt)^2 / 2 of its free flight
         p + h dt v at step h (Section 3.1: p(h) - p_free(h) = dt^2 sum_j (h - j - 1/2) u_j), so
@@ -53,14 +53,16 @@ class PairGeometry:
         i, j = self.index[:, 0], self.index[:, 1]
         hdt = dt * np.arange(1, horizon + 1)
         rel = x[i, None, :3] - x[j, None, :3] + hdt[None, :, None] * (x[i, None, 3:] - x[j, None, 3:])
-        gap = np.linalg.norm(rel, axis=-1) - u_max * hdt[None, :] ** 2 - self.need[:, None]
+        gap = np.linalg.norm(rel, axis=-1) - u_max * hdt[None, :] ** 2 - self.need[:, None] - margin_m
         return np.flatnonzero(gap.min(axis=1, initial=np.inf) <= 1e-9)
 
-    def normals(self, plan_positions: np.ndarray, pair_idx: np.ndarray, symmetry_break: float) -> np.ndarray:
+    def normals(self, plan_positions: np.ndarray, pair_idx: np.ndarray, symmetry_break: float,
+                need: np.ndarray | None = None) -> np.ndarray:
         """Unit separation normals (P, H, 3) around planned positions (N, H, 3) [m], tilted for the symmetry break.
 
         n = (p_hat_k - p_hat_l) / ||.||, rotated toward the pair's fixed seeded direction
-        e (made perpendicular to n) by alpha = min(symmetry_break, acos(d / ||dp_hat||)) [rad],
+        e (made perpendicular to n) by alpha = min(symmetry_break, acos(d / ||dp_hat||)) [rad]
+        (d: ``need`` (P,), the distance the pairs are planned at, default r_k + r_l),
         so the linearisation point stays feasible. Any unit normal keeps the half-space
         n . (p_k - p_l) >= d inside the true separation constraint ||p_k - p_l|| >= d
         (Cauchy-Schwarz).
@@ -74,7 +76,7 @@ class PairGeometry:
             e = w - np.sum(w * n, axis=-1, keepdims=True) * n
             e_norm = np.linalg.norm(e, axis=-1, keepdims=True)
             e = np.where(e_norm > 1e-9, e / np.maximum(e_norm, 1e-12), 0.0)
-            need = self.need[pair_idx][:, None, None]
+            need = (self.need[pair_idx] if need is None else np.asarray(need, float))[:, None, None]
             alpha = np.minimum(symmetry_break, np.arccos(np.clip(need / np.maximum(dist, 1e-12), 0.0, 1.0)))
             n = np.cos(alpha) * n + np.sin(alpha) * e
             n /= np.linalg.norm(n, axis=-1, keepdims=True)

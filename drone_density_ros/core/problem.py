@@ -10,8 +10,11 @@ problem (the braking QP: another horizon, other weights, terminal rest, a subset
 
 Cost (Section 3.2): sum_k [ sum_{h=1..H} q_position ||p_k(h) - g_k||^2 + q_velocity ||v_k(h)||^2
 + sum_{h=0..H-1} r_input ||u_k(h)||^2 ] + q_terminal ||p_k(H) - g_k||^2.
-Constraints: ||p_k(h) - p_l(h)|| >= r_k + r_l, ||u|| <= u_max, ||v|| <= v_max (2-norms), the
-safety ball B_{r_k}(p_k(h)) inside the airspace, and optionally v_k(H) = 0.
+Constraints: ||p_k(h) - p_l(h)|| >= r_k + r_l + m_sep, ||u|| <= u_max, ||v|| <= v_max (2-norms),
+the ball of radius r_k + m_air around p_k(h) inside the airspace, and optionally v_k(H) = 0. The
+margins m_sep and m_air are what the samples need so that the true constraints (m = 0) hold
+in continuous time between them (:mod:`.segments`); the plans are checked against the true
+constraints (:func:`.safety.check_plan`).
 """
 
 from __future__ import annotations
@@ -23,8 +26,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from .domain import Domain
+from .segments import airspace_margin_m, separation_margin_m
 
-__all__ = ['MPCProblem']
+__all__ = ['MPCProblem', 'resolve_margins']
+
+
+def resolve_margins(radii, v_max: float, u_max: float, dt: float, settings) -> tuple[float, float]:
+    """(separation margin, airspace margin) [m] of :class:`~.scenario.MPCSettings`: its numbers, or for
+    ``'auto'`` the continuous-time margins of :mod:`.segments` (separation for the smallest pair distance
+    2 min r_k, airspace U dt^2 / 8): the planned samples then keep the true constraints between steps.
+    """
+    r = np.asarray(radii, dtype=float).reshape(-1)
+    sep, air = settings.separation_margin_m, settings.airspace_margin_m
+    if sep == 'auto':
+        sep = separation_margin_m(2.0 * float(r.min()), v_max, u_max, dt) if r.size else 0.0
+    if air == 'auto':
+        air = airspace_margin_m(u_max, dt)
+    for name, value in (('mpc.separation_margin_m', sep), ('mpc.airspace_margin_m', air)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name}: must be 'auto' or a non-negative number, got {value!r}")
+    return float(sep), float(air)
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,8 +56,7 @@ class MPCProblem:
     Attributes
     ----------
     radii : array (N,)
-        Planning radii r_k [m] (read-only): the scenario's safety radii plus half of
-        ``mpc.separation_margin_m`` (:meth:`from_scenario`), so pairs keep r_k + r_l + margin.
+        Safety radii r_k [m] (read-only): what the true constraints and the checks use.
     domain : Domain
         The airspace [m; world frame].
     horizon : int
@@ -49,6 +70,9 @@ class MPCProblem:
         position weight (paper: 6, 1, 1, 0).
     terminal_rest : bool
         Add v_k(H) = 0 (recursive feasibility).
+    separation_margin_m, airspace_margin_m : float
+        What the solvers add at the samples [m]: pairs r_k + r_l + separation margin, balls of
+        radius r_k + airspace margin (:func:`resolve_margins`; 0 = the paper's problem).
     """
 
     radii: np.ndarray
@@ -62,6 +86,8 @@ class MPCProblem:
     r_input: float = 1.0
     q_terminal: float = 0.0
     terminal_rest: bool = False
+    separation_margin_m: float = 0.0
+    airspace_margin_m: float = 0.0
 
     def __post_init__(self):
         radii = np.array(self.radii, dtype=float).reshape(-1)
@@ -79,7 +105,7 @@ class MPCProblem:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'{name}: must be a positive finite number, got {value}')
             object.__setattr__(self, name, value)
-        for name in ('q_position', 'q_velocity', 'q_terminal', 'r_input'):
+        for name in ('q_position', 'q_velocity', 'q_terminal', 'r_input', 'separation_margin_m', 'airspace_margin_m'):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f'mpc.{name}: must be a non-negative finite number, got {value}')
@@ -90,6 +116,16 @@ class MPCProblem:
     def n(self) -> int:
         """Number of drones N."""
         return int(self.radii.size)
+
+    @property
+    def planning_radii(self) -> np.ndarray:
+        """r_k + airspace margin [m]: the radii of the solvers' airspace rows."""
+        return self.radii + self.airspace_margin_m
+
+    def pair_need(self, pairs: np.ndarray) -> np.ndarray:
+        """r_k + r_l + separation margin [m] of pairs (P, 2): the solvers' default separation rows."""
+        pairs = np.asarray(pairs, int).reshape(-1, 2)
+        return self.radii[pairs[:, 0]] + self.radii[pairs[:, 1]] + self.separation_margin_m
 
     @property
     def weights(self) -> tuple[float, float, float, float]:
@@ -108,18 +144,14 @@ class MPCProblem:
 
     @classmethod
     def from_settings(cls, radii, domain: Domain, v_max: float, u_max: float, dt: float, settings) -> MPCProblem:
-        """The problem for safety radii [m], an airspace, limits, dt [s] and :class:`~.scenario.MPCSettings`.
-
-        The planning radii are ``radii + separation_margin_m / 2``: every pair keeps the margin
-        at the steps, every ball half of it from the boundary.
+        """The problem for safety radii [m], an airspace, limits, dt [s] and :class:`~.scenario.MPCSettings`
+        (margins resolved by :func:`resolve_margins`).
         """
-        margin = float(settings.separation_margin_m)
-        if not (math.isfinite(margin) and margin >= 0):
-            raise ValueError(f'mpc.separation_margin_m: must be a non-negative number, got {margin}')
         r = np.asarray(radii, dtype=float).reshape(-1)
         if r.size and not (np.all(np.isfinite(r)) and np.all(r > 0)):
             raise ValueError('radii: every safety radius must be a positive finite number')
-        return cls(radii=r + 0.5 * margin, domain=domain, horizon=settings.horizon, dt=dt,
+        sep, air = resolve_margins(r, v_max, u_max, dt, settings)
+        return cls(radii=r, domain=domain, horizon=settings.horizon, dt=dt,
                    v_max=v_max, u_max=u_max, q_position=settings.q_position, q_velocity=settings.q_velocity,
                    r_input=settings.r_input, q_terminal=settings.q_terminal,
-                   terminal_rest=settings.terminal == 'rest')
+                   terminal_rest=settings.terminal == 'rest', separation_margin_m=sep, airspace_margin_m=air)

@@ -35,6 +35,7 @@ import numpy as np
 
 from .bounds import DELTA3, ball_volume, packing_number
 from .domain import Domain, domain_from_dict
+from .problem import resolve_margins
 from .registry import BACKENDS, SAFETY_FILTERS
 from .config_checks import (ConfigError, expect_choice, expect_int, expect_mapping,
                          expect_number, expect_str, expect_vector, reject_unknown)
@@ -83,13 +84,20 @@ class MPCSettings:
         ``max_sqp_iterations``). The tangent half-spaces then differ from the converged ones
         by O(tolerance^2 / (r_k + r_l)); safety does not depend on it (every plan is checked
         against the true constraints).
-    separation_margin_m : float
-        Extra distance every planned pair keeps at the control steps, and every safety ball
-        from the airspace boundary (half of it) [m]. The paper's constraints hold at the steps
-        t = k dt only; between steps two drones can dip closer by up to
-        :func:`.safety.intersample_dip_bound_m` (about 2.3 cm for r = 1, V = 2.5, U = 3,
-        dt = 0.1 s). 0 (default) is the paper's problem; that bound makes separation hold in
-        continuous time.
+    separation_margin_m : float or 'auto'
+        Extra distance every planned pair keeps at the control steps [m]. The paper's
+        constraints hold at the steps t = k dt only; between steps two drones can come closer.
+        ``'auto'`` (default): the margin that makes the samples' separation hold in continuous
+        time, sqrt((2 r_min + U dt^2/4)^2 + (V dt)^2) - 2 r_min (:mod:`.segments`; 2.3 cm for
+        r = 1 m, V = 2.5 m/s, U = 3 m/s^2, dt = 0.1 s); 0 is the paper's problem. Whatever the
+        margin, every applied plan is checked against the true constraints in continuous time
+        (:func:`.safety.check_plan`): the margin decides how often a plan passes, not safety.
+        Starts and goals must be this much farther apart than r_i + r_j.
+    airspace_margin_m : float or 'auto'
+        Extra clearance every planned safety ball keeps from the airspace boundary at the
+        steps [m]. ``'auto'`` (default): U dt^2 / 8, which keeps the ball inside a convex
+        airspace in continuous time (3.75 mm for U = 3 m/s^2, dt = 0.1 s); 0: the paper's
+        problem. Starts and goals need a clearance of r + this margin.
     symmetry_break : float
         Breaks the saddle of symmetric swaps deterministically (the paper's code adds an
         unseeded random 0.05 m/s^2 nudge instead): the largest tilt [rad] of the linearised
@@ -118,7 +126,8 @@ class MPCSettings:
     solver: str = 'fast'
     max_sqp_iterations: int = 2
     sqp_tolerance_m: float = 0.05
-    separation_margin_m: float = 0.0
+    separation_margin_m: float | str = 'auto'
+    airspace_margin_m: float | str = 'auto'
     symmetry_break: float = 0.1
     seed: int = 0
     safety_filter: str = 'braking'
@@ -259,7 +268,8 @@ _MPC_CHECKS = {
     'solver': lambda v, f: BACKENDS.check(v, f),
     'max_sqp_iterations': lambda v, f: expect_int(v, f, minimum=1, maximum=50),
     'sqp_tolerance_m': lambda v, f: expect_number(v, f, nonnegative=True),
-    'separation_margin_m': lambda v, f: expect_number(v, f, nonnegative=True),
+    'separation_margin_m': lambda v, f: v if v == 'auto' else expect_number(v, f, nonnegative=True, maximum=100.0),
+    'airspace_margin_m': lambda v, f: v if v == 'auto' else expect_number(v, f, nonnegative=True, maximum=100.0),
     'symmetry_break': lambda v, f: expect_number(v, f, nonnegative=True),
     'seed': lambda v, f: expect_int(v, f, minimum=0),
     'safety_filter': lambda v, f: SAFETY_FILTERS.check(_filter_name(v), f),
@@ -296,8 +306,12 @@ def scenario_from_dict(data: Any) -> Scenario:
     dt = expect_number(data.get('dt', 0.1), 'dt', positive=True, maximum=10.0)
     mpc = _dataclass_from(data.get('mpc'), MPCSettings, 'mpc', _MPC_CHECKS)
     run = _dataclass_from(data.get('run'), RunSettings, 'run', _RUN_CHECKS)
-    drones = _parse_drones(data['drones'], domain)
-    validate_drones(domain, drones)
+
+    def margins(radii) -> tuple[float, float]:          # what the controller keeps at the steps (MPCSettings)
+        return resolve_margins(radii, v_max, u_max, dt, mpc)
+
+    drones = _parse_drones(data['drones'], domain, margins)
+    validate_drones(domain, drones, *margins([d.radius for d in drones]))
     return Scenario(name=name, domain=domain, drones=drones, v_max=v_max, u_max=u_max, dt=dt,
                     mpc=mpc, run=run, description=description)
 
@@ -305,7 +319,10 @@ def scenario_from_dict(data: Any) -> Scenario:
 _GEN_KEYS = {'count', 'radius', 'radii', 'generator', 'seed', 'margin_m', 'min_travel_m'}
 
 
-def _parse_drones(spec: Any, domain: Domain) -> tuple[DroneSpec, ...]:
+def _parse_drones(spec: Any, domain: Domain, margins) -> tuple[DroneSpec, ...]:
+    """The drones of ``spec`` (a list, or a generator's settings); ``margins(radii) -> (separation, clearance)``
+    [m] are the controller's margins a generated population is placed with.
+    """
     if isinstance(spec, list):
         if not spec:
             raise ConfigError('drones', 'the list is empty: at least one drone is required')
@@ -341,7 +358,9 @@ def _parse_drones(spec: Any, domain: Domain) -> tuple[DroneSpec, ...]:
     margin = expect_number(spec.get('margin_m', 0.1), 'drones.margin_m', nonnegative=True)
     min_travel = expect_number(spec.get('min_travel_m', 1.0), 'drones.min_travel_m', nonnegative=True)
     check_packing_bound(domain, radii, 'drones.count')
-    starts, goals = generate_drones(generator, domain, radii, seed, margin_m=margin, min_travel_m=min_travel)
+    sep, clear = margins(radii)
+    starts, goals = generate_drones(generator, domain, radii, seed, margin_m=max(margin, sep), min_travel_m=min_travel,
+                                    clearance_margin_m=clear)
     return tuple(DroneSpec(float(r), tuple(map(float, s)), tuple(map(float, g))) for r, s, g in zip(radii, starts, goals))
 
 
@@ -358,28 +377,51 @@ def check_packing_bound(domain: Domain, radii: np.ndarray, field_name: str) -> N
             f'at most N <= {math.floor(bound)} (delta3|Omega|/V(B_r) = {bound:.2f}) fit'))
 
 
-def validate_drones(domain: Domain, drones: tuple[DroneSpec, ...]) -> None:
-    """Every start and goal ball inside the domain; starts (and goals) pairwise >= r_i + r_j."""
+def validate_drones(domain: Domain, drones: tuple[DroneSpec, ...], separation_margin_m: float = 0.0,
+                    clearance_margin_m: float = 0.0) -> None:
+    """Every start and goal ball inside the domain with ``clearance_margin_m`` to spare, starts (and goals)
+    pairwise >= r_i + r_j + ``separation_margin_m``: what the controller keeps at every step (its
+    continuous-time margins, :class:`MPCSettings`), so it can plan from the first tick and stop at the goals.
+    """
     if not drones:
         raise ConfigError('drones', 'at least one drone is required')
     radii = np.array([d.radius for d in drones])
-    for key in ('start', 'goal'):
-        pts = np.array([getattr(d, key) for d in drones], float)
-        clear = domain.clearance(pts)
-        for i in np.flatnonzero(clear < radii - 1e-9):
-            raise ConfigError(f'drones[{i}].{key}', (
-                f'the safety ball of radius {radii[i]:g} m at {list(np.round(pts[i], 4))} leaves the domain '
-                f'(boundary clearance {clear[i]:.3f} m < r = {radii[i]:g} m)'))
-        if len(pts) > 1:
-            d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
-            need = radii[:, None] + radii[None, :]
-            bad = np.argwhere(np.triu(d < need - 1e-9, 1))
-            if len(bad):
-                i, j = bad[0]
-                raise ConfigError(f'drones[{i}].{key}', (
-                    f'{key}s of drones {i} and {j} are {d[i, j]:.3f} m apart, closer than '
-                    f'r_{i} + r_{j} = {need[i, j]:g} m'))
+    sep, extra = float(separation_margin_m), float(clearance_margin_m)
+    for with_margin in (False, True):                  # the true constraints first, for both starts and goals
+        for key in ('start', 'goal'):
+            pts = np.array([getattr(d, key) for d in drones], float)
+            _check_points(domain, key, pts, radii, sep if with_margin else 0.0, extra if with_margin else 0.0)
     check_packing_bound(domain, radii, 'drones')
+
+
+def _check_points(domain: Domain, key: str, pts: np.ndarray, radii: np.ndarray, sep: float, extra: float) -> None:
+    """Starts or goals (``key``): balls inside with ``extra`` [m] to spare, pairwise >= r_i + r_j + ``sep`` [m]."""
+    clear = domain.clearance(pts)
+    for i in np.flatnonzero(clear < radii + extra - 1e-9):
+        if not extra or clear[i] < radii[i] - 1e-9:
+            raise ConfigError(f'drones[{i}].{key}', (
+                f'the safety ball of radius {radii[i]:g} m at {np.round(pts[i], 4).tolist()} leaves the domain '
+                f'(boundary clearance {clear[i]:.3f} m < r = {radii[i]:g} m)'))
+        raise ConfigError(f'drones[{i}].{key}', (
+            f'{np.round(pts[i], 4).tolist()} has boundary clearance {clear[i]:.4f} m; the controller keeps '
+            f'r + {extra:.4g} m = {radii[i] + extra:.4f} m at every step (mpc.airspace_margin_m, the margin '
+            'that keeps the ball inside between the steps): move it inward or set mpc.airspace_margin_m: 0'))
+    if len(pts) < 2:
+        return
+    d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
+    need = radii[:, None] + radii[None, :]
+    bad = np.argwhere(np.triu(d < need + sep - 1e-9, 1))
+    if not len(bad):
+        return
+    i, j = bad[0]
+    if not sep or d[i, j] < need[i, j] - 1e-9:
+        raise ConfigError(f'drones[{i}].{key}', (
+            f'{key}s of drones {i} and {j} are {d[i, j]:.3f} m apart, closer than r_{i} + r_{j} = {need[i, j]:g} m'))
+    raise ConfigError(f'drones[{i}].{key}', (
+        f'{key}s of drones {i} and {j} are {d[i, j]:.4f} m apart; the controller keeps pairs '
+        f'r_{i} + r_{j} + {sep:.4g} m = {need[i, j] + sep:.4f} m apart at every step '
+        '(mpc.separation_margin_m, the margin that keeps them separated between the steps): move '
+        'them apart or set mpc.separation_margin_m: 0'))
 
 
 # ---------------------------------------------------------------------------------------
@@ -387,7 +429,8 @@ def validate_drones(domain: Domain, drones: tuple[DroneSpec, ...]) -> None:
 
 
 def generate_drones(kind: str, domain: Domain, radii: np.ndarray, seed: int, margin_m: float = 0.1,
-                    min_travel_m: float = 1.0, attempts: int = 40) -> tuple[np.ndarray, np.ndarray]:
+                    min_travel_m: float = 1.0, attempts: int = 40,
+                    clearance_margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Starts and goals for ``len(radii)`` drones, deterministic in ``seed``.
 
     * ``antipodal``: random separated starts; goal = point reflection of the start through
@@ -400,9 +443,21 @@ def generate_drones(kind: str, domain: Domain, radii: np.ndarray, seed: int, mar
       circle is too small, a Fibonacci sphere), each drone to the opposite point.
 
     Separation used when placing: r_i + r_j + ``margin_m``; every drone travels at least
-    ``min_travel_m``. Raises :class:`ConfigError` on ``drones.count`` when no placement is
-    found in ``attempts`` restarts.
+    ``min_travel_m``. Centres are drawn where a ball of the largest radius fits, then pulled
+    inward until each ball has ``clearance_margin_m`` to spare (the controller's airspace
+    margin; a move of at most that much, so pairs keep r_i + r_j + ``margin_m`` less twice
+    it). Raises :class:`ConfigError` on ``drones.count`` when no placement is found in
+    ``attempts`` restarts.
     """
+    starts, goals = _place(kind, domain, radii, seed, margin_m, min_travel_m, attempts)
+    if clearance_margin_m > 0:
+        r = np.asarray(radii, float)
+        starts, goals = (domain.project_inside(p, r + clearance_margin_m) for p in (starts, goals))
+    return starts, goals
+
+
+def _place(kind, domain, radii, seed, margin_m, min_travel_m, attempts):
+    """The placement of :func:`generate_drones`, before the pull inward."""
     radii = np.asarray(radii, float)
     n = len(radii)
     rng = np.random.default_rng(seed)

@@ -108,7 +108,7 @@ class ExactNLP:
         self.nz = self.n * self.h * 9
         i, j = np.triu_indices(self.n, 1)
         self.pairs = np.stack([i, j], axis=1)
-        self._need = problem.radii[i] + problem.radii[j] + SEP_MARGIN_M
+        self._need = problem.pair_need(np.stack([i, j], axis=1)) + SEP_MARGIN_M
         w = np.random.default_rng(seed).normal(size=(len(i), 3))
         self._bias_dirs = w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-12)
         opts = dict(IPOPT_OPTIONS)
@@ -175,13 +175,13 @@ class ExactNLP:
         lbx = np.full((n, H, 9), -np.inf)
         ubx = np.full((n, H, 9), np.inf)
         if prob.domain.kind == 'sphere':
-            reach = np.maximum(prob.domain.radius - prob.radii - DOMAIN_MARGIN_M, 0.0)
+            reach = np.maximum(prob.domain.radius - prob.planning_radii - DOMAIN_MARGIN_M, 0.0)
             ubg[self._rows['sphere']] = np.repeat(reach ** 2, H)
             lo_p = prob.domain.center - reach[:, None, None]
             hi_p = prob.domain.center + reach[:, None, None]
         else:
             lo, hi = prob.domain.bounding_box
-            rr = prob.radii[:, None, None] + DOMAIN_MARGIN_M
+            rr = prob.planning_radii[:, None, None] + DOMAIN_MARGIN_M
             lo_p, hi_p = lo + rr, hi - rr
         lbx[:, :, 3:6] = np.broadcast_to(lo_p, (n, H, 3))
         ubx[:, :, 3:6] = np.broadcast_to(hi_p, (n, H, 3))
@@ -246,11 +246,13 @@ class ExactNLP:
 
     # -- the solve -----------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, guess_inputs: np.ndarray, pairs_all: np.ndarray,
-              pair_idx: np.ndarray) -> QPSolution:
+              pair_idx: np.ndarray, need: np.ndarray | None = None) -> QPSolution:
         """Solve from states (N, 6) toward goals (N, 3), warm-started from ``guess_inputs`` (N, H, 3).
 
         ``pairs_all`` (P, 2) must be all pairs i < j in ``numpy.triu_indices`` order (the rows
-        the NLP was built with); ``pair_idx`` indexes the pairs whose separation is enforced.
+        the NLP was built with); ``pair_idx`` indexes the pairs whose separation is enforced;
+        ``need`` (P,) replaces their required distances [m] (default r_k + r_l + the problem's
+        separation margin).
         Returns a :class:`~.qp.solution.QPSolution`: ``status`` is IPOPT's return status,
         ``iterations`` counts every IPOPT iteration of this call (a cold retry included),
         ``inputs`` is IPOPT's last point whenever it is finite (the controller verifies it
@@ -266,9 +268,10 @@ class ExactNLP:
             raise ValueError('pairs_all: expected all pairs i < j in numpy.triu_indices order, as the NLP was built')
         kept = np.zeros(len(self.pairs), bool)
         kept[np.asarray(pair_idx, int).reshape(-1)] = True
+        row_need = self._need if need is None else np.asarray(need, float).reshape(len(self.pairs)) + SEP_MARGIN_M
         lbg = self._lbg.copy()
         if len(self.pairs):
-            lbg[self._rows['sep']] = np.repeat(np.where(kept, self._need ** 2, -np.inf), self.h)
+            lbg[self._rows['sep']] = np.repeat(np.where(kept, row_need ** 2, -np.inf), self.h)
         z0 = self.initial_point(x0, guess)
         args = {'x0': z0, 'p': np.concatenate([x0.ravel(), goal.ravel(), self.bias_weights(z0, kept)]),
                 'lbx': self._lbx, 'ubx': self._ubx, 'lbg': lbg, 'ubg': self._ubg}
@@ -291,7 +294,7 @@ class ExactNLP:
                 idx = np.flatnonzero(kept)
                 kp = self.pairs[idx]
                 pos = rollout(x0, inputs, self.problem.dt)[:, 1:, :3]
-                slack = np.linalg.norm(pos[kp[:, 0]] - pos[kp[:, 1]], axis=-1) - self._need[idx][:, None]
+                slack = np.linalg.norm(pos[kp[:, 0]] - pos[kp[:, 1]], axis=-1) - row_need[idx][:, None]
                 active = [(int(kp[q, 0]), int(kp[q, 1]), int(h) + 1) for q, h in np.argwhere(slack < 1e-6)]
         if status in _SUCCESS and inputs is not None:
             self._lam = (np.asarray(res['lam_x'], float).reshape(-1), np.asarray(res['lam_g'], float).reshape(-1))

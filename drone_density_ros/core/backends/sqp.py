@@ -49,13 +49,13 @@ class SQPBackend:
         s, x, dt = self.settings, tick.states, self.problem.dt
         lin = rollout(x, guess, dt)[:, 1:, :3]
         out = Proposal()
-        need = None if tick.relaxed_need is None else tick.relaxed_need[tick.kept]
+        need = tick.planning_need[tick.kept]
         frozen = tick.frozen if tick.any_frozen else None
         for k in range(s.max_sqp_iterations):
             if k and tick.past_deadline():
                 break
             sol = self.qp.solve(x, tick.goals, self.pairs.index[tick.kept],
-                                self.pairs.normals(lin, tick.kept, s.symmetry_break), need, frozen)
+                                self.pairs.normals(lin, tick.kept, s.symmetry_break, need), need, frozen)
             out.solves += 1
             out.iterations += sol.iterations
             out.status = sol.status

@@ -112,7 +112,7 @@ class AssemblyMixin:
         t[:, :H] = prob.u_max
         t[:, H:H + hv] = prob.v_max
         if self.sphere:
-            t[:, H + hv:] = (prob.domain.radius - prob.radii - DOMAIN_MARGIN_M)[:, None]
+            t[:, H + hv:] = (prob.domain.radius - prob.planning_radii - DOMAIN_MARGIN_M)[:, None]
         self.inv_t = 1.0 / t
         self.inv_t2 = self.inv_t ** 2
         self.nx = n * hw * 3
@@ -120,7 +120,7 @@ class AssemblyMixin:
         self.nbox = 0 if self.sphere else n * H * 3
         if not self.sphere:
             lo, hi = prob.domain.bounding_box
-            rr = prob.radii[:, None, None] + DOMAIN_MARGIN_M
+            rr = prob.planning_radii[:, None, None] + DOMAIN_MARGIN_M
             self.box_hi = np.asarray(hi, float) - rr           # (N, 1, 3)
             self.box_lo = np.asarray(lo, float) + rr
         self.x_bound = prob.u_max * math.sqrt(max(self.nx / 3, 1))   # ||w|| <= x_bound when feasible (certificate)

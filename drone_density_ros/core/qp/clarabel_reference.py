@@ -136,12 +136,12 @@ class ClarabelQP:
         self.b_soc[4 * n * H:8 * n * H:4] = prob.v_max
         if sphere:
             b_s = np.zeros((n, H, 4))
-            b_s[:, :, 0] = (prob.domain.radius - prob.radii - DOMAIN_MARGIN_M)[:, None]
+            b_s[:, :, 0] = (prob.domain.radius - prob.planning_radii - DOMAIN_MARGIN_M)[:, None]
             b_s[:, :, 1:] = -prob.domain.center
             self.b_soc[8 * n * H:] = b_s.ravel()
         else:
             lo, hi = prob.domain.bounding_box
-            r_ = prob.radii[:, None, None] + DOMAIN_MARGIN_M
+            r_ = prob.planning_radii[:, None, None] + DOMAIN_MARGIN_M
             self.b_box = np.concatenate([np.broadcast_to(hi - r_, (n, H, 3)).ravel(),
                                          np.broadcast_to(-(lo + r_), (n, H, 3)).ravel()])
         self.soc_cones = [clarabel.SecondOrderConeT(4)] * (self.m_soc // 4)
@@ -171,8 +171,7 @@ class ClarabelQP:
                            (np.concatenate([row, row]),
                             np.concatenate([self.col(k, hh.ravel(), 3 + aa.ravel()), self.col(l, hh.ravel(), 3 + aa.ravel())]))),
                           shape=(npair * self.h, self.nz))
-        radii = self.problem.radii
-        d = (radii[pairs[:, 0]] + radii[pairs[:, 1]] if need is None else np.asarray(need, float)) + SEP_MARGIN_M
+        d = (self.problem.pair_need(pairs) if need is None else np.asarray(need, float)) + SEP_MARGIN_M
         b = -np.repeat(d, self.h)
         return A, b
 

@@ -161,7 +161,7 @@ class StructuredQP(AssemblyMixin, NewtonMatrixMixin, ActiveSetMixin, InteriorPoi
         pairs_in = np.asarray(pairs, int).reshape(-1, 2)
         normals_in = np.asarray(normals, float).reshape(len(pairs_in), self.h, 3)
         if need is None:
-            d_in = self.problem.radii[pairs_in[:, 0]] + self.problem.radii[pairs_in[:, 1]] + SEP_MARGIN_M
+            d_in = self.problem.pair_need(pairs_in) + SEP_MARGIN_M
         else:
             d_in = np.asarray(need, float).reshape(len(pairs_in)) + SEP_MARGIN_M
         fz = None if frozen is None or not np.any(frozen) else np.asarray(frozen, bool).reshape(self.n)
