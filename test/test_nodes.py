@@ -52,7 +52,11 @@ def test_lockstep_graph_reaches_goals_matches_engine_and_reports_bounds(tmp_path
     summary = json.loads((out / 'summary.json').read_text())
     sc = load_scenario(CONFIG / 'paper_cube5_n4.yaml')
     assert summary['outcome'] == 'reached' and summary['violations'] == 0
-    assert summary['bounds_live']['violations'] == 0
+    assert summary['bounds_live']['violations'] == 0 and summary['bounds_live']['airspace_violations'] == 0
+    # continuous time between the ticks, from the graph's states: the engine's minima; the monitor's live minimum
+    assert summary['min_separation_margin_ct_m'] == pytest.approx(simulate(load_scenario(CONFIG / 'paper_cube5_n4.yaml'))
+                                                                  .summary()['min_separation_margin_ct_m'], abs=1e-9)
+    assert summary['bounds_live']['min_margin_ct_run_m'] == pytest.approx(summary['min_separation_margin_ct_m'], abs=1e-9)
     # The monitor's live margins are the core's bounds.
     rep = B.bounds_report(sc.domain, 1.0, sc.v_max, sc.u_max, sc.mpc.horizon, sc.dt, n_drones=sc.n)
     live = summary['bounds_live']

@@ -176,6 +176,10 @@ def test_analyze_metrics_match_the_engine_summary(engine_run, engine_bag, analyz
     assert m['solve_time_ms_max'] == pytest.approx(s['step_ms_max'], rel=1e-12)
     assert m['fallbacks'] == s['fallbacks'] == 0
     assert m['violations'] == [] and m['violation_samples'] == s['violations'] == 0
+    # between the samples, in continuous time: the same minima as the engine (constant acceleration per step)
+    assert m['min_separation_margin_ct_m'] == pytest.approx(s['min_separation_margin_ct_m'], abs=1e-9)
+    assert m['min_boundary_clearance_ct_m'] == pytest.approx(s['min_clearance_margin_ct_m'], abs=1e-9)
+    assert m['violations_between_samples'] == m['airspace_violations'] == 0
     assert m['monitor']['min_separation_m']['min'] == pytest.approx(s['min_separation_m'], rel=1e-12)
     _, counts = engine_bag
     for topic, n in counts.items():

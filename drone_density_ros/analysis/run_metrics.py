@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.metrics import ProgressTracker, classify, is_reached, jerk_series, trajectory_metrics
+from ..core.metrics import ProgressTracker, classify, closed_loop_margins, is_reached, jerk_series, trajectory_metrics
 from ..core.safety import separation_margins, violations
 from ..core.scenario import RunSettings, Scenario
 from .bag_data import BagData
@@ -44,7 +44,8 @@ __all__ = ['AnalysisError', 'Trajectory', 'RunAnalysis', 'build_trajectory', 're
 RUN_COLUMNS = ('bag', 'scenario', 'n_drones', 'outcome', 'outcome_source', 'time_to_goal_s', 'steps', 'sim_time_s',
                'min_separation_m', 'min_separation_margin_m', 'max_distance_m', 'mean_pairwise_distance_m',
                'mean_step_distance_m', 'jerk_integral_m2ps5', 'jerk_mean_mps3', 'solve_time_ms_mean', 'solve_time_ms_p95',
-               'solve_time_ms_max', 'fallbacks', 'violations', 'min_boundary_clearance_m')
+               'solve_time_ms_max', 'fallbacks', 'violations', 'min_boundary_clearance_m', 'min_separation_margin_ct_m',
+               'min_boundary_clearance_ct_m', 'violations_between_samples', 'airspace_violations')
 """Columns of ``runs.csv`` (one row per run), the paper's per-run metrics."""
 
 
@@ -387,6 +388,27 @@ def _separation(traj: Trajectory, radii: np.ndarray) -> dict:
             'min_separation_pair': [ids[i[p]], ids[j[p]]], 'min_separation_time_s': float(traj.times_s[k])}
 
 
+def _between_samples(traj: Trajectory, radii: np.ndarray, sc: Scenario | None) -> dict:
+    """Separation and airspace in continuous time between the recorded samples (:func:`core.metrics.closed_loop_margins`
+    with the constant acceleration between consecutive samples): the smallest margins and the violations
+    (steps with a pair closer than r_k + r_l, or a ball outside, at some time). Needs the recorded samples
+    themselves (not resampled) and the scenario's airspace; else the keys are None with the reason.
+    """
+    keys = ('min_separation_margin_ct_m', 'min_boundary_clearance_ct_m', 'violations_between_samples',
+            'airspace_violations')
+    why = ('resampled odometry' if traj.resampled else 'no scenario (airspace unknown)' if sc is None
+           else 'fewer than two samples' if len(traj.times_s) < 2 else None)
+    if why is not None:
+        return {**dict.fromkeys(keys), 'continuous_time': f'not computed: {why}'}
+    states = np.concatenate([traj.positions, traj.velocities], axis=-1)
+    cl = closed_loop_margins(states, None, radii, sc.domain, traj.dt)
+    finite = cl.separation_ct_m[np.isfinite(cl.separation_ct_m)]
+    return {'min_separation_margin_ct_m': float(finite.min()) if finite.size else None,
+            'min_boundary_clearance_ct_m': float(np.nanmin(cl.clearance_ct_m)),
+            'violations_between_samples': len(cl.pair_violations), 'airspace_violations': len(cl.airspace_violations),
+            'continuous_time': 'constant acceleration between consecutive samples'}
+
+
 def analyze_run(data: BagData, scenario: Scenario | None = None) -> RunAnalysis:
     """Compute the per-run metrics of a loaded bag.
 
@@ -478,6 +500,7 @@ def analyze_run(data: BagData, scenario: Scenario | None = None) -> RunAnalysis:
         m['final_goal_distance_max_m'] = float(np.linalg.norm(pos[-1] - goals, axis=-1).max())
     clearance = sc.domain.clearance(full.positions) - radii[None, :] if sc is not None else None
     m['min_boundary_clearance_m'] = float(clearance[:len(pos)].min()) if clearance is not None else None
+    m.update(_between_samples(traj, radii, sc))
     m.update(_stats_metrics(data, stats, t_end))
     extra = len(full.times_s) - len(traj.times_s)
     k = len(traj.times_s)

@@ -54,6 +54,10 @@ def apply_overrides(scenario, args):
         raise ConfigError(f'{flags.get(key, key)} ({exc.field})', exc.problem) from None
 
 
+def _m(value) -> str:
+    return 'n/a' if value is None else f'{value:+.2e} m'
+
+
 def format_summary(s: dict) -> str:
     """Human-readable lines of a run summary."""
     sep = ('n/a' if s['min_separation_m'] is None
@@ -61,7 +65,10 @@ def format_summary(s: dict) -> str:
     return '\n'.join([
         f"scenario    {s['scenario']}: N = {s['n_drones']}, solver {s['solver']}, H = {s['horizon']}, terminal {s['terminal']}",
         f"outcome     {s['outcome']} after {s['steps']} steps ({s['sim_time_s']:.1f} s simulated, {s['wall_time_s']:.1f} s wall)",
-        f"separation  min {sep}, violations {s['violations']}",
+        f"separation  min {sep}, violations {s['violations']} (in continuous time)",
+        f"between     the samples: min margin {_m(s.get('min_separation_margin_ct_m'))}, airspace clearance "
+        f"{_m(s.get('min_clearance_margin_m'))} at the samples, {_m(s.get('min_clearance_margin_ct_m'))} between, "
+        f"{s.get('airspace_violations', 0)} airspace violations",
         f"controller  step median {s['step_ms_median']:.2f} ms, p95 {s['step_ms_p95']:.2f} ms, max {s['step_ms_max']:.2f} ms; "
         f"fallbacks {s['fallbacks']} {s['fallback_kinds'] or ''}; statuses {s['statuses']}",
         f"trajectory  mean pairwise {s['mean_pairwise_distance_m']:.3f} m, mean step {s['mean_step_distance_m']:.4f} m, "

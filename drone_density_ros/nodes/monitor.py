@@ -4,7 +4,9 @@ Subscribes all ``drone_<i>/odom`` and ``drone_<i>/goal`` and ``coordinator/stats
 publishes, at ``rate_hz`` of ROS time (or once per complete tick in lock-step):
 
 * separation: minimum distance and margin, violations (which pair, when, how deep), the
-  boundary clearance of the safety balls;
+  boundary clearance of the safety balls, at the samples and in continuous time between
+  them (every interval between consecutive stamps that all drones share, with the constant
+  acceleration between the two states: :func:`..core.safety.step_margins`);
 * density margins: N against the packing number (Thm 1, asymptotic, and the verified
   finite-domain lower bound), against the dynamic jamming number (Tables 1-2 convention
   and Definition 2's theta3 version); the fraction of the airspace covered by balls of
@@ -34,7 +36,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core import bounds as B
 from ..core.metrics import ProgressTracker, classify, stale_drones
-from ..core.safety import SEPARATION_TOL_M
+from ..core.safety import SEPARATION_TOL_M, step_margins
 from .common import (LATCHED, MISSING_TOPIC, RELIABLE_DEEP, STATS_TOPIC, WORLD_FRAME, DiagnosticsRate, GraphNode, Param,
                      declare_parameters, goal_topic, heard, json_default, run_node, s_to_stamp, subscribe_odom)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
@@ -60,7 +62,8 @@ def _key(t: float) -> int:
     return int(round(t * 1e6))
 
 
-FLOAT_TOPICS = ('min_separation_m', 'min_margin_m', 'boundary_clearance_m', 'packing_ratio', 'packing_finite_ratio',
+FLOAT_TOPICS = ('min_separation_m', 'min_margin_m', 'boundary_clearance_m', 'min_margin_ct_m', 'boundary_clearance_ct_m',
+                'packing_ratio', 'packing_finite_ratio',
                 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r', 'coverage_rho_dyn', 'coverage_rho_dyn_jam',
                 'conflict_max_degree', 'kappa', 'cut_demand', 'cut_capacity_per_s', 'cut_min_clear_time_s', 'progress_m',
                 'violations')
@@ -94,6 +97,10 @@ class Monitor(GraphNode):
         self.tracker = ProgressTracker(self.goals, sc.run, self.period)
         self.violation_events: list[dict] = []
         self.violating = np.zeros((self.n, self.n), dtype=bool)   # pairs in an open violation event (symmetric)
+        self.ct_key: int | None = None                      # the last stamp [us] checked in continuous time
+        self.ct = {'min_margin_ct_m': float('inf'), 'boundary_clearance_ct_m': float('inf'),
+                   'min_margin_ct_run_m': float('inf'), 'boundary_clearance_ct_run_m': float('inf')}
+        self.airspace_violations = 0                        # intervals in which a ball left the airspace
         self.no_plan_streak = 0
         self.t0: float | None = None
         self.outcome = 'running'
@@ -176,6 +183,40 @@ class Monitor(GraphNode):
                 ev['depth_m'] = max(ev['depth_m'], depth)
         elif self.violating[i, j] and depth <= 0:
             self.violating[i, j] = self.violating[j, i] = False
+
+    def _continuous_check(self) -> None:
+        """Separation and airspace between the samples, over every interval between consecutive stamps that all
+        drones have, since the last check (at most two control periods long): the constant acceleration between
+        the two states of each drone (exact when the plant held one input over the interval, as it does between
+        the physics steps), :func:`..core.safety.step_margins`. A violation there is an event like any other.
+        """
+        common = set(self.history[0])
+        for h in self.history[1:]:
+            common &= set(h)
+        keys = sorted(k for k in common if self.ct_key is None or k >= self.ct_key)
+        sc = self.scenario
+        for a, b in zip(keys, keys[1:]):
+            if b - a > 2 * self.dt_us:
+                continue
+            span = (b - a) * 1e-6
+            x0 = np.array([h[a] for h in self.history])
+            x1 = np.array([h[b] for h in self.history])
+            m = step_margins(x0, (x1[:, 3:] - x0[:, 3:]) / span, x1, self.r, sc.domain, span)
+            self.ct.update(min_margin_ct_m=m.separation_ct_m, boundary_clearance_ct_m=m.clearance_ct_m)
+            self.ct['min_margin_ct_run_m'] = min(self.ct['min_margin_ct_run_m'], m.separation_ct_m)
+            self.ct['boundary_clearance_ct_run_m'] = min(self.ct['boundary_clearance_ct_run_m'], m.clearance_ct_m)
+            for i, j, depth in m.pair_violations:
+                if not self.violating[i, j]:                # an overlap the samples show is already an event
+                    self.violation_events.append({'pair': (i, j), 't': a * 1e-6, 'depth_m': depth,
+                                                  'between_samples': True})
+                    self.get_logger().error(f'separation violated between the samples: drones {(i, j)} in '
+                                            f't = [{a * 1e-6:.2f}, {b * 1e-6:.2f}] s, {depth:.6f} m deep')
+            for i, depth in m.airspace_violations:
+                self.airspace_violations += 1
+                self.get_logger().error(f'drone {i} left the airspace in t = [{a * 1e-6:.2f}, {b * 1e-6:.2f}] s, '
+                                        f'{depth:.6f} m deep', throttle_duration_sec=1.0)
+        if keys:
+            self.ct_key = keys[-1]
 
     def _tick_complete(self, key: int) -> bool:
         """Lock-step: every drone not declared missing has its state at this stamp, and the
@@ -264,6 +305,8 @@ class Monitor(GraphNode):
         else:
             out.update(min_separation_m=float('inf'), min_margin_m=float('inf'), closest_pair=None)
         out['boundary_clearance_m'] = float((sc.domain.clearance(p) - self.r).min())
+        self._continuous_check()
+        out.update({k: (v if math.isfinite(v) else None) for k, v in self.ct.items()})
         out['packing_ratio'] = self.n / rep.packing_number
         out['packing_finite_ratio'] = (self.n / rep.packing_finite_lower_bound) if rep.packing_finite_lower_bound else None
         out['dyn_jam_ratio'] = self.n / rep.dynamic_jamming_number
@@ -284,6 +327,7 @@ class Monitor(GraphNode):
         prog = self.tracker.progress()
         out['progress_m'] = prog if math.isfinite(prog) else None
         out['violations'] = len(self.violation_events)
+        out['airspace_violations'] = self.airspace_violations
         out['violation_events'] = self.violation_events[-10:]
         out['max_violation_depth_m'] = max((e['depth_m'] for e in self.violation_events), default=0.0)
         run_t = t - self.t0 if self.t0 is not None else 0.0
@@ -324,7 +368,9 @@ class Monitor(GraphNode):
             status('separation', err if viol else ok, f'{viol} violations' if viol else 'separated',
                    min_separation_m=f"{out['min_separation_m']:.4f}", min_margin_m=f"{out['min_margin_m']:.4f}",
                    closest_pair=out['closest_pair'], violations=viol, max_depth_m=f"{out['max_violation_depth_m']:.4f}",
-                   boundary_clearance_m=f"{out['boundary_clearance_m']:.4f}"),
+                   boundary_clearance_m=f"{out['boundary_clearance_m']:.4f}",
+                   min_margin_between_samples_m=out['min_margin_ct_run_m'],
+                   boundary_clearance_between_samples_m=out['boundary_clearance_ct_run_m']),
             status('density', err if out['packing_ratio'] > 1 else (warn if out['dyn_jam_ratio'] > 1 else ok),
                    f"N = {self.n}: {out['dyn_jam_ratio']:.2f} x dynamic jam number, {out['packing_ratio']:.2f} x packing",
                    n=self.n, packing_number=f'{rep.packing_number:.2f}', packing_finite=rep.packing_finite_lower_bound,

@@ -15,7 +15,8 @@ import time
 import numpy as np
 
 from ..core.engine import RunResult
-from ..core.safety import min_separation, violations
+from ..core.metrics import closed_loop_margins
+from ..core.safety import min_separation
 from .graph import START_TOPIC
 
 __all__ = ['Supervisor']
@@ -135,7 +136,9 @@ class Supervisor:
         # some; pairing states of different times would invent violations); NaN elsewhere.
         nan = (float('nan'), float('nan'))
         seps = [min_separation(s[:, :3], sc.radii) if ok else nan for s, ok in zip(st, exact)]
-        viol = [(k, a, b, d) for k, (s, ok) in enumerate(zip(st, exact)) if ok for a, b, d in violations(s[:, :3], sc.radii)]
+        # Between the ticks, in continuous time: the constant acceleration between two tick states (the input the
+        # drones held over the period, as they do on the control grid; an average where a drone braked mid-period).
+        margins = closed_loop_margins(st, None, sc.radii, sc.domain, sc.dt, observed=np.array(exact, bool))
         res = RunResult(
             scenario=sc, outcome=self.outcome or 'unknown', times=np.array(tick_times) - t0, states=st,
             inputs=np.array([s['u0'] for s in stats], dtype=float).reshape(-1, sc.n, 3),
@@ -143,8 +146,8 @@ class Supervisor:
             fallbacks=[s['fallback'] or '' for s in stats], iterations=np.array([s['iterations'] for s in stats]),
             pairs_kept=np.array([s['pairs_kept'] for s in stats]),
             min_separation_m=np.array([s[0] for s in seps]), min_margin_m=np.array([s[1] for s in seps]),
-            goal_distance_m=np.linalg.norm(st[:, :, :3] - sc.goals, axis=-1), violations=viol,
-            clamps={'accel': 0, 'speed': 0}, wall_time_s=wall_s)
+            goal_distance_m=np.linalg.norm(st[:, :, :3] - sc.goals, axis=-1), violations=margins.pair_violations,
+            clamps={'accel': 0, 'speed': 0}, wall_time_s=wall_s, margins=margins)
         gaps = np.diff(tick_times[:-1]) if len(stats) > 1 else np.zeros(0)
         # On time: the tick took its slot (no period skipped before it), solved within a period of wall time, and
         # its commands went out (a tick finished too late for its effective time is withheld: not on time).
@@ -170,5 +173,6 @@ class Supervisor:
         if self.last_summary:
             extra['bounds_live'] = {k: self.last_summary.get(k) for k in (
                 'packing_ratio', 'packing_finite_ratio', 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r',
-                'coverage_rho_dyn', 'conflict_max_degree', 'kappa', 'cut_demand', 'violations')}
+                'coverage_rho_dyn', 'conflict_max_degree', 'kappa', 'cut_demand', 'violations', 'airspace_violations',
+                'min_margin_ct_run_m', 'boundary_clearance_ct_run_m')}
         return res, extra
