@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV := source scripts/env.sh &&
 
-.PHONY: setup run test lint bounds bench bench-quick bench-graph experiments clean
+.PHONY: setup run test lint bounds bench bench-quick bench-fuzz bench-graph experiments clean
 
 setup:
 	@scripts/setup.sh
@@ -27,6 +27,10 @@ bench: setup
 
 bench-quick: setup
 	@$(ENV) ros2 run drone_density_ros bench --quick
+
+## 1000 random scenarios through the closed loop, checked in continuous time (about 30 min on 2 cores).
+bench-fuzz: setup
+	@$(ENV) ros2 run drone_density_ros bench --fuzz 1000 --out runs/fuzz
 
 ## ROS graph performance (real time N = 25, lock-step N = 7).
 bench-graph: setup

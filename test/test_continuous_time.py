@@ -204,3 +204,19 @@ def test_no_valid_scenario_is_infeasible_at_the_first_tick(seed):
 
 def test_the_check_tolerance_is_a_nanometre():
     assert SEPARATION_TOL_M <= 1e-9
+
+
+def test_fuzz_benchmark_runs_random_scenarios_and_reports_violations(tmp_path):
+    """bench --fuzz: the scenarios are reproducible from their seed, every run is checked in continuous time."""
+    import io
+
+    from drone_density_ros.cli.fuzz import fuzz_run, fuzz_scenario_dict, run_fuzz
+
+    assert fuzz_scenario_dict(7) == fuzz_scenario_dict(7) and fuzz_scenario_dict(7) != fuzz_scenario_dict(8)
+    out = io.StringIO()
+    records, code = run_fuzz(4, seed=3, workers=1, out=str(tmp_path), stream=out)
+    assert code == 0 and len(records) == 4, out.getvalue()
+    assert 'continuous-time violations: separation in 0 runs, airspace in 0 runs; infeasible at tick 0: 0' in out.getvalue()
+    ran = [r for r in records if r['outcome'] != 'not_placeable']
+    assert ran and all(r['min_separation_margin_ct_m'] is None or r['min_separation_margin_ct_m'] >= -1e-9 for r in ran)
+    assert fuzz_run(ran[0]['seed'])['steps'] == ran[0]['steps']

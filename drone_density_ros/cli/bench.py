@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from ..core.engine import simulate
 from ..core.registry import BACKENDS
@@ -61,6 +62,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "'package.module:Factory'; default fast)")
     p.add_argument('--json', metavar='FILE', help='write one record per run to FILE')
     p.add_argument('--only', metavar='N', type=int, action='append', help='only runs with this many drones (repeatable)')
+    fz = p.add_argument_group('fuzz', 'random scenarios through the closed loop, checked in continuous time '
+                              '(see drone_density_ros/cli/fuzz.py)')
+    fz.add_argument('--fuzz', metavar='K', type=int, help='run K random scenarios instead of the benchmark matrix')
+    fz.add_argument('--seed', type=int, default=0, help='first fuzz seed (default 0)')
+    fz.add_argument('--workers', type=int, default=2, help='fuzz worker processes (default 2)')
+    fz.add_argument('--out', metavar='DIR', help='fuzz: write runs.json and the scenario of every violating run here')
     return p
 
 
@@ -68,6 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv) -> int:
     """Run ``bench`` with ``argv``; returns the exit status."""
     args = build_parser().parse_args(argv)
+    if args.fuzz is not None:
+        return _fuzz(args)
     records = []
     head = (f"{'domain':<8} {'N':>3} {'H':>3} {'scenario':<10} {'filter':>6} {'median ms':>10} {'p95 ms':>8} "
             f"{'outcome':<11} {'steps':>5} {'min margin m':>13} {'fallbacks':>9} {'viol':>4}")
@@ -98,6 +107,21 @@ def main(argv) -> int:
             dump_json(records, fp)
         print(f'wrote {args.json}', file=sys.stderr)
     return 1 if total_viol else 0
+
+
+def _fuzz(args) -> int:
+    from ..core.config_checks import ConfigError
+    from .fuzz import run_fuzz
+
+    for flag, value, low in (('--fuzz', args.fuzz, 1), ('--workers', args.workers, 1), ('--seed', args.seed, 0)):
+        if value < low:
+            raise ConfigError(flag, f'must be >= {low}, got {value}')
+    records, code = run_fuzz(args.fuzz, seed=args.seed, workers=args.workers, out=args.out)
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        with open(Path(args.out) / 'runs.json', 'w') as fp:
+            dump_json(records, fp)
+    return code
 
 
 entry = main.entry
