@@ -93,29 +93,55 @@ def test_plant_enforces_two_norm_limits():
     assert over.tolist() == [True] and np.allclose(w, [[0.6, 0.8, 0.0]])
 
 
+EPOCH_NS = 1_800_000_000 * 10**9 + 7 * 10**8           # a wall-clock ROS time (about 2027), on the 0.1 s grid
+
+
+@pytest.mark.parametrize('origin_ns', [0, 3600 * 10**9, EPOCH_NS], ids=['t0', 'hour', 'epoch'])
 @pytest.mark.parametrize('physics_dt, t_from', [(0.1, 0.3), (0.1, 0.4), (0.05, 0.35), (0.05, 0.4), (0.02, 0.34),
                                                  (0.02, 0.36), (0.02, 0.4), (0.01, 0.31), (0.01, 0.37)])
-def test_propagate_predicts_the_simulator_for_any_physics_step(physics_dt, t_from):
-    """The coordinator's prediction equals what drone_sim integrates, also when odometry comes between grid points.
+def test_propagate_predicts_the_simulator_for_any_physics_step(physics_dt, t_from, origin_ns):
+    """The coordinator's prediction equals what drone_sim integrates, also when odometry comes between grid points,
+    at sim time near 0 and at wall-clock epochs (integer nanoseconds: float seconds at 1.8e9 s resolve 240 ns).
 
     (With 50 Hz odometry and whole 0.1 s steps from a stamp like 0.34 s the prediction overshot to 0.54 s, and the
     real-time graph lost separation.) Stamps lie on the simulator's physics grid, as drone_sim snaps them.
     """
     from drone_density_ros.core.prediction import brake_straight, command_in_force, propagate
 
+    ns = 10**9
     rng = np.random.default_rng(int(t_from * 100) + int(1 / physics_dt))
-    dt, u_max, validity = 0.1, 3.0, 0.1             # commands take effect on the control grid
+    dt_ns, u_max, validity_ns = ns // 10, 3.0, ns // 10          # commands take effect on the control grid
     x0 = np.concatenate([rng.uniform(0, 5, 3), rng.uniform(-2, 2, 3)])
-    schedule = [(round(k * dt, 10), rng.uniform(-1.5, 1.5, (1, 3)), validity) for k in range(4, 9) if k != 6]  # gap: brake
-    schedule.append((1.0, rng.uniform(-1.5, 1.5, (3, 3)), dt))                        # a plan: three inputs, then brake
-    t_to = 1.5
-    sim, t = x0.copy(), t_from
-    while t < t_to - 1e-9:                       # drone_sim: each physics step with the command in force at its start
+    schedule = [(origin_ns + k * dt_ns, rng.uniform(-1.5, 1.5, (1, 3)), validity_ns) for k in range(4, 9) if k != 6]
+    schedule.append((origin_ns + ns, rng.uniform(-1.5, 1.5, (3, 3)), dt_ns))     # a plan: three inputs, then brake
+    step_ns = int(round(physics_dt * ns))
+    t_to = origin_ns + 15 * dt_ns
+    t = origin_ns + int(round(t_from * ns))
+    sim, t0 = x0.copy(), t
+    while t < t_to:                               # drone_sim: each physics step with the command in force at its start
         u = command_in_force(schedule, t)
         sim = brake_straight(sim, physics_dt, u_max) if u is None else step(sim, u, physics_dt)
-        t += physics_dt
-    pred = propagate(x0, t_from, t_to, schedule, dt, u_max)
+        t += step_ns
+    pred = propagate(x0, t0, t_to, schedule, dt_ns, u_max)
     assert np.allclose(pred, sim, atol=1e-9)
+    # the same run in relative time gives the same state (what float seconds got wrong by up to 1 m at the epoch)
+    rel = [(c[0] - origin_ns, c[1], c[2]) for c in schedule]
+    assert np.array_equal(propagate(x0, t0 - origin_ns, t_to - origin_ns, rel, dt_ns, u_max), pred)
+
+
+def test_command_lookup_at_grid_points_is_exact_at_the_epoch_and_across_a_clock_jump():
+    from drone_density_ros.core.prediction import command_in_force
+
+    dt_ns = 10**8
+    inputs = np.arange(30, dtype=float).reshape(10, 3)
+    for origin in (0, EPOCH_NS):
+        sched = [(origin, inputs, dt_ns)]
+        for k in range(10):
+            assert np.array_equal(command_in_force(sched, origin + k * dt_ns), inputs[k])      # at the grid point
+            assert np.array_equal(command_in_force(sched, origin + k * dt_ns + dt_ns - 1), inputs[k])   # 1 ns before
+        assert command_in_force(sched, origin - 1) is None and command_in_force(sched, origin + 10 * dt_ns) is None
+    # a clock that jumps back (a replayed or restarted /clock): commands of the future are not in force
+    assert command_in_force([(EPOCH_NS, inputs, dt_ns)], 5 * dt_ns) is None
 
 
 def test_brake_straight_stops_at_full_deceleration_for_any_split():

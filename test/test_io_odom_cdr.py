@@ -1,4 +1,5 @@
-"""nav_msgs/Odometry read and written straight from CDR bytes, checked against rclpy's own serialisation."""
+"""nav_msgs/Odometry read and written straight from CDR bytes, checked against rclpy's own serialisation; stamps
+in integer nanoseconds (also at the wall-clock epoch, where float seconds resolve only ~240 ns)."""
 
 import struct
 import time
@@ -9,7 +10,9 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 
 from drone_density_ros.io.odom_cdr import OdomCodecError, OdomEncoder, decode_odom
-from drone_density_ros.nodes.common import fill_odom, s_to_stamp
+from drone_density_ros.nodes.common import fill_odom, ns_to_stamp, report_ns, s_to_stamp, stamp_to_ns, stamp_to_s
+
+EPOCH_NS = 1_800_000_000 * 10**9 + 7 * 10**8          # a wall-clock ROS time (about 2027), on the 0.1 s grid
 
 FRAMES = ['', 'w', 'map', 'world', 'odom_', 'drone_7/base_link', 'drone_12/base_link', 'größe/ß', 'x' * 33]
 
@@ -33,7 +36,7 @@ def test_decode_reads_what_rclpy_wrote_for_any_frames(frame):
         m = _foreign(rng, frame, child)
         t, f, c, x = decode_odom(serialize_message(m))
         assert (f, c) == (frame, child)
-        assert t == m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        assert type(t) is int and t == m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
         p, v = m.pose.pose.position, m.twist.twist.linear
         assert x.tolist() == [p.x, p.y, p.z, v.x, v.y, v.z]
 
@@ -44,9 +47,9 @@ def test_encoder_writes_what_rclpy_reads_and_fill_odom_writes(child):
     enc = OdomEncoder('world', child)
     for _ in range(20):
         state = rng.normal(size=6) * 10
-        t = float(rng.uniform(0, 1e5))
+        t = int(rng.integers(0, 2**31 * 10**9))
         got = deserialize_message(enc.encode(t, state), Odometry)
-        want = fill_odom(Odometry(), state, s_to_stamp(t), child)
+        want = fill_odom(Odometry(), state, ns_to_stamp(t), child)
         assert got == want                        # every field, covariances and orientation included
         assert decode_odom(enc.encode(t, state))[3].tolist() == state.tolist()
 
@@ -61,7 +64,38 @@ def test_big_endian_messages_are_read_too():
     doubles = [1.0, 2.0, 3.0, 0, 0, 0, 1.0] + [0.0] * 36 + [4.0, 5.0, 6.0, 0, 0, 0] + [0.0] * 36
     buf = b'\x00\x00\x00\x00' + body + struct.pack('>85d', *doubles)
     t, f, c, x = decode_odom(buf)
-    assert (t, f, c, x.tolist()) == (12.5, 'world', 'drone_0/base_link', [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    assert (t, f, c, x.tolist()) == (12_500_000_000, 'world', 'drone_0/base_link', [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+
+
+def test_stamps_at_the_wall_clock_epoch_survive_encode_and_decode_to_the_nanosecond():
+    """Every nanosecond around a grid point at 1.8e9 s: encoded, read by rclpy, written by rclpy and decoded, the stamp
+    comes back exactly (as float seconds it would not: they resolve 240 ns there)."""
+    enc = OdomEncoder('world', 'drone_0/base_link')
+    state = np.arange(6.0)
+    for t in [EPOCH_NS + d for d in range(-300, 301)] + [0, 1, 10**9 - 1, 2**31 * 10**9 - 1]:
+        got = deserialize_message(enc.encode(t, state), Odometry)
+        assert stamp_to_ns(got.header.stamp) == t
+        assert decode_odom(enc.encode(t, state))[0] == t
+        assert decode_odom(serialize_message(fill_odom(Odometry(), state, ns_to_stamp(t), 'x')))[0] == t
+    assert len({round((EPOCH_NS + d) * 1e-9, 9) for d in range(-300, 301)}) < 10      # what float seconds made of them
+    with pytest.raises(TypeError):
+        enc.encode(1.5, state)                                         # float seconds are not a stamp
+    assert decode_odom(enc.encode(np.int64(EPOCH_NS), state))[0] == EPOCH_NS
+
+
+def test_stamp_helpers_are_exact_in_integer_nanoseconds():
+    for ns in (0, 1, 999_999_999, 10**9, 12_345_678_901, EPOCH_NS, EPOCH_NS + 1, EPOCH_NS - 1, 2**31 * 10**9 - 1):
+        stamp = ns_to_stamp(ns)
+        assert (stamp.sec, stamp.nanosec) == divmod(ns, 10**9) and stamp_to_ns(stamp) == ns
+    with pytest.raises(TypeError):
+        ns_to_stamp(1.5)
+    assert stamp_to_ns(s_to_stamp(2.5)) == 2_500_000_000 and stamp_to_s(ns_to_stamp(2_500_000_000)) == 2.5
+    assert stamp_to_ns(s_to_stamp((EPOCH_NS + 1) * 1e-9)) != EPOCH_NS + 1     # seconds (logs only) are not exact there
+    # JSON reports: the integer field when there, else the seconds rounded; the first name the report has
+    assert report_ns({'t': 1_800_000_000.7, 't_ns': EPOCH_NS}) == EPOCH_NS
+    assert report_ns({'t': 0.3}) == 300_000_000 and report_ns({}) == 0
+    assert report_ns({'t': 0.3, 't_start': 0.1}, 't_start', 't') == 100_000_000
+    assert report_ns({'t': 0.3, 't_ns': 300_000_000}, 't_start', 't') == 300_000_000
 
 
 def test_bad_bytes_are_refused_by_name():
@@ -102,7 +136,7 @@ def test_subscribe_odom_delivers_world_odometry_and_drops_other_frames():
             ex.spin_once(timeout_sec=0.05)
         for _ in range(10):
             ex.spin_once(timeout_sec=0.02)
-        assert got == [(3, 2.5, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0])]
+        assert got == [(3, 2_500_000_000, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0])] and type(got[0][1]) is int
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)

@@ -235,6 +235,16 @@ def test_out_of_range_parameter_is_refused_by_name(arg, name):
     assert name in out.stderr and 'Traceback' not in out.stderr
 
 
+@pytest.mark.parametrize('physics_dt,control_dt', [(0.03, 0.1), (1 / 30, 0.1), (0.1, 0.25)])
+def test_drone_sim_refuses_a_physics_step_that_does_not_divide_the_control_period(physics_dt, control_dt):
+    """Commands take effect on the control grid (integer ns), which must be a point of the physics grid."""
+    args = ['-p', f'physics_dt:={physics_dt!r}', '-p', f'control_dt:={control_dt!r}']
+    out = subprocess.run([exe('drone_sim'), '--ros-args', *args], env=isolated_env(), capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert f"parameter 'physics_dt' = {physics_dt:g}: must divide control_dt = {control_dt:g} s in whole nanoseconds" \
+        in out.stderr and 'Traceback' not in out.stderr
+
+
 def watched_drone_sim(ros_args, probe_name, odom_topic):
     """A drone_sim process started with these ``--ros-args``, and a probe collecting odometry on ``odom_topic``."""
     from nav_msgs.msg import Odometry
@@ -369,28 +379,35 @@ def test_every_node_answers_help():
 
 
 def test_input_plan_message_round_trip_and_bad_plans():
-    """cmd_plan as trajectory_msgs/MultiDOFJointTrajectory: inputs and stamps survive; bad plans name the problem."""
+    """cmd_plan as trajectory_msgs/MultiDOFJointTrajectory: inputs and stamps survive (integer nanoseconds, exact at the
+    wall-clock epoch); bad plans name the problem."""
     from drone_density_ros.nodes.common import input_plan_from_msg, input_plan_msg
 
     u = np.array([[0.5, -1.0, 2.0], [0.0, 0.0, -3.0], [1e-3, 2e-3, 3e-3]])
-    msg = input_plan_msg(12.3, u, 0.1, 'drone_3/base_link')
+    msg = input_plan_msg(12_300_000_000, u, 100_000_000, 'drone_3/base_link')
     assert msg.joint_names == ['drone_3/base_link'] and msg.header.frame_id == 'world'
     t, back, step = input_plan_from_msg(msg)
-    assert t == pytest.approx(12.3) and step == pytest.approx(0.1) and np.array_equal(back, u)
-    bad = input_plan_msg(1.0, u, 0.1, 'drone_3/base_link')
+    assert (t, step) == (12_300_000_000, 100_000_000) and np.array_equal(back, u)
+    epoch = 1_800_000_000_700_000_001                                       # 1 ns off the grid, at 1.8e9 s
+    assert input_plan_from_msg(input_plan_msg(epoch, u, 33_333_333, 'x'))[::2] == (epoch, 33_333_333)
+    bad = input_plan_msg(1_000_000_000, u, 100_000_000, 'drone_3/base_link')
     bad.header.frame_id = 'map'
     with pytest.raises(ValueError, match="frame 'map'"):
         input_plan_from_msg(bad)
-    bad = input_plan_msg(1.0, u, 0.1, 'drone_3/base_link')
+    bad = input_plan_msg(1_000_000_000, u, 100_000_000, 'drone_3/base_link')
     bad.points[1].accelerations[0].linear.x = float('nan')
     with pytest.raises(ValueError, match='non-finite'):
         input_plan_from_msg(bad)
-    bad = input_plan_msg(1.0, u, 0.1, 'drone_3/base_link')
+    bad = input_plan_msg(1_000_000_000, u, 100_000_000, 'drone_3/base_link')
     bad.points[2].time_from_start.nanosec = 150_000_000
     with pytest.raises(ValueError, match='evenly spaced'):
         input_plan_from_msg(bad)
+    bad = input_plan_msg(1_000_000_000, u, 100_000_000, 'drone_3/base_link')
+    bad.points[2].time_from_start.nanosec = 200_000_001                    # evenly spaced means to the nanosecond
+    with pytest.raises(ValueError, match='evenly spaced'):
+        input_plan_from_msg(bad)
     with pytest.raises(ValueError, match='no points'):
-        input_plan_from_msg(input_plan_msg(1.0, np.zeros((0, 3)), 0.1, 'x'))
+        input_plan_from_msg(input_plan_msg(1_000_000_000, np.zeros((0, 3)), 100_000_000, 'x'))
 
 
 def test_diagnostics_rate_is_once_per_period_and_at_once_on_a_change():

@@ -10,6 +10,7 @@ from rostest_util import exe, isolated_env
 
 from drone_density_ros.core.safety import SEPARATION_TOL_M
 from drone_density_ros.core.scenario import load_scenario
+from rostest_util import Probe, Proc
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
@@ -58,3 +59,67 @@ def test_recording_holds_every_odometry_message_published(tmp_path):
     assert counts == published, (counts, published)
     assert all(n >= 3 * 50 for n in published.values())           # 50 Hz over at least 3 s of ROS time
     assert all(np.all(np.diff(s) >= 0) for s in stamps.values())
+
+
+def test_drones_and_coordinator_on_the_wall_clock_reach_the_goals_with_every_stamp_on_the_grid():
+    """use_sim_time false: ROS time is the system clock, about 1.8e9 s, where float seconds resolve only 240 ns (the case
+    float stamps got wrong: grid lookups returning the previous input, predictions off by up to a metre). Two real
+    drone_sim processes and the coordinator reach the goals of paper_cube5_n2; every odometry stamp, command stamp and
+    tick lies exactly on the 0.1 s grid in integer nanoseconds, commands take effect exactly the lead after their tick,
+    and no drone saw a late or foreign command.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import AccelStamped
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import String
+
+    from drone_density_ros.nodes.common import RELIABLE, drone_sim_counters, stamp_to_ns
+
+    path = CONFIG / 'paper_cube5_n2.yaml'
+    sc = load_scenario(path)
+    env = isolated_env()
+    wall = ['-p', 'use_sim_time:=false']
+    procs = [Proc([exe('drone_sim'), '--ros-args', '-r', f'__ns:=/drone_{i}', '-p', f'drone_id:={i}', '-p', f'scenario:={path}',
+                   *wall], env) for i in range(sc.n)]
+    procs.append(Proc([exe('coordinator'), '--ros-args', '-p', f'scenario:={path}', *wall], env))
+    probe = Probe('wall_clock_probe')
+    for i in range(sc.n):
+        probe.collect(Odometry, f'/drone_{i}/odom', RELIABLE)
+    probe.collect(AccelStamped, '/drone_0/cmd_accel', RELIABLE)
+    probe.collect(String, '/coordinator/stats', 1000)
+    probe.collect(DiagnosticArray, '/diagnostics', 1000)
+
+    def reached():
+        last = [probe.msgs[f'/drone_{i}/odom'][-1] if probe.msgs[f'/drone_{i}/odom'] else None for i in range(sc.n)]
+        if any(m is None for m in last):
+            return False
+        p = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for m in last])
+        v = np.array([[m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z] for m in last])
+        return bool(np.all(np.linalg.norm(p - sc.goals, axis=1) <= sc.run.goal_tolerance_m)
+                    and np.all(np.linalg.norm(v, axis=1) <= sc.run.rest_speed_mps))
+    try:
+        assert probe.wait(reached, timeout=45), ''.join(p.output[-2000:] for p in procs)
+        # the drones' counts as they report them (once per second of ROS time)
+        assert probe.wait(lambda: len({n for a in probe.msgs['/diagnostics'] for n in drone_sim_counters(a)}) == sc.n,
+                          timeout=5)
+    finally:
+        probe.close()
+        for p in procs:
+            p.stop()
+    dt_ns = 100_000_000
+    stats = [json.loads(m.data) for m in probe.msgs['/coordinator/stats']]
+    odom = [stamp_to_ns(m.header.stamp) for i in range(sc.n) for m in probe.msgs[f'/drone_{i}/odom']]
+    cmds = [stamp_to_ns(m.header.stamp) for m in probe.msgs['/drone_0/cmd_accel']]
+    assert min(odom) > 1_700_000_000 * 10**9, min(odom)                       # the wall clock's ROS time
+    assert all(t % dt_ns == 0 for t in odom), [t % dt_ns for t in odom if t % dt_ns][:5]
+    assert cmds and all(t % dt_ns == 0 for t in cmds), [t % dt_ns for t in cmds if t % dt_ns][:5]
+    assert stats and all(s['t_ns'] % dt_ns == 0 for s in stats)
+    published = {s['t_ns'] + 2 * dt_ns for s in stats if s['published'] and not s['stale']}     # effective: the lead later
+    assert len(cmds) >= 100 and {t for t in cmds if t <= max(published)} <= published     # (the last stats may not be in)
+    counts = {}
+    for arr in probe.msgs['/diagnostics']:
+        counts.update(drone_sim_counters(arr))
+    assert sorted(counts) == [f'drone_{i}/sim' for i in range(sc.n)]
+    assert all(c['late_commands'] == 0 and c['foreign_commands'] == 0 and c['rejected_commands'] == 0
+               for c in counts.values()), counts
+    assert stats[-1]['command_lead_s'] == 0.2                                   # the lead never had to grow

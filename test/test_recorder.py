@@ -440,7 +440,7 @@ def test_unwritable_folder_is_reported_at_once_and_the_recorder_stays_up(tmp_pat
             assert rec.poll() is None, 'the recorder exited instead of staying up'
         finally:
             rc = stop(rec)
-    assert rc == 0, output(rec)
+    assert rc == 3, output(rec)                           # no bag could be written
 
 
 def _can_mount_tmpfs(path):
@@ -480,7 +480,7 @@ def test_full_disk_is_reported_and_the_flushed_part_stays_readable(tmp_path):
                 flushed = watch.status['messages_flushed']
             finally:
                 rc = stop(rec)
-        assert rc == 0, output(rec)
+        assert rc == 3, output(rec)                       # the bag is cut short (the flushed part stays readable)
         report = check_bag(disk / 'full')
         assert report.messages['/big'] >= flushed > 0, (str(report), flushed)
     finally:

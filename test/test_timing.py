@@ -1,18 +1,20 @@
 """The coordinator's real-time timing policy (core.timing), without ROS: lead, margins, deadlines, clock.
 
-Also the old float arithmetic of the coordinator node against the new integer one over a range of ROS
-times (near 0, long sim-time runs, the wall-clock epoch): the same stamps always, the same decisions
-for every time not within 3 ns of a decision's threshold (1 us near the epoch, where the old float
-seconds resolve only ~240 ns), and the same extrapolated ROS time to the old floats' resolution.
+Ticks are stamped exactly on the integer grid (k dt_ns, plus a lead of whole periods), also at the
+wall-clock epoch (1.8e9 s), where the old float stamps (k dt rounded to the ns) were off the grid by
+up to 256 ns. Also the old float arithmetic of the coordinator node against the new integer one over
+a range of ROS times (near 0, long sim-time runs, the wall-clock epoch): the same decisions for every
+time not within 3 ns of a decision's threshold (1 us near the epoch, where the old float seconds
+resolve only ~240 ns), and the same extrapolated ROS time to the old floats' resolution.
 """
 
 import math
-from fractions import Fraction
 
 import numpy as np
 import pytest
 
-from drone_density_ros.core.timing import DELIVERY_WALL_S, PUBLISH_RESERVE, ClockEstimate, CommandTiming, s_to_ns
+from drone_density_ros.core.timing import (DELIVERY_WALL_S, PUBLISH_RESERVE, ClockEstimate, CommandTiming, ns_to_s, s_to_ns,
+                                           whole_periods)
 
 DT = 0.1
 MS = 1_000_000          # ns
@@ -25,7 +27,8 @@ def test_default_lead_is_two_periods_and_lockstep_has_none():
     assert CommandTiming(DT, command_lead_s=0.35).lead_s == 0.35
     lock = CommandTiming(DT, lockstep=True, command_lead_s=0.35)
     assert lock.lead_s == 0.0
-    tick = lock.tick_at(1.5)
+    tick = lock.tick_at(1_500 * MS)
+    assert tick.stamp_ns == tick.effective_ns == 1_500 * MS and tick.t_s == 1.5
     assert lock.solve_deadline(tick, s_to_ns(9.0), 0.0) is None and not lock.withheld(tick, s_to_ns(9.0))
 
 
@@ -93,22 +96,62 @@ def test_tick_of_now_at_grid_points(k):
     assert timing.tick_index(at + 100 * MS - 101) == k
 
 
-def test_tick_of_now_for_a_period_not_a_whole_number_of_nanoseconds():
-    dt = 1 / 30                                                # the grid k dt drifts off any whole-nanosecond step
+def test_a_period_not_a_whole_number_of_nanoseconds_is_rounded_once_and_the_grid_is_its_multiples():
+    dt = 1 / 30
     timing = CommandTiming(dt)
-    for k in (1, 30, 3_000_000, 300_000_000):
-        period = Fraction(repr(dt)) * 10**9                    # dt as written [ns]
-        start = k * period - period / 10**6                    # tick k starts 1e-6 periods before k dt
-        assert timing.tick_index(math.ceil(start)) == k and timing.tick_index(math.ceil(start) - 1) == k - 1
-        for now_ns in (math.ceil(start) + 1000, math.ceil(start) + 20 * MS):
-            assert timing.tick_index(now_ns) == math.floor(now_ns * 1e-9 / dt + 1e-6)
+    assert timing.dt_ns == 33_333_333
+    assert timing.lead_ns == 2 * timing.dt_ns and timing.max_lead_ns == 5 * timing.dt_ns   # whole periods: exact multiples
+    assert CommandTiming(dt, command_lead_s=3 * dt).lead_ns == 3 * timing.dt_ns           # not round(0.1 s) = 100 ms
+    for k in (1, 30, 3_000_000, 300_000_000, 54_000_000_000):                             # the last one: 1.8e9 s
+        tick = timing.tick(k)
+        assert tick.stamp_ns == k * 33_333_333 and tick.effective_ns == (k + 2) * 33_333_333
+        tol = 33_333_333 // 10**6                                                         # 1e-6 periods: 33 ns
+        assert timing.tick_index(tick.stamp_ns) == k and timing.tick_index(tick.stamp_ns - tol) == k
+        assert timing.tick_index(tick.stamp_ns - tol - 1) == k - 1
+        assert timing.tick_index(tick.stamp_ns + 33_333_333 - tol - 1) == k
 
 
 def test_tick_stamps_and_effective_time():
     timing = CommandTiming(DT)
     tick = timing.tick(35)
-    assert tick.index == 35 and tick.t_s == 35 * DT and tick.stamp_ns == 3_500 * MS
-    assert tick.effective_s == 35 * DT + 0.2 and tick.effective_ns == 3_700 * MS
+    assert tick.index == 35 and tick.t_s == 3.5 and tick.stamp_ns == 3_500 * MS
+    assert tick.effective_s == 3.7 and tick.effective_ns == 3_700 * MS
+
+
+EPOCH_TICK = 18_000_000_007                    # the tick of ROS time 1_800_000_000.7 s (a wall clock of 2027)
+
+
+@pytest.mark.parametrize('lead_periods', [2, 3, 5])
+def test_ticks_at_the_wall_clock_epoch_are_exact_grid_nanoseconds(lead_periods):
+    """Stamps k dt_ns and k dt_ns + lead_ns to the nanosecond at 1.8e9 s, where k dt in float seconds is off the grid."""
+    timing = CommandTiming(DT, command_lead_s=lead_periods * DT)
+    assert timing.lead_ns == lead_periods * 100 * MS
+    off_grid = 0
+    for k in range(EPOCH_TICK, EPOCH_TICK + 1000):
+        tick = timing.tick(k)
+        assert tick.stamp_ns == k * 100 * MS and tick.effective_ns == (k + lead_periods) * 100 * MS
+        assert tick.stamp_ns % (100 * MS) == 0 == tick.effective_ns % (100 * MS)
+        assert timing.tick_index(tick.stamp_ns) == k == timing.tick_index(tick.stamp_ns + 100 * MS - 101)
+        assert tick.t_s == ns_to_s(tick.stamp_ns) and abs(tick.t_s - k * DT) <= 4.8e-7      # the float: for the logs
+        off_grid += s_to_ns(k * DT) % (100 * MS) != 0
+    assert off_grid >= 300                    # what the float stamps were: 400 of these 1000 off the grid
+    assert timing.tick(EPOCH_TICK).stamp_ns == 1_800_000_000_700_000_000
+    assert timing.tick_at(1_800_000_000_700_000_000).effective_ns == 1_800_000_000_700_000_000 + lead_periods * 100 * MS
+
+
+def test_lead_growth_stays_on_the_grid_at_the_epoch():
+    timing = CommandTiming(DT)
+    for n in range(1, 4):
+        assert timing.report_late_commands({'a': n}) == 'grown'
+    assert timing.lead_ns == 5 * 100 * MS and timing.report_late_commands({'a': 9}) == 'at_max'
+    assert timing.tick(EPOCH_TICK).effective_ns == (EPOCH_TICK + 5) * 100 * MS
+
+
+def test_seconds_nanoseconds_and_whole_periods():
+    assert s_to_ns(1.8e9) == 1_800_000_000 * 10**9 and s_to_ns(0.1) == 100 * MS and s_to_ns(2.5e-9) == 2
+    assert ns_to_s(1_800_000_000_700_000_000) == 1_800_000_000.7 and ns_to_s(35 * 100 * MS) == 3.5
+    assert whole_periods(0.3, 0.1) == 3 and whole_periods(0.2, 0.1) == 2 and whole_periods(0.35, 0.1) is None
+    assert whole_periods(0.0, 0.1) == 0 and whole_periods(2 / 30, 1 / 30) == 2
 
 
 def test_solve_deadline_the_publication_deadline_or_the_next_slot_less_the_reserve():
@@ -219,11 +262,12 @@ def test_old_and_new_give_the_same_stamps_ticks_and_decisions(case, base, lead_p
     guard = 1000 if base >= NEAR_EPOCH else 3
     k0 = int(base / DT)
     for k in list(range(k0, k0 + 300)) + [int(x) for x in rng.integers(k0, k0 + 10**7, 300)]:
-        # stamps: always the same (the old float expression, rounded to the nanosecond)
+        # stamps: exact grid nanoseconds; the old float expression rounded to the nanosecond agrees below the epoch
         t = k * DT
         tick = timing.tick(k)
-        assert tick.t_s == t and tick.effective_s == t + lead
-        assert tick.stamp_ns == old_stamp_ns(t) and tick.effective_ns == old_stamp_ns(t + lead)
+        assert tick.stamp_ns == k * 100 * MS and tick.effective_ns == (k + lead_periods) * 100 * MS
+        if base < NEAR_EPOCH:
+            assert tick.stamp_ns == old_stamp_ns(t) and tick.effective_ns == old_stamp_ns(t + lead)
         # tick of now around the exact grid point k dt: on it, within the tolerance short of it (1e-6 periods =
         # 100 ns), just beyond the tolerance, after it, just before the next one, and at random
         edge = k * 100 * MS

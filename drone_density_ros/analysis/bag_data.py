@@ -30,10 +30,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ..core.scenario import Scenario, scenario_from_dict
 from ..core.config_checks import ConfigError
+from ..core.yaml_safe import parse_yaml
 from ..io import BagReadError, read_bag, topic_summary
 from ..io.bag_files import bag_files, has_footer, read_metadata_yaml
 
@@ -378,6 +378,6 @@ def _read_custom_data(path: Path, data: BagData) -> None:
     if not text:
         return
     try:
-        data.scenario = scenario_from_dict(yaml.safe_load(text))
-    except (yaml.YAMLError, ConfigError) as exc:
+        data.scenario = scenario_from_dict(parse_yaml(text, 'scenario_yaml'))
+    except ConfigError as exc:
         data.scenario_error = f'the scenario stored in the bag is not valid: {exc}'

@@ -23,7 +23,8 @@ import numpy as np  # noqa: E402
 from ..core.domain import Box, Domain, Sphere  # noqa: E402
 from .run_metrics import RunAnalysis  # noqa: E402
 
-__all__ = ['drone_color', 'plot_trajectories_3d', 'plot_separation', 'plot_margins', 'run_stats', 'write_figures', 'FIGURES']
+__all__ = ['drone_color', 'plot_trajectories_3d', 'plot_separation', 'plot_margins', 'run_stats', 'write_figures', 'plots',
+           'FIGURES']
 
 FIGURES = ('trajectories_3d.png', 'separation.png', 'margins.png')
 """File names written by :func:`write_figures`."""
@@ -229,14 +230,20 @@ def write_figures(run: RunAnalysis, folder: str | os.PathLike) -> list[Path]:
         The files written.
     """
     folder = Path(folder)
-    return [plot_trajectories_3d(run, folder / FIGURES[0]), plot_separation(run, folder / FIGURES[1]),
-            plot_margins(run, folder / FIGURES[2])]
+    return [plot(run, folder / name) for name, plot in plots().items()]
+
+
+def plots() -> dict:
+    """``{file name: plot(run, path)}`` of the figures of :data:`FIGURES`."""
+    return dict(zip(FIGURES, (plot_trajectories_3d, plot_separation, plot_margins)))
 
 
 def _save(fig, path) -> Path:
-    """Save and close a figure."""
+    """Save and close a figure (closed also when saving fails)."""
     path = Path(path)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=110)
+    finally:
+        plt.close(fig)
     return path

@@ -10,13 +10,17 @@ Works on the bag alone, without a ROS graph. Writes into DIR (default ``<BAG>_an
 * ``trajectories_3d.png``, ``separation.png``, ``margins.png``; ``recording.rrd`` (rerun).
 
 Safety radii, airspace and goals come from ``--scenario``, else from the scenario the recorder
-stored in the bag. Exit status: 0 done, 2 bad input (one line on stderr).
+stored in the bag. Every file is written atomically (a temporary file beside it, then a rename). Exit
+status: 0 done, 2 bad input (one line on stderr), 3 the analysis finished and its summary is on stdout
+but some files could not be written (a full disk, a read-only or vanished folder; nothing half-written
+is left; one line on stderr says which).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import sys
 from pathlib import Path
@@ -27,21 +31,24 @@ from ..analysis.bag_data import load_bag
 from ..analysis.run_metrics import RUN_COLUMNS, AnalysisError, analyze_run
 from ..core.scenario import load_scenario
 from ..io import BagReadError
-from .common import cli_main, to_jsonable
+from .common import OUTPUT_FAULT, OneLineParser, cli_main, to_jsonable
+from .common import write_outputs as write_files
 
 __all__ = ['build_parser', 'default_out', 'write_outputs', 'main', 'entry']
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line options of ``analyze``."""
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog='analyze', description=__doc__.split('\n\n')[0].replace('``', ''),
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog='examples:\n'
                '  analyze bags/run1                                  # -> bags/run1_analysis/\n'
                '  analyze bags/run1 --out out/run1 --scenario config/paper_cube5_n4.yaml\n'
                '  analyze bags/run1 --json --no-rrd --no-figures      # metrics on stdout only\n'
-               'a truncated bag: bag_check bags/run1 --recover bags/run1_fixed, then analyze bags/run1_fixed')
+               'a truncated bag: bag_check bags/run1 --recover bags/run1_fixed, then analyze bags/run1_fixed\n'
+               'exit status: 0 done, 2 bad input, 3 the analysis finished (summary on stdout) but files could not '
+               'be written')
     p.add_argument('bag', help='bag folder (with metadata.yaml) or .mcap file')
     p.add_argument('--out', metavar='DIR', help='output folder (default: <BAG>_analysis next to the bag)')
     p.add_argument('--scenario', metavar='FILE', help="the run's scenario YAML (default: the one stored in the bag)")
@@ -69,8 +76,16 @@ def _csv_value(v) -> str:
     return str(v)
 
 
-def write_outputs(run, data, out: Path, figures: bool = True, rrd: bool = True) -> list[Path]:
-    """Write metrics.json, runs.csv, margins.csv and (optionally) the figures and recording.rrd.
+def _csv_text(header, rows) -> str:
+    buf = io.StringIO(newline='')
+    w = csv.writer(buf)
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def write_outputs(run, data, out: Path, figures: bool = True, rrd: bool = True) -> str | None:
+    """Write metrics.json, runs.csv, margins.csv and (optionally) the figures and recording.rrd, each atomically.
 
     Parameters
     ----------
@@ -85,34 +100,27 @@ def write_outputs(run, data, out: Path, figures: bool = True, rrd: bool = True) 
 
     Returns
     -------
-    list of pathlib.Path
-        Files written.
+    str or None
+        None when every file was written, else one line naming the missing files and why
+        (:func:`.common.write_outputs`).
     """
-    out.mkdir(parents=True, exist_ok=True)
-    files = [out / 'metrics.json', out / 'runs.csv', out / 'margins.csv']
     m = run.metrics
-    files[0].write_text(json.dumps(to_jsonable(m), indent=2) + '\n', encoding='utf-8')
-    with open(files[1], 'w', newline='', encoding='utf-8') as f:
-        w = csv.writer(f)
-        w.writerow(RUN_COLUMNS)
-        row = dict(m, violations=m['violation_samples'])
-        w.writerow([_csv_value(row.get(c)) for c in RUN_COLUMNS])
-    with open(files[2], 'w', newline='', encoding='utf-8') as f:
-        w = csv.writer(f)
-        cols = list(run.margins)
-        w.writerow(cols)
-        for k in range(len(run.margins['t_s'])):
-            w.writerow([_csv_value(run.margins[c][k].item() if hasattr(run.margins[c][k], 'item') else run.margins[c][k])
-                        for c in cols])
+    row = dict(m, violations=m['violation_samples'])
+    cols = list(run.margins)
+    margins = ([_csv_value(run.margins[c][k].item() if hasattr(run.margins[c][k], 'item') else run.margins[c][k])
+                for c in cols] for k in range(len(run.margins['t_s'])))
+    files = {'metrics.json': json.dumps(to_jsonable(m), indent=2) + '\n',
+             'runs.csv': _csv_text(RUN_COLUMNS, [[_csv_value(row.get(c)) for c in RUN_COLUMNS]]),
+             'margins.csv': _csv_text(cols, margins)}
     if figures:
-        from ..analysis.figures import write_figures   # matplotlib: imported only when needed (fast errors)
+        from ..analysis.figures import plots   # matplotlib: imported only when needed (fast errors)
 
-        files += write_figures(run, out)
+        files.update({name: (lambda path, plot=plot: plot(run, path)) for name, plot in plots().items()})
     if rrd:
         from ..analysis.rerun_export import export_run
 
-        files.append(export_run(run, data, out / 'recording.rrd'))
-    return files
+        files['recording.rrd'] = lambda path: export_run(run, data, path)
+    return write_files(out, files)
 
 
 @cli_main
@@ -132,11 +140,7 @@ def main(argv) -> int:
         print(f'error: analyze: {args.bag}: {exc}', file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else default_out(args.bag)
-    try:
-        files = write_outputs(run, data, out, figures=not args.no_figures, rrd=not args.no_rrd)
-    except OSError as exc:
-        print(f'error: analyze: cannot write to {out}: {exc.strerror or exc}', file=sys.stderr)
-        return 2
+    lost = write_outputs(run, data, out, figures=not args.no_figures, rrd=not args.no_rrd)
     m = run.metrics
     if args.json:
         print(json.dumps(to_jsonable(m), indent=2))
@@ -152,7 +156,12 @@ def main(argv) -> int:
         if m['solve_time_ms_mean'] is not None:
             print(f"controller  solve time mean {m['solve_time_ms_mean']:.2f} ms, p95 {m['solve_time_ms_p95']:.2f} ms, "
                   f"max {m['solve_time_ms_max']:.2f} ms; fallbacks {m['fallbacks']}")
-        print(f'wrote       {", ".join(str(f) for f in files)}')
+        if lost is None:
+            print(f'wrote       {out}/ (metrics.json, runs.csv, margins.csv'
+                  f'{"" if args.no_figures else ", figures"}{"" if args.no_rrd else ", recording.rrd"})')
+    if lost:
+        print(f'error: analyze: {lost}', file=sys.stderr)
+        return OUTPUT_FAULT
     return 0
 
 

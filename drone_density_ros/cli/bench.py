@@ -16,10 +16,12 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..core.config_checks import expect_int
 from ..core.engine import simulate
+from ..core.limits import MAX_DRONES
 from ..core.registry import BACKENDS
 from ..core.scenario import scenario_from_dict
-from .common import cli_main, dump_json
+from .common import EXIT_STATUS_HELP, OUTPUT_FAULT, OneLineParser, cli_main, dump_json, write_outputs
 
 #: Paper reference (Section 5.3.1 and DESIGN notes): its SLSQP controller's time per step.
 PAPER_SLSQP_MS = {(6, 4): 360.0, (7, 5): 1100.0}
@@ -56,7 +58,8 @@ def case_scenario(case: dict, solver: str, seed: int = 0):
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line options of ``bench``."""
-    p = argparse.ArgumentParser(prog='bench', description=__doc__.split('\n\n')[0].replace('``', ''))
+    p = OneLineParser(prog='bench', description=__doc__.split('\n\n')[0].replace('``', ''),
+                      epilog=EXIT_STATUS_HELP.replace('the run failed', 'a separation violation'))
     p.add_argument('--quick', action='store_true', help='three short runs (N = 2, 7 in [0,5]^3; N = 25 for 6 s)')
     p.add_argument('--solver', default='fast', help=f"MPC back-end ({', '.join(BACKENDS.names())}, or a plug-in "
                    "'package.module:Factory'; default fast)")
@@ -67,7 +70,16 @@ def build_parser() -> argparse.ArgumentParser:
     fz.add_argument('--fuzz', metavar='K', type=int, help='run K random scenarios instead of the benchmark matrix')
     fz.add_argument('--seed', type=int, default=0, help='first fuzz seed (default 0)')
     fz.add_argument('--workers', type=int, default=2, help='fuzz worker processes (default 2)')
-    fz.add_argument('--out', metavar='DIR', help='fuzz: write runs.json and the scenario of every violating run here')
+    fz.add_argument('--out', metavar='DIR', help='fuzz: write runs.json and the scenario of every violating run here; '
+                    'scaling: scaling.json and scaling.png')
+    sg = p.add_argument_group('scaling', 'per-tick time against N at the density of the N = 25 benchmark, every '
+                              'back-end (see drone_density_ros/cli/scaling.py)')
+    sg.add_argument('--scaling', metavar='N', type=int, action='append',
+                    help='run these N (repeatable, e.g. --scaling 25 --scaling 100 --scaling 1000) instead of the matrix')
+    sg.add_argument('--backends', default='fast,distributed',
+                    help='scaling: comma-separated back-ends (default fast,distributed)')
+    sg.add_argument('--generators', default='random,antipodal', help='scaling: comma-separated generators')
+    sg.add_argument('--ticks', type=int, default=40, help='scaling: control ticks per run (default 40)')
     return p
 
 
@@ -77,6 +89,11 @@ def main(argv) -> int:
     args = build_parser().parse_args(argv)
     if args.fuzz is not None:
         return _fuzz(args)
+    if args.scaling:
+        return _scaling(args)
+    BACKENDS.check(args.solver, '--solver')
+    for n in args.only or ():
+        expect_int(n, '--only', minimum=1, maximum=MAX_DRONES)
     records = []
     head = (f"{'domain':<8} {'N':>3} {'H':>3} {'scenario':<10} {'filter':>6} {'median ms':>10} {'p95 ms':>8} "
             f"{'outcome':<11} {'steps':>5} {'min margin m':>13} {'fallbacks':>9} {'viol':>4}")
@@ -102,11 +119,35 @@ def main(argv) -> int:
               flush=True)
     total_viol = sum(r['violations'] for r in records)
     print(f'\nruns {len(records)}, separation violations in closed loop: {total_viol}')
+    lost = None
     if args.json:
-        with open(args.json, 'w') as fp:
-            dump_json(records, fp)
-        print(f'wrote {args.json}', file=sys.stderr)
-    return 1 if total_viol else 0
+        path = Path(args.json)
+        lost = write_outputs(path.parent, {path.name: dump_json(records) + '\n'})
+        print(f'error: bench: {lost}' if lost else f'wrote {args.json}', file=sys.stderr)
+    return 1 if total_viol else OUTPUT_FAULT if lost else 0
+
+
+def _scaling(args) -> int:
+    from ..core.config_checks import ConfigError
+    from .scaling import run_scaling
+
+    solvers = [s for s in args.backends.split(',') if s]
+    for s in solvers:
+        BACKENDS.check(s, '--backends')
+    gens = [g for g in args.generators.split(',') if g]
+    for g in gens:
+        if g not in ('random', 'antipodal', 'crossing', 'opposite_faces'):
+            raise ConfigError('--generators', f'unknown generator {g!r}')
+    for n in args.scaling:
+        expect_int(n, '--scaling', minimum=2, maximum=MAX_DRONES)
+    expect_int(args.ticks, '--ticks', minimum=1, maximum=10_000)
+    records = run_scaling(sorted(set(args.scaling)), solvers, gens, args.ticks, out=args.out)
+    lost = None
+    if args.out:
+        lost = write_outputs(Path(args.out), {'scaling.json': dump_json(records) + '\n'})
+        print(f'error: bench: {lost}' if lost else f'wrote {args.out}/scaling.json and scaling.png', file=sys.stderr)
+    viol = sum(r['violations'] + r['airspace_violations'] for r in records)
+    return 1 if viol else OUTPUT_FAULT if lost else 0
 
 
 def _fuzz(args) -> int:

@@ -14,7 +14,8 @@ import sys
 from ..core import bounds as B
 from ..core.domain import Sphere, cube
 from ..core.scenario import load_scenario
-from ..core.config_checks import ConfigError
+from ..core.config_checks import ConfigError, expect_number
+from ..core.limits import MAX_LENGTH_M, MIN_LENGTH_M
 from .common import cli_main, dump_json
 
 #: The (U_max, V_max) rows of Tables 1 and 2 [m/s^2, m/s].
@@ -81,12 +82,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _check_positive(args) -> None:
+    """Every number within the limits a scenario has (:mod:`..core.limits`); ``ConfigError`` names the flag."""
     for name in ('side', 'sphere_radius', 'v_max', 'u_max', 'dt'):
         if not getattr(args, name) > 0:
             raise ConfigError('--' + name.replace('_', '-'), f'must be positive, got {getattr(args, name)}')
+    for name in ('side', 'sphere_radius', 'v_max', 'u_max'):
+        expect_number(getattr(args, name), '--' + name.replace('_', '-'), minimum=MIN_LENGTH_M, maximum=MAX_LENGTH_M)
+    expect_number(args.dt, '--dt', maximum=10.0)
     for r in args.radius or []:
         if not r > 0:
             raise ConfigError('--radius', f'must be positive, got {r}')
+        expect_number(r, '--radius', minimum=MIN_LENGTH_M, maximum=MAX_LENGTH_M)
     if args.horizon < 1:
         raise ConfigError('--horizon', f'must be >= 1, got {args.horizon}')
 

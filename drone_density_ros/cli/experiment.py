@@ -11,29 +11,26 @@ Dask cluster.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
 
-from ..core.config_checks import ConfigError
+from ..core.config_checks import ConfigError, expect_int, expect_number
+from ..core.limits import MAX_DRONES
 from ..experiments import EXPERIMENTS, experiment_module
 from ..experiments.executor import WorkerPoolBroken
 from ..experiments.session import ExperimentOptions
-from .common import cli_main
-
-
-class _Parser(argparse.ArgumentParser):
-    """Argument errors become one-line :class:`ConfigError` messages (exit 2)."""
-
-    def error(self, message):
-        raise ConfigError('arguments', message)
+from .common import EXIT_STATUS_HELP, OUTPUT_FAULT, OneLineParser, cli_main
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line options of ``experiment``."""
-    p = _Parser(prog='experiment', description=__doc__.split('\n\n')[0].replace('``', ''),
-                epilog='Examples: experiment tables | experiment horizon-sweep --quick --workers 2 | '
-                       'experiment validation --scheduler tcp://10.0.0.5:8786 --out runs/validation')
+    p = OneLineParser(prog='experiment', description=__doc__.split('\n\n')[0].replace('``', ''),
+                      epilog='Examples: experiment tables | experiment horizon-sweep --quick --workers 2 | '
+                             'experiment validation --scheduler tcp://10.0.0.5:8786 --out runs/validation. '
+                             + EXIT_STATUS_HELP.replace('the run failed', 'the worker pool broke')
+                             + '; 130 interrupted (finished runs stay cached)')
     p.add_argument('name', metavar='NAME', help=f'experiment: {", ".join(EXPERIMENTS)}')
     p.add_argument('--quick', action='store_true', help='the small CI-sized variant (about a minute on 2 cores)')
     p.add_argument('--out', metavar='DIR', help='report folder (default runs/experiments/NAME)')
@@ -54,6 +51,13 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+"""Most local worker processes: each takes about 150 MB and a core; more than a few per core only queue."""
+
+MAX_SEEDS = 100
+"""Most seeds per configuration: each repeats the whole plan (the full horizon sweep: 2688 runs per seed)."""
+
+
 def options_from_args(args) -> ExperimentOptions:
     """Validated :class:`ExperimentOptions` from parsed arguments."""
     if args.name not in EXPERIMENTS:
@@ -64,17 +68,16 @@ def options_from_args(args) -> ExperimentOptions:
             n_max = int(n_max)
         except ValueError:
             raise ConfigError('--n-max', f'expected an integer or "packing", got {args.n_max!r}') from None
-    for flag, value in (('--workers', args.workers), ('--seeds', args.seeds), ('--limit', args.limit),
-                        ('--n-max', n_max if n_max != 'packing' else None)):
-        if value is not None and value < 1:
-            raise ConfigError(flag, f'must be >= 1, got {value}')
+    for flag, value, most in (('--workers', args.workers, MAX_WORKERS), ('--seeds', args.seeds, MAX_SEEDS),
+                              ('--limit', args.limit, None), ('--n-max', n_max if n_max != 'packing' else None, MAX_DRONES)):
+        if value is not None:
+            expect_int(value, flag, minimum=1, maximum=most)
     if args.scheduler is not None:
         if args.workers is not None:
             raise ConfigError('--workers', 'not used with --scheduler (the cluster\'s workers run the sweep); give one of them')
         if '://' not in args.scheduler:
             raise ConfigError('--scheduler', f'expected an address like tcp://host:8786, got {args.scheduler!r}')
-    if not args.connect_timeout > 0:
-        raise ConfigError('--connect-timeout', f'must be positive, got {args.connect_timeout}')
+    expect_number(args.connect_timeout, '--connect-timeout', positive=True, maximum=3600.0)
     out = Path(args.out) if args.out else Path('runs') / 'experiments' / args.name
     if out.exists() and not out.is_dir():
         raise ConfigError('--out', f'{out} exists and is not a directory')
@@ -94,6 +97,10 @@ def _terminate(signum, frame):
 def main(argv) -> int:
     """Run ``experiment`` with ``argv``; returns the exit status (130 when interrupted: finished runs stay cached)."""
     options = options_from_args(build_parser().parse_args(argv))
+    try:
+        options.out.mkdir(parents=True, exist_ok=True)       # an impossible --out is refused before any run
+    except OSError as exc:
+        raise ConfigError('--out', f'cannot create {options.out}: {exc.strerror or exc}') from None
     module = experiment_module(options.name)
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
@@ -101,6 +108,13 @@ def main(argv) -> int:
     except WorkerPoolBroken as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 1
+    except OSError as exc:                             # the report folder: a full disk, read-only, vanished
+        from ..io.atomic import describe_write_error
+
+        print(f'error: {options.name}: cannot write to {options.out}: {describe_write_error(exc)} (the runs cached '
+              f'in {options.out}/cache before the fault are kept; the same command resumes once the folder is writable)',
+              file=sys.stderr)
+        return OUTPUT_FAULT
     except KeyboardInterrupt:
         print(f'\n{options.name}: interrupted; finished runs are cached in {options.out}/cache, run the same command to '
               'resume', file=sys.stderr)

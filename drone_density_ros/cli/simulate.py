@@ -2,8 +2,9 @@
 
 The closed loop of the ROS graph without ROS: the joint MPC on the exact double integrator,
 deterministic for a given scenario and seed, classified by simulated time only. Prints a
-summary; ``--out DIR`` writes ``trajectory.npz`` and ``summary.json``; ``--json`` prints the
-summary as JSON on stdout.
+summary; ``--out DIR`` writes ``summary.json`` and ``trajectory.npz`` (each atomically: when the
+disk is full or the folder read-only or gone, the summary still reaches stdout, nothing half-written
+is left and the exit status is 3); ``--json`` prints the summary as JSON on stdout.
 """
 
 from __future__ import annotations
@@ -17,13 +18,15 @@ from ..core.engine import simulate
 from ..core.registry import BACKENDS
 from ..core.scenario import TERMINALS, load_scenario
 from ..core.config_checks import ConfigError
-from .common import cli_main, dump_json
+from .common import (EXIT_STATUS_HELP, OUTPUT_FAULT, OneLineParser, cli_main, dump_json, override_scenario,
+                     write_outputs)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line options of ``simulate``."""
-    p = argparse.ArgumentParser(prog='simulate', description=__doc__.split('\n\n')[0].replace('``', ''),
-                                epilog='Example: simulate config/default.yaml --solver fast --out runs/default --json')
+    p = OneLineParser(prog='simulate', description=__doc__.split('\n\n')[0].replace('``', ''),
+                      epilog='Example: simulate config/default.yaml --solver fast --out runs/default --json. '
+                             + EXIT_STATUS_HELP)
     p.add_argument('scenario', help='scenario YAML file (see README, "Scenario format")')
     p.add_argument('--solver', help=f"override mpc.solver: the MPC back-end ({', '.join(BACKENDS.names())}, or a "
                    "plug-in 'package.module:Factory')")
@@ -39,19 +42,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def apply_overrides(scenario, args):
     """The scenario with the command-line overrides applied, each validated by the scenario's own field check
-    (an error names the flag and the field: ``--horizon (mpc.horizon): must be <= 200, got 100000``).
+    and the run size limits (an error names the flag and the field: ``--horizon (mpc.horizon): must be <= 12, ...``).
     """
-    flags = {'solver': '--solver', 'horizon': '--horizon', 'terminal': '--terminal', 'seed': '--seed',
-             'time_limit_s': '--time-limit'}
-    mpc = {k: getattr(args, k) for k in ('solver', 'horizon', 'terminal', 'seed') if getattr(args, k) is not None}
-    run = {'time_limit_s': args.time_limit} if args.time_limit is not None else {}
-    if not (mpc or run):
-        return scenario
-    try:
-        return scenario.replace(mpc=mpc, run=run)
-    except ConfigError as exc:
-        key = exc.field.rpartition('.')[2]
-        raise ConfigError(f'{flags.get(key, key)} ({exc.field})', exc.problem) from None
+    return override_scenario(scenario, {
+        '--solver': ('mpc.solver', args.solver), '--horizon': ('mpc.horizon', args.horizon),
+        '--terminal': ('mpc.terminal', args.terminal), '--seed': ('mpc.seed', args.seed),
+        '--time-limit': ('run.time_limit_s', args.time_limit)})
 
 
 def _m(value) -> str:
@@ -81,6 +77,12 @@ def main(argv) -> int:
     """Run ``simulate`` with ``argv``; returns the exit status."""
     args = build_parser().parse_args(argv)
     sc = apply_overrides(load_scenario(args.scenario), args)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)     # an impossible --out is refused before the run
+        except OSError as exc:
+            raise ConfigError('--out', f'cannot write to {out}: {exc.strerror or exc}') from None
 
     def tick(eng, res):
         if args.progress and eng.tick % int(round(1 / sc.dt)) == 0:
@@ -88,20 +90,17 @@ def main(argv) -> int:
 
     result = simulate(sc, on_tick=tick)
     summary = result.summary()
-    if args.out:
-        out = Path(args.out)
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-            result.save_npz(out / 'trajectory.npz')
-            (out / 'summary.json').write_text(dump_json(summary) + '\n')
-        except OSError as exc:
-            raise ConfigError('--out', f'cannot write to {out}: {exc.strerror or exc}') from None
+    lost = None if out is None else write_outputs(out, {'summary.json': dump_json(summary) + '\n',
+                                                        'trajectory.npz': result.save_npz})
     if args.json:
         print(json.dumps(json.loads(dump_json(summary)), indent=2))
     else:
         print(format_summary(summary))
-        if args.out:
-            print(f'wrote {Path(args.out) / "trajectory.npz"} and summary.json')
+        if out is not None and lost is None:
+            print(f'wrote {out / "trajectory.npz"} and summary.json')
+    if lost:
+        print(f'error: {lost}', file=sys.stderr)
+        return OUTPUT_FAULT
     return 0
 
 

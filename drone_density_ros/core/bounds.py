@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .domain import Domain
+from .limits import MAX_FINITE_PACKING
 
 __all__ = [
     'DELTA3', 'THETA3', 'ball_volume', 'packing_number', 'static_jamming_number',
@@ -386,7 +387,8 @@ def bounds_report(domain: Domain, radius: float, v_max: float, u_max: float, hor
     """Gather every bound for a domain, one safety radius, the limits and the horizon.
 
     ``finite_packing`` also runs the constructive finite-domain packing (:mod:`.packing`),
-    a verified arrangement of balls inside the domain (a lower bound on N_pack).
+    a verified arrangement of balls inside the domain (a lower bound on N_pack), when N_pack is
+    at most :data:`.limits.MAX_FINITE_PACKING` (else a note says it was skipped).
     ``cut_surface_area`` defaults to the mid-plane x = centre.
     """
     vol = domain.volume
@@ -394,13 +396,16 @@ def bounds_report(domain: Domain, radius: float, v_max: float, u_max: float, hor
     area = mid_plane_area(domain) if cut_surface_area is None else float(cut_surface_area)
     fin, method = None, None
     notes = ['Theorems 1-3 and Definition 2 are asymptotic; the finite-domain packing is a constructive lower bound.']
-    if finite_packing:
+    pack = packing_number(vol, radius)
+    if finite_packing and pack > MAX_FINITE_PACKING:
+        notes.append(f'finite-domain packing skipped: N_pack = {pack:.0f} > {MAX_FINITE_PACKING} (its time and memory '
+                     'grow as N_pack^2: 17 s and 3 GiB at N_pack = 724).')
+    elif finite_packing:
         from .packing import best_packing
         pk = best_packing(domain, radius)
         fin, method = pk.count, pk.method
     if budget == 0:
         notes.append('kappa(H) = 0: the horizon is shorter than one headway, any conflict overloads it (Thm 5).')
-    pack = packing_number(vol, radius)
     return BoundsReport(
         domain=_describe(domain), volume_m3=vol, surface_area_m2=domain.surface_area, radius_m=radius,
         v_max_mps=v_max, u_max_mps2=u_max, horizon=horizon, dt_s=dt, n_drones=n_drones,

@@ -208,7 +208,8 @@ class BrakePlanner:
 
         for rows_in, rows_obs in ((near[inner], obs_near), (slice(None), slice(None))):
             sol = qp.solve(xs, xs[:, :3], pin[rows_in], normals[inner][rows_in], need[inner][rows_in], frozen, accept=safe,
-                           obstacles=(obs_k[rows_obs], obs_n[rows_obs], obs_b[rows_obs]))
+                           obstacles=(obs_k[rows_obs], obs_n[rows_obs], obs_b[rows_obs]),
+                           airspace_radii=tick.planning_radii[sub])
             if sol.inputs is None:
                 return None
             plan = full(sol.inputs)

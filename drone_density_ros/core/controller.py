@@ -145,6 +145,10 @@ class Tick:
         The distance the solvers plan every pair at [m]: r_k + r_l plus the problem's
         separation margin, or less for a pair already closer (held to its current distance,
         never below the required one), so the problem stays feasible from where the drones are.
+    planning_radii : array (N,)
+        The radii the solvers keep the safety balls from the airspace boundary with [m]: r_k
+        plus the problem's airspace margin, or less for a drone already closer (held to its
+        current clearance, never below r_k).
     kept : array
         Indices into all pairs kept after pruning (:meth:`.pairs.PairGeometry.kept`).
     deadline_s : float or None
@@ -162,6 +166,7 @@ class Tick:
     frozen: np.ndarray
     relaxed_need: np.ndarray | None
     planning_need: np.ndarray
+    planning_radii: np.ndarray
     kept: np.ndarray
     deadline_s: float | None
     counters: Counter

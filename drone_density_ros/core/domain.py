@@ -287,7 +287,7 @@ def domain_from_dict(spec: Any, field: str = 'domain') -> Domain:
     Forms: ``{type: cube, side: L[, origin: [x, y, z]]}``, ``{type: box, lower: [...],
     upper: [...]}``, ``{type: sphere, radius: R[, centre: [x, y, z]]}`` (``center`` accepted).
     """
-    from .config_checks import ConfigError, expect_mapping, expect_number, expect_vector, reject_unknown
+    from .config_checks import ConfigError, expect_mapping, expect_number, expect_vector, reject_unknown, shown
 
     spec = expect_mapping(spec, field)
     kind = spec.get('type')
@@ -301,11 +301,11 @@ def domain_from_dict(spec: Any, field: str = 'domain') -> Domain:
         lower = expect_vector(spec.get('lower'), f'{field}.lower')
         upper = expect_vector(spec.get('upper'), f'{field}.upper')
         if np.any(upper <= lower):
-            raise ConfigError(field, f'upper {list(upper)} must exceed lower {list(lower)} on every axis')
+            raise ConfigError(field, f'upper {upper.tolist()} must exceed lower {lower.tolist()} on every axis')
         return Box(tuple(lower), tuple(upper))
     if kind == 'sphere':
         reject_unknown(spec, {'type', 'radius', 'centre', 'center'}, field)
         radius = expect_number(spec.get('radius'), f'{field}.radius', positive=True)
         centre = expect_vector(spec.get('centre', spec.get('center', [0.0, 0.0, 0.0])), f'{field}.centre')
         return Sphere(tuple(centre), radius)
-    raise ConfigError(f'{field}.type', f"must be one of 'cube', 'box', 'sphere', got {kind!r}")
+    raise ConfigError(f'{field}.type', f"must be one of 'cube', 'box', 'sphere', got {shown(kind)}")

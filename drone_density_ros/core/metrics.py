@@ -14,6 +14,17 @@ Definitions (all times are *simulated* seconds, never wall-clock):
 * **infeasible**: the controller produced no verified plan for ``INFEASIBLE_TICKS``
   consecutive ticks (it is braking blind).
 * **time_limit**: t >= ``time_limit_s`` without any of the above.
+* **controller_lost** (the ROS graph only, decided by the monitor): the controller's per-tick
+  statistics (``coordinator/stats``) stopped for good. They are *missing* when, since the last one,
+  ``timeout_s`` of wall time (1 s) have passed and the controller owes ticks: ROS time is at least
+  :data:`CONTROLLER_TIMEOUT_TICKS` control periods past the last tick's time, or past it at all
+  while ROS time stands still for ``timeout_s`` (a stopped clock is a fault too: in lock-step the
+  clock moves on after the controller's tick and then waits for the next; a real-time clock that
+  stops stops the controller's timer). A lock-step clock standing still at the last tick's time is
+  the clock waiting for a drone (``sim_clock`` declares it missing and goes on), not a missing
+  controller. They are *lost* when they stay missing ``lost_after_s`` of wall time (2 s) longer;
+  statistics that resume before then clear the fault. Wall time because a stopped ROS clock
+  measures nothing (:class:`ControllerWatch`).
 """
 
 from __future__ import annotations
@@ -27,25 +38,83 @@ from .dynamics import clamp_norm
 from .safety import step_margins
 from .scenario import RunSettings
 
-__all__ = ['OUTCOMES', 'INFEASIBLE_TICKS', 'stale_drones', 'goal_distances', 'is_reached', 'ProgressTracker', 'classify',
+__all__ = ['OUTCOMES', 'INFEASIBLE_TICKS', 'CONTROLLER_TIMEOUT_TICKS', 'ControllerWatch', 'stale_drones', 'goal_distances',
+           'is_reached', 'ProgressTracker', 'classify',
            'jerk_series', 'trajectory_metrics', 'ClosedLoopMargins', 'closed_loop_margins']
 
-OUTCOMES = ('reached', 'deadlock', 'infeasible', 'time_limit')
+OUTCOMES = ('reached', 'deadlock', 'infeasible', 'time_limit', 'controller_lost')
 INFEASIBLE_TICKS = 10
 """Consecutive ticks without a verified plan that end a run as ``infeasible`` (1 s at 10 Hz)."""
+CONTROLLER_TIMEOUT_TICKS = 5
+"""Control periods of ROS time without statistics that (with the wall-time timeout) make the controller missing."""
 
 
-def stale_drones(stamps_s, timeout_s: float) -> np.ndarray:
-    """Which drones' latest states are stale: older than ``timeout_s`` [s] than the newest
-    state of any drone (stamps in ROS time [s]; a bool mask).
+class ControllerWatch:
+    """Whether the controller's statistics stopped: ``controller_lost`` (see the module docstring).
+
+    Call :meth:`heard` with every statistics message and :meth:`state` regularly (it also follows
+    whether ROS time moves), with the wall time [s] of a monotonic clock and ROS times [ns].
+
+    Parameters
+    ----------
+    dt : float
+        Control period [s].
+    timeout_s, lost_after_s : float
+        Wall time [s] without statistics (the controller owing ticks) before they are missing, and
+        missing before lost.
+    """
+
+    def __init__(self, dt: float, timeout_s: float = 1.0, lost_after_s: float = 2.0):
+        self.owed_ns = int(round(CONTROLLER_TIMEOUT_TICKS * dt * 1e9))
+        self.timeout_s, self.lost_after_s = float(timeout_s), float(lost_after_s)
+        self.last: tuple[float, int] | None = None        # (wall time [s] of arrival, the tick's ROS time [ns])
+        self.missing_since: float | None = None           # wall time [s] they became missing
+        self.ros: tuple[int, float] | None = None         # (ROS time [ns], wall time [s] it last changed)
+
+    def heard(self, wall_s: float, tick_ns: int) -> None:
+        """Statistics of the tick at ROS time ``tick_ns`` [ns] arrived at wall time ``wall_s`` [s]."""
+        self.last = (float(wall_s), int(tick_ns))
+        self.missing_since = None
+
+    def silence(self, wall_s: float, ros_ns: int) -> tuple[float, float, bool]:
+        """(wall time [s] since the last statistics, ROS time [s] past the last tick, whether ROS time stands
+        still); zeros before any statistics.
+        """
+        if self.last is None:
+            return 0.0, 0.0, False
+        stopped = self.ros is not None and self.ros[0] == ros_ns and wall_s - self.ros[1] >= self.timeout_s
+        return wall_s - self.last[0], (ros_ns - self.last[1]) * 1e-9, stopped
+
+    def state(self, wall_s: float, ros_ns: int) -> str:
+        """``waiting`` (no statistics yet), ``ok``, ``missing`` or ``lost`` at wall time ``wall_s`` [s], ROS time
+        ``ros_ns`` [ns].
+        """
+        if self.ros is None or self.ros[0] != ros_ns:
+            self.ros = (int(ros_ns), float(wall_s))
+        if self.last is None:
+            return 'waiting'
+        silent_s, _, stopped = self.silence(wall_s, ros_ns)
+        owed = ros_ns - self.last[1]
+        if silent_s < self.timeout_s or not (owed >= self.owed_ns or (owed > 0 and stopped)):
+            self.missing_since = None
+            return 'ok'
+        if self.missing_since is None:
+            self.missing_since = float(wall_s)
+        return 'lost' if wall_s - self.missing_since >= self.lost_after_s else 'missing'
+
+
+def stale_drones(stamps, timeout) -> np.ndarray:
+    """Which drones' latest states are stale: older than ``timeout`` than the newest state of
+    any drone (a bool mask). Stamps and timeout in one unit: integer nanoseconds of ROS time
+    (the nodes: compared exactly) or seconds.
 
     Relative to the newest stamp, not to the reader's clock: a consumer that falls behind
     (a busy controller whose queued odometry is not taken yet) sees every state equally old,
     which is its own lag, not a silent drone; a drone that stops publishing falls behind
-    the others and is caught after ``timeout_s``.
+    the others and is caught after ``timeout``.
     """
-    t = np.asarray(stamps_s, dtype=float)
-    return (t.max() - t > timeout_s) if t.size else np.zeros(0, bool)
+    t = np.asarray(stamps)
+    return (t.max() - t > timeout) if t.size else np.zeros(0, bool)
 
 
 def goal_distances(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -129,22 +198,38 @@ def jerk_series(positions: np.ndarray, dt: float) -> np.ndarray:
     return np.diff(p, n=3, axis=0) / dt ** 3
 
 
+TRAJECTORY_CHUNK = 1 << 20
+"""Pair-samples whose distances :func:`trajectory_metrics` takes at once (about 80 MB of temporaries)."""
+
+
 def trajectory_metrics(positions: np.ndarray, radii: np.ndarray, dt: float) -> dict:
     """Paper-style metrics of a trajectory (T, N, 3).
 
     Returns min/max/mean pairwise centre distance [m] over all pairs and samples, the mean
     distance flown per step [m], the jerk integral sum ||j||^2 dt over drones and time
     [m^2/s^5], the mean jerk norm [m/s^3], and the minimum separation margin [m].
+
+    The pair distances are taken a few samples at a time (at most :data:`TRAJECTORY_CHUNK`
+    pair-samples, one chunk for short runs of few drones): the same values, in memory that
+    does not grow with the run (1000 drones: 0.5 million pairs per sample).
     """
     p = np.asarray(positions, float)
     t, n = p.shape[0], p.shape[1]
     out = {}
     if n > 1:
         i, j = np.triu_indices(n, 1)
-        d = np.linalg.norm(p[:, i] - p[:, j], axis=-1)
         r = np.asarray(radii, float)
-        out.update(min_distance_m=float(d.min()), max_distance_m=float(d.max()), mean_pairwise_distance_m=float(d.mean()),
-                   min_separation_margin_m=float((d - (r[i] + r[j])).min()))
+        need = r[i] + r[j]
+        rows = max(1, TRAJECTORY_CHUNK // len(i))
+        low, high, least, total = np.inf, -np.inf, np.inf, 0.0
+        for s in range(0, t, rows):
+            d = np.linalg.norm(p[s:s + rows, i] - p[s:s + rows, j], axis=-1)
+            low, high = min(low, float(d.min())), max(high, float(d.max()))
+            least = min(least, float((d - need).min()))
+            total = float(d.mean()) if rows >= t else total + float(d.sum())
+        out.update(min_distance_m=low, max_distance_m=high,
+                   mean_pairwise_distance_m=total if rows >= t else total / (t * len(i)),
+                   min_separation_margin_m=least)
     else:
         out.update(min_distance_m=float('inf'), max_distance_m=0.0, mean_pairwise_distance_m=0.0,
                    min_separation_margin_m=float('inf'))
@@ -199,7 +284,7 @@ def closed_loop_margins(states: np.ndarray, inputs: np.ndarray | None, radii: np
     if inputs is None:
         acc = (st[1:, :, 3:] - st[:-1, :, 3:]) / dt
     else:
-        acc = np.asarray(inputs, float).reshape(t_steps, -1, 3)
+        acc = np.asarray(inputs, float).reshape(t_steps, st.shape[1], 3)
         if u_max is not None:
             acc = clamp_norm(acc, u_max * (1.0 + 1e-9))[0]
     nan = float('nan')

@@ -37,11 +37,11 @@ import numpy as np
 
 from .controller import FALLBACKS, STATUSES, MPCResult, Tick
 from .dynamics import clamp_norm
-from .pairs import PairGeometry
+from .pairs import CANDIDATE_MIN_DRONES, PairGeometry, candidate_pairs, pair_positions
 from .prediction import braking_inputs, shift_plan
 from .problem import MPCProblem
 from .registry import BACKENDS, SAFETY_FILTERS
-from .safety import SEPARATION_TOL_M, pairwise_distances
+from .safety import SEPARATION_TOL_M, min_separation, pairwise_distances
 from .scenario import MPCSettings, Scenario
 
 __all__ = ['JointMPC', 'MPCResult', 'STATUSES', 'FALLBACKS']
@@ -155,7 +155,11 @@ class JointMPC:
         # may leave it there): the problem then stays feasible from here; the checks hold it to ``required``.
         planning = self.pairs.need + self.problem.separation_margin_m
         planning = np.where(dist < planning, np.maximum(required, dist - 2 * SEPARATION_TOL_M), planning)
-        return Tick(self.problem, self.pairs, x, g, frz, relaxed, planning, self.kept_pairs(x), deadline_s, self.counters)
+        # The same for the airspace: a ball already inside the margin band keeps the clearance it has.
+        p = self.problem
+        clear = p.domain.clearance(x[:, :3]) - 2 * SEPARATION_TOL_M
+        radii = np.where(clear < p.planning_radii, np.maximum(p.radii, clear), p.planning_radii)
+        return Tick(p, self.pairs, x, g, frz, relaxed, planning, radii, self.kept_pairs(x), deadline_s, self.counters)
 
     # -- the tick ------------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None,
@@ -203,7 +207,9 @@ class JointMPC:
         traj = chk.trajectory
         active = self._active_counts(traj, inputs)
         active['separation'] = self._active_pairs(traj)
-        if self.n > 1:
+        if self.n > CANDIDATE_MIN_DRONES:                # per step from a KD-tree: the same minimum
+            min_dist = min(min_separation(traj[:, h, :3], self.pairs.radii)[0] for h in range(1, traj.shape[1]))
+        elif self.n > 1:
             iu = np.triu_indices(self.n, 1)
             min_dist = float(pairwise_distances(np.swapaxes(traj[:, 1:, :3], 0, 1))[:, iu[0], iu[1]].min())
         else:
@@ -226,10 +232,21 @@ class JointMPC:
                 'airspace': int((clear <= tol).sum())}
 
     def _active_pairs(self, traj):
+        """(k, l, h) of every pair within 1e-4 m of r_k + r_l at a step h = 1..H of the roll-out ``traj``; with many
+        drones over the candidates whose samples can come that close (:func:`.pairs.candidate_pairs`, each drone's
+        reach its farthest sample from the start): the same list, in the same order.
+        """
         if self.n < 2:
             return []
         pos = traj[:, 1:, :3]
-        i, j = self.pairs.index[:, 0], self.pairs.index[:, 1]
-        margin = np.linalg.norm(pos[i] - pos[j], axis=-1) - self.pairs.need[:, None]
-        hit = np.argwhere(margin <= 1e-4 + SEPARATION_TOL_M)
+        slack = 1e-4 + SEPARATION_TOL_M
+        if self.n > CANDIDATE_MIN_DRONES:
+            reach = np.linalg.norm(traj[:, :, :3] - traj[:, :1, :3], axis=-1).max(axis=1)
+            cand = candidate_pairs(traj[:, 0, :3], self.pairs.radii, reach, slack)
+            i, j = cand[:, 0], cand[:, 1]
+            need = self.pairs.need[pair_positions(i, j, self.n)]
+        else:
+            i, j, need = self.pairs.index[:, 0], self.pairs.index[:, 1], self.pairs.need
+        margin = np.linalg.norm(pos[i] - pos[j], axis=-1) - need[:, None]
+        hit = np.argwhere(margin <= slack)
         return [(int(i[p]), int(j[p]), int(h) + 1) for p, h in hit]

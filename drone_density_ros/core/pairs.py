@@ -3,13 +3,67 @@
 Every part of the controller speaks of pairs in one order, the upper triangle
 ``numpy.triu_indices(N, 1)``: back-ends get the pairs kept after pruning, the safety filter
 the pairs that can fail, :func:`.safety.check_plan` a subset to check.
+
+Many drones: with N above :data:`CANDIDATE_MIN_DRONES` nothing of shape (pairs, steps) is built
+over all N (N - 1) / 2 pairs. :func:`candidate_pairs` finds, with a KD-tree on the drones'
+positions, every pair whose centres are within r_k + r_l + R_k + R_l (+ an extra distance),
+where R_k bounds how far drone k can move over the time considered: a pair farther apart can
+never come within r_k + r_l (+ the extra) then, by the triangle inequality. Each user derives
+its own R_k (:meth:`PairGeometry.kept`, :func:`.safety.plan_reach`) and runs its exact rule on
+the candidates only: the same function on a subset that contains every pair it can flag.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ['PairGeometry']
+__all__ = ['PairGeometry', 'CANDIDATE_MIN_DRONES', 'CANDIDATE_SLACK_M', 'candidate_pairs', 'pair_positions']
+
+CANDIDATE_MIN_DRONES = 40
+"""Above this many drones the pair computations that grow with the steps (pruning, the plan and step checks, the
+closed-loop minima) go over the candidate pairs of :func:`candidate_pairs`; up to it over all pairs, as always
+(small runs stay bit-identical). The two break even near N = 40: :func:`.safety.check_plan` of a random plan at
+H = 5 took 1.9 ms over all pairs and 1.6 ms over candidates at N = 40, 20 and 2.6 ms at N = 100."""
+
+CANDIDATE_SLACK_M = 1e-9
+"""Distance [m] added to every candidate radius: covers the rounding of the tree's and numpy's distances
+(coordinates within 10^6 m resolve 2e-10 m), so no pair at the bound is lost to it."""
+
+
+def pair_positions(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:
+    """Positions of the pairs (i, j), i < j, in the order ``triu_indices(n, 1)``: i (2n - i - 1) / 2 + j - i - 1."""
+    i = np.asarray(i, np.int64)
+    return i * (2 * n - i - 1) // 2 + np.asarray(j, np.int64) - i - 1
+
+
+def candidate_pairs(centres: np.ndarray, radii: np.ndarray, reach: np.ndarray, extra: float = 0.0) -> np.ndarray:
+    """The pairs (M, 2), k < l, in ``triu_indices`` order, with ||c_k - c_l|| <= r_k + r_l + R_k + R_l + ``extra``.
+
+    ``centres`` (N, 3) [m], ``radii`` r (N,) [m], ``reach`` R (N,) [m]: drone k stays within R_k of c_k.
+    Then ||p_k - p_l|| >= ||c_k - c_l|| - R_k - R_l at every time, so every pair left out stays more
+    than r_k + r_l + ``extra`` apart. A KD-tree (``scipy.spatial.cKDTree``) gives the pairs within the
+    largest such radius, 2 max (r + R) + extra, and the exact rule keeps each pair's own; both with
+    :data:`CANDIDATE_SLACK_M` to spare. O(N log N + M) time and memory, never the N (N - 1) / 2 pairs.
+    Drones whose centre or reach is not finite have no bound and are in no pair (callers refuse
+    non-finite plans on their own).
+    """
+    from scipy.spatial import cKDTree
+
+    c = np.asarray(centres, float).reshape(-1, 3)
+    bound = (np.asarray(radii, float) + np.asarray(reach, float)).reshape(-1)
+    ok = np.flatnonzero(np.isfinite(bound) & np.all(np.isfinite(c), axis=1))
+    if len(ok) < 2:
+        return np.zeros((0, 2), np.int64)
+    radius = 2.0 * float(bound[ok].max()) + float(extra) + CANDIDATE_SLACK_M
+    found = cKDTree(c[ok]).query_pairs(radius * (1.0 + 1e-12), output_type='ndarray')
+    if not len(found):
+        return np.zeros((0, 2), np.int64)
+    i, j = ok[found[:, 0]], ok[found[:, 1]]
+    d = np.linalg.norm(c[i] - c[j], axis=1)
+    keep = d <= bound[i] + bound[j] + float(extra) + CANDIDATE_SLACK_M
+    i, j = i[keep], j[keep]
+    order = np.argsort(pair_positions(i, j, len(c)), kind='stable')
+    return np.stack([i[order], j[order]], axis=1)
 
 
 class PairGeometry:
@@ -28,6 +82,7 @@ class PairGeometry:
 
     def __init__(self, radii: np.ndarray, seed: int):
         r = np.asarray(radii, float).reshape(-1)
+        self.radii = r
         i, j = np.triu_indices(r.size, 1)
         self.index = np.stack([i, j], axis=1)
         self.need = r[i] + r[j]
@@ -48,13 +103,31 @@ class PairGeometry:
         violate its true constraint. This contains the coarser speed rule (distance >
         r_k + r_l + 2 H dt v_max); for the paper's numbers (H = 5) it keeps pairs within
         2.75 m instead of 4.5 m of each other.
+
+        With more than :data:`CANDIDATE_MIN_DRONES` drones the rule runs on candidates only
+        (:func:`candidate_pairs`): ||free(h)|| >= ||c_k - c_l|| - h dt (||v_k|| + ||v_l||), so
+        gap(h) >= ||c_k - c_l|| - rho_k - rho_l - r_k - r_l - margin with the reach
+        rho_k = H dt ||v_k|| + u_max (H dt)^2 / 2 (h <= H; the acceleration term split between
+        the two drones); a pair with ||c_k - c_l|| > r_k + r_l + rho_k + rho_l + margin + 1e-9
+        has every gap above 1e-9 and is never kept. The same pairs, in the same order.
         """
         x = np.asarray(states, float)
+        n = len(x)
+        if n > CANDIDATE_MIN_DRONES:
+            h_dt = dt * horizon
+            rho = h_dt * np.linalg.norm(x[:, 3:], axis=1) + 0.5 * u_max * h_dt * h_dt
+            cand = candidate_pairs(x[:, :3], self.radii, rho, margin_m + 1e-9)
+            pos = pair_positions(cand[:, 0], cand[:, 1], n)
+            return pos[self._gaps(x, cand[:, 0], cand[:, 1], pos, horizon, dt, u_max, margin_m) <= 1e-9]
         i, j = self.index[:, 0], self.index[:, 1]
+        return np.flatnonzero(self._gaps(x, i, j, slice(None), horizon, dt, u_max, margin_m) <= 1e-9)
+
+    def _gaps(self, x, i, j, pos, horizon, dt, u_max, margin_m):
+        """Smallest gap over the horizon of the pairs (i, j) at positions ``pos`` (:meth:`kept`) [m]."""
         hdt = dt * np.arange(1, horizon + 1)
         rel = x[i, None, :3] - x[j, None, :3] + hdt[None, :, None] * (x[i, None, 3:] - x[j, None, 3:])
-        gap = np.linalg.norm(rel, axis=-1) - u_max * hdt[None, :] ** 2 - self.need[:, None] - margin_m
-        return np.flatnonzero(gap.min(axis=1, initial=np.inf) <= 1e-9)
+        gap = np.linalg.norm(rel, axis=-1) - u_max * hdt[None, :] ** 2 - self.need[pos, None] - margin_m
+        return gap.min(axis=1, initial=np.inf)
 
     def normals(self, plan_positions: np.ndarray, pair_idx: np.ndarray, symmetry_break: float,
                 need: np.ndarray | None = None) -> np.ndarray:

@@ -12,14 +12,12 @@ step instead, and is what every plan is checked with.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .dynamics import step
 
 __all__ = ['condensed_matrices', 'free_response', 'rollout', 'braking_inputs', 'braking_plan', 'shift_plan',
-           'brake_straight', 'command_in_force', 'propagate']
+           'brake_straight', 'command_in_force', 'propagate', 'NS_PER_S', 'seconds_to_ns']
 
 
 def condensed_matrices(horizon: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -114,46 +112,56 @@ def brake_straight(state: np.ndarray, duration: float, u_max: float) -> np.ndarr
     return x
 
 
-def command_in_force(schedule: list, t: float):
-    """The input of ``schedule`` in force at time t [s], or None (then the drone brakes straight).
+NS_PER_S = 1_000_000_000
 
-    ``schedule`` is a list of commands sorted by effective time, each ``(t_effective [s],
-    inputs (K, 3) [m/s^2], step_s [s])``: input k is in force over
-    [t_effective + k step_s, t_effective + (k+1) step_s). The newest command that has taken
-    effect rules; once its K inputs are used up, none is in force. A single acceleration
-    command is K = 1 with step_s = its validity; a certified plan (the MPC's first input
-    followed by its verified stop) is K > 1 with step_s = dt, which lets every drone carry
-    on along the joint backup when newer commands do not arrive.
+
+def seconds_to_ns(t: float) -> int:
+    """Seconds -> integer nanoseconds, rounded to the nearest (as ROS stamps are made)."""
+    return int(round(float(t) * NS_PER_S))
+
+
+def command_in_force(schedule: list, t_ns: int):
+    """The input of ``schedule`` in force at ROS time ``t_ns`` [ns], or None (then the drone brakes straight).
+
+    ``schedule`` is a list of commands sorted by effective time, each ``(t_effective_ns, inputs
+    (K, 3) [m/s^2], step_ns)``: input k is in force over [t_effective + k step, t_effective +
+    (k+1) step). The newest command that has taken effect rules; once its K inputs are used up,
+    none is in force. A single acceleration command is K = 1 with step = its validity; a
+    certified plan (the MPC's first input followed by its verified stop) is K > 1 with step =
+    dt, which lets every drone carry on along the joint backup when newer commands do not arrive.
+
+    Times are integers [ns]: ROS times near the wall-clock epoch (1.8e9 s) resolve only about
+    240 ns as float seconds, less than a grid comparison needs (a float lookup there returned
+    the previous input in half of the cases).
     """
     due = None
     for c in schedule:
-        if c[0] <= t + 1e-9:
+        if c[0] <= t_ns:
             due = c
         else:
             break
     if due is None:
         return None
-    t0, inputs, step_s = due
-    k = int(math.floor((t - t0) / step_s + 1e-9))
+    t0, inputs, step_ns = due
+    k = (int(t_ns) - int(t0)) // int(step_ns)
     return inputs[k] if k < len(inputs) else None
 
 
-def propagate(state: np.ndarray, t_from: float, t_to: float, schedule: list, dt: float, u_max: float) -> np.ndarray:
-    """State of one drone at ``t_to`` from ``state`` at ``t_from`` under a command schedule.
+def propagate(state: np.ndarray, t_from_ns: int, t_to_ns: int, schedule: list, dt_ns: int, u_max: float) -> np.ndarray:
+    """State of one drone at ``t_to_ns`` from ``state`` at ``t_from_ns`` under a command schedule (times [ns]).
 
-    Commands take effect on the control grid t = k dt, so the span is cut at the grid points
-    (and at ``t_to``): each piece is integrated exactly with the input in force at its start
-    (:func:`command_in_force`), or with :func:`brake_straight` when none is. This is what the
-    simulator does for any physics step that divides ``dt`` (e.g. odometry at 50 Hz with a
-    10 Hz controller, where ``t_from`` lies between grid points), so a controller can predict
-    where a drone will be when its next command takes effect.
+    Commands take effect on the control grid t = k dt (``dt_ns`` [ns]), so the span is cut at
+    the grid points (and at ``t_to_ns``): each piece is integrated exactly with the input in
+    force at its start (:func:`command_in_force`), or with :func:`brake_straight` when none is.
+    This is what the simulator does for any physics step that divides ``dt`` (e.g. odometry at
+    50 Hz with a 10 Hz controller, where ``t_from_ns`` lies between grid points), so a
+    controller can predict where a drone will be when its next command takes effect.
     """
     x = np.asarray(state, float).copy()
-    t = float(t_from)
-    eps = 1e-9
-    while t < t_to - eps:
-        nxt = min(t_to, (math.floor(t / dt + eps) + 1) * dt)
-        h = nxt - t
+    t, t_to, dt_ns = int(t_from_ns), int(t_to_ns), int(dt_ns)
+    while t < t_to:
+        nxt = min(t_to, (t // dt_ns + 1) * dt_ns)
+        h = (nxt - t) / NS_PER_S
         u = command_in_force(schedule, t)
         x = brake_straight(x, h, u_max) if u is None else step(x, np.asarray(u, float), h)
         t = nxt

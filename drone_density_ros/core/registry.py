@@ -22,7 +22,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 
-from .config_checks import ConfigError
+from .config_checks import ConfigError, clip, shown
 
 __all__ = ['Registry', 'BACKENDS', 'SAFETY_FILTERS']
 
@@ -77,7 +77,7 @@ class Registry:
         what is wrong: an unknown name (with the known ones), or a reference that does not import.
         """
         if not isinstance(name, str) or not name:
-            raise ConfigError(self.kind, f'must be a non-empty string, got {name!r}')
+            raise ConfigError(self.kind, f'must be a non-empty string, got {shown(name)}')
         if name in self._registered:
             return self._registered[name]
         if name in self._builtins:
@@ -87,11 +87,11 @@ class Registry:
             try:
                 return eps[name].load()
             except Exception as exc:          # noqa: BLE001 - any import failure of a plug-in is its own problem
-                raise ConfigError(self.kind, f'{name!r} (entry point {eps[name].value}) does not load: '
-                                  f'{type(exc).__name__}: {exc}') from None
+                raise ConfigError(self.kind, f'{shown(name)} (entry point {clip(eps[name].value)}) does not load: '
+                                  f'{type(exc).__name__}: {clip(exc)}') from None
         if ':' in name:
             return _import_reference(name, self.kind)
-        raise ConfigError(self.kind, f"unknown {self.kind} {name!r}: one of {', '.join(map(repr, self.names()))}, "
+        raise ConfigError(self.kind, f"unknown {self.kind} {shown(name)}: one of {', '.join(map(repr, self.names()))}, "
                           "or a reference 'package.module:attribute'")
 
     def check(self, value, field: str) -> str:
@@ -110,15 +110,16 @@ def _import_reference(ref: str, kind: str) -> Callable:
         for part in attr.split('.'):
             obj = getattr(obj, part)
     except Exception as exc:                  # noqa: BLE001 - report any failure to import a named part
-        raise ConfigError(kind, f'{ref!r} does not import: {type(exc).__name__}: {exc}') from None
+        raise ConfigError(kind, f'{shown(ref)} does not import: {type(exc).__name__}: {clip(exc)}') from None
     if not callable(obj):
-        raise ConfigError(kind, f'{ref!r} is not callable')
+        raise ConfigError(kind, f'{shown(ref)} is not callable')
     return obj
 
 
 BACKENDS = Registry('back-end', {
     'fast': 'drone_density_ros.core.backends.sqp:SQPBackend',
     'exact': 'drone_density_ros.core.backends.exact:ExactBackend',
+    'distributed': 'drone_density_ros.core.backends.distributed:DistributedBackend',
 }, 'drone_density_ros.backends')
 """MPC back-ends (``mpc.solver``): ``factory(problem, settings, pairs) -> Backend`` (:mod:`.backends`)."""
 

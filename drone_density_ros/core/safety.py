@@ -17,6 +17,27 @@ vector operations for all pairs and steps); the exact minimum (:func:`.segments.
 is computed only where that bound does not already clear the constraint, and where it could
 hold the smallest margin (within the bound's slack of ||a_k - a_l|| dt^2 / 4 of the least
 bound), so the reported minimum is exact.
+
+Many drones (N above :data:`.pairs.CANDIDATE_MIN_DRONES`): the checks run on candidate pairs,
+never on arrays of all N (N - 1) / 2 pairs times the steps. Over a plan from centres c_k
+(the positions at its start), drone k stays within
+
+    R_k = max_h max(||p_k(h) - c_k||, ||e_k(h) - c_k||) + max_h ||u_k(h)|| dt^2 / 8
+
+of c_k in continuous time (:func:`plan_reach`): over step h its position is the parabola
+p(h) + v(h) t + u(h) t^2 / 2, which differs from its chord, the segment from p(h) to its
+end e(h) = p(h) + v(h) dt + u(h) dt^2 / 2 (= p(h + 1) for a roll-out), by u t (dt - t) / 2,
+at most ||u|| dt^2 / 8; every point of the chord is within max(||p(h) - c||, ||e(h) - c||)
+of c (the norm is convex). By the triangle inequality ||p_k(t) - p_l(t)|| >=
+||c_k - c_l|| - R_k - R_l, so a pair with ||c_k - c_l|| > r_k + r_l + R_k + R_l + E stays
+more than r_k + r_l + E apart at every time of the plan: it can neither violate (a required
+distance is never above r_k + r_l) nor hold a margin of E or less. The candidates
+(:func:`.pairs.candidate_pairs`: a KD-tree on the c_k with radius 2 max (r + R) + E, then
+that exact rule per pair) are checked exactly as all pairs would be, with E the smallest
+margin at the plan's start (its exact value from a KD-tree, :func:`min_separation`), or 0
+when that is negative: the smallest margin over the plan is at most that one, so the pair
+that holds it is a candidate too. Verdict, violations and minimum margin are those of the
+all-pairs check; at most that many drones, all pairs are checked as before (bit-identical).
 """
 
 from __future__ import annotations
@@ -26,11 +47,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .domain import Domain
+from .pairs import CANDIDATE_MIN_DRONES, CANDIDATE_SLACK_M, candidate_pairs, pair_positions
 from .prediction import rollout
 from .segments import chord_lower_bound, norm_extremes
 
 __all__ = ['SEPARATION_TOL_M', 'pairwise_distances', 'separation_margins', 'min_separation', 'PlanCheck', 'check_plan',
-           'violations', 'pair_margins_over_steps', 'StepMargins', 'step_margins']
+           'violations', 'pair_margins_over_steps', 'StepMargins', 'step_margins', 'plan_reach', 'plan_pairs']
 
 SEPARATION_TOL_M = 1e-9
 """Tolerance of every separation and airspace check [m]: a distance >= r_k + r_l - 1e-9 counts as separated
@@ -53,13 +75,34 @@ def separation_margins(positions: np.ndarray, radii: np.ndarray) -> np.ndarray:
 
 
 def min_separation(positions: np.ndarray, radii: np.ndarray) -> tuple[float, float, tuple[int, int] | None]:
-    """(minimum distance [m], minimum margin [m], closest pair) over all pairs of one configuration."""
+    """(minimum distance [m], minimum margin [m], closest pair) over all pairs of one configuration.
+
+    The closest pair is the one of least margin ||p_k - p_l|| - (r_k + r_l), the first in
+    ``triu_indices`` order among equal ones. With more than :data:`.pairs.CANDIDATE_MIN_DRONES`
+    finite positions the same numbers come from the pairs a KD-tree finds: every drone's nearest
+    neighbour gives a distance d* and a margin m* that some pair has, so the least distance is
+    at most d* and the pair of least margin is at most m* + 2 max r apart; the pairs within
+    max(d*, m* + 2 max r) are computed exactly as all pairs would be (the same values).
+    """
     p = np.asarray(positions, float).reshape(-1, 3)
     if len(p) < 2:
         return float('inf'), float('inf'), None
-    i, j = np.triu_indices(len(p), 1)
+    r = np.asarray(radii, float)
+    if len(p) > CANDIDATE_MIN_DRONES and np.all(np.isfinite(p)):
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(p)
+        dist, near = tree.query(p, k=2)
+        d_near = dist[:, 1]                        # the nearest other drone (a coincident one may come first)
+        other = np.where(near[:, 1] == np.arange(len(p)), near[:, 0], near[:, 1])
+        reach = max(float(d_near.min()), float((d_near - r - r[other]).min()) + 2.0 * float(r.max()))
+        found = tree.query_pairs((reach + CANDIDATE_SLACK_M) * (1.0 + 1e-12), output_type='ndarray')
+        order = np.argsort(pair_positions(found[:, 0], found[:, 1], len(p)), kind='stable')
+        i, j = found[order, 0], found[order, 1]
+    else:
+        i, j = np.triu_indices(len(p), 1)
     d = np.linalg.norm(p[i] - p[j], axis=1)
-    m = d - (np.asarray(radii, float)[i] + np.asarray(radii, float)[j])
+    m = d - (r[i] + r[j])
     k = int(np.argmin(m))
     return float(d.min()), float(m[k]), (int(i[k]), int(j[k]))
 
@@ -95,6 +138,43 @@ def pair_margins_over_steps(traj: np.ndarray, inputs: np.ndarray, i: np.ndarray,
     return margin
 
 
+def plan_reach(traj: np.ndarray, inputs: np.ndarray, dt: float) -> np.ndarray:
+    """R (N,) [m]: how far each drone gets from its start ``traj[:, 0, :3]`` over the steps of ``inputs``
+    (N, H, 3) [m/s^2] held for ``dt`` [s] from the samples ``traj`` (N, H+1, 6), in continuous time:
+    the farthest sample or step end e(h) = p(h) + v(h) dt + u(h) dt^2 / 2 plus the largest chord
+    deviation max ||u|| dt^2 / 8 (module docstring).
+    """
+    x, u = np.asarray(traj, float), np.asarray(inputs, float)
+    c = x[:, :1, :3]
+    far = np.linalg.norm(x[:, :, :3] - c, axis=-1).max(axis=1)
+    if not u.shape[1]:
+        return far
+    ends = x[:, :-1, :3] + x[:, :-1, 3:] * dt + 0.5 * dt * dt * u
+    far = np.maximum(far, np.linalg.norm(ends - c, axis=-1).max(axis=1))
+    return far + 0.125 * dt * dt * np.linalg.norm(u, axis=-1).max(axis=1)
+
+
+def plan_pairs(traj: np.ndarray, inputs: np.ndarray, radii: np.ndarray, dt: float,
+               need: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs (i, j) to check of the plan ``inputs`` (N, H, 3) over its samples ``traj`` (N, H+1, 6):
+    all pairs in ``triu_indices`` order for at most :data:`.pairs.CANDIDATE_MIN_DRONES` drones, else the
+    candidates of the module docstring (every pair that can come within r_k + r_l, or hold the least
+    margin against ``need``, (P,) in upper-triangle order; default r_k + r_l), in the same order.
+    """
+    r = np.asarray(radii, float)
+    n = len(r)
+    if n <= CANDIDATE_MIN_DRONES:
+        return np.triu_indices(n, 1)
+    start = np.asarray(traj, float)[:, 0, :3]
+    _, least, pair = min_separation(start, r)
+    if pair is not None and need is not None:
+        k = pair_positions(pair[0], pair[1], n)
+        least += r[pair[0]] + r[pair[1]] - min(float(need[k]), r[pair[0]] + r[pair[1]])
+    extra = max(float(least), 0.0) if np.isfinite(least) else 0.0
+    cand = candidate_pairs(start, r, plan_reach(traj, inputs, dt), extra)
+    return cand[:, 0], cand[:, 1]
+
+
 @dataclass(frozen=True)
 class PlanCheck:
     """Result of checking a plan against the true constraints.
@@ -104,7 +184,10 @@ class PlanCheck:
     ok : bool
         Every constraint holds at every time of the plan (within the tolerances).
     min_separation_margin_m : float
-        Smallest ||p_k - p_l|| - (r_k + r_l) over the plan, in continuous time [m].
+        Smallest ||p_k - p_l|| - (r_k + r_l) (or less the relaxed ``need``) over the plan, in
+        continuous time [m]; with many drones the exact minimum over the candidate pairs
+        (module docstring), which hold the all-pairs minimum, so it is that one; +inf for fewer
+        than two drones (or pairs to check), NaN for a plan that is not finite.
     max_speed_excess_mps, max_accel_excess_mps2, min_clearance_margin_m : float
         Largest ||v|| - v_max, largest ||u|| - u_max, smallest boundary clearance - r (continuous time).
     trajectory : array (N, H+1, 6)
@@ -131,24 +214,31 @@ def check_plan(states: np.ndarray, inputs: np.ndarray, radii: np.ndarray, domain
     the other pairs cannot fail: the braking QP of :mod:`.braking`); default every pair k < l.
     ``need`` replaces r_k + r_l per checked pair ((P,) in upper-triangle order, or (M,) with
     ``pairs``) where a pair may not be held to it (frozen drones, see
-    :meth:`.mpc.JointMPC.solve`); it is never larger than r_k + r_l.
+    :meth:`.mpc.JointMPC.solve`); it is never larger than r_k + r_l. Without ``pairs``, more
+    than :data:`.pairs.CANDIDATE_MIN_DRONES` drones are checked on their candidate pairs
+    (:func:`plan_pairs`, module docstring): the same verdict and minimum.
     """
     u = np.asarray(inputs, float)
     traj = rollout(states, u, dt)
     r = np.asarray(radii, float)
+    finite = bool(np.all(np.isfinite(traj)))
+    candidates = pairs is None and len(r) > CANDIDATE_MIN_DRONES
     if pairs is not None:
         i, j = np.asarray(pairs, int).reshape(-1, 2).T
     else:
-        i, j = np.triu_indices(len(r), 1)
+        i, j = plan_pairs(traj, u, r, dt, need)
+        if need is not None and candidates:
+            need = np.asarray(need, float)[pair_positions(i, j, len(r))]
     d = r[i] + r[j] if need is None else np.minimum(need, r[i] + r[j])
     sep = pair_margins_over_steps(traj, u, i, j, d, dt)
     min_sep = float(sep.min()) if sep.size else float('inf')
+    if candidates and not finite:                   # drones without a finite plan are in no candidate pair
+        min_sep = float('nan')
     speed = float(np.linalg.norm(traj[:, 1:, 3:], axis=-1).max() - v_max) if u.size else -v_max
     accel = float(np.linalg.norm(u, axis=-1).max() - u_max) if u.size else -u_max
     clear = (float((domain.clearance_over_step(traj[:, :-1, :3], traj[:, :-1, 3:], u, dt) - r[:, None]).min())
              if u.size else float('inf'))
-    ok = (min_sep >= -tol and speed <= 1e-6 * v_max and accel <= 1e-6 * u_max and clear >= -tol
-          and bool(np.all(np.isfinite(traj))))
+    ok = (min_sep >= -tol and speed <= 1e-6 * v_max and accel <= 1e-6 * u_max and clear >= -tol and finite)
     return PlanCheck(ok, min_sep, speed, accel, clear, traj)
 
 
@@ -179,16 +269,21 @@ class StepMargins:
 def step_margins(state: np.ndarray, accel: np.ndarray, next_state: np.ndarray, radii: np.ndarray, domain: Domain,
                  dt: float, tol: float = SEPARATION_TOL_M) -> StepMargins:
     """:class:`StepMargins` of the step from ``state`` (N, 6) to ``next_state`` under the input ``accel`` (N, 3)
-    [m/s^2] the plant applied, held for ``dt`` [s] (the same computation as :func:`check_plan`).
+    [m/s^2] the plant applied, held for ``dt`` [s] (the same computation as :func:`check_plan`, on the
+    candidate pairs of :func:`plan_pairs` with many drones; the margin at the step's end then from
+    :func:`min_separation`: the same numbers).
     """
     x0 = np.asarray(state, float)
     a = np.asarray(accel, float).reshape(-1, 1, 3)
     traj = np.stack([x0, np.asarray(next_state, float)], axis=1)
     r = np.asarray(radii, float)
-    i, j = np.triu_indices(len(r), 1)
+    i, j = plan_pairs(traj, a, r, dt)
     need = r[i] + r[j]
     ct = pair_margins_over_steps(traj, a, i, j, need, dt)[:, 0]
-    end = np.linalg.norm(traj[i, 1, :3] - traj[j, 1, :3], axis=-1) - need
+    if len(r) > CANDIDATE_MIN_DRONES:
+        end = np.array([min_separation(traj[:, 1, :3], r)[1]])
+    else:
+        end = np.linalg.norm(traj[i, 1, :3] - traj[j, 1, :3], axis=-1) - need
     clear_ct = domain.clearance_over_step(x0[:, :3], x0[:, 3:], a[:, 0], dt) - r
     clear_end = domain.clearance(traj[:, 1, :3]) - r
     bad = np.flatnonzero(ct < -tol)

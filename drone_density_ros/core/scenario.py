@@ -37,8 +37,10 @@ from .bounds import DELTA3, ball_volume, packing_number
 from .domain import Domain, domain_from_dict
 from .problem import resolve_margins
 from .registry import BACKENDS, SAFETY_FILTERS
-from .config_checks import (ConfigError, expect_choice, expect_int, expect_mapping,
+from .config_checks import (ConfigError, clip, expect_choice, expect_int, expect_mapping,
                          expect_number, expect_str, expect_vector, reject_unknown)
+from .limits import MAX_LENGTH_M, MAX_TIME_S, MAX_WEIGHT, check_braking, check_sizes, expect_horizon
+from .yaml_safe import read_yaml_file
 
 __all__ = ['DroneSpec', 'MPCSettings', 'RunSettings', 'Scenario', 'GENERATORS', 'load_scenario',
            'scenario_from_dict', 'generate_drones', 'validate_drones', 'TERMINALS']
@@ -225,24 +227,23 @@ class Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario YAML file; errors name the file and the field."""
-    import yaml
+    """Read and validate a scenario YAML file; errors name the file and the field.
 
+    The file is read by :func:`.yaml_safe.read_yaml_file`: at most 1 MiB of UTF-8, no duplicate keys,
+    bounded nesting, nodes and aliases (:data:`.yaml_safe.SCENARIO_LIMITS`).
+    """
     p = Path(path)
+    name = clip(str(p), 200)
     try:
-        text = p.read_text()
+        data = read_yaml_file(p, source=name)
     except OSError as exc:
-        raise ConfigError(str(p), f'cannot read scenario file: {exc.strerror or exc}') from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(str(p), f'not valid YAML: {exc}') from None
+        raise ConfigError(name, f'cannot read scenario file: {exc.strerror or exc}') from None
     if data is None:
-        raise ConfigError(str(p), 'the scenario file is empty')
+        raise ConfigError(name, 'the scenario file is empty')
     try:
         return scenario_from_dict(data)
     except ConfigError as exc:
-        raise ConfigError(f'{p.name}: {exc.field}', exc.problem) from None
+        raise ConfigError(f'{clip(p.name, 200)}: {exc.field}', exc.problem) from None
 
 
 _TOP_KEYS = {'name', 'description', 'domain', 'drones', 'v_max', 'u_max', 'dt', 'mpc', 'run'}
@@ -259,11 +260,11 @@ def _dataclass_from(spec: Any, cls, field_name: str, checks: dict):
 
 
 _MPC_CHECKS = {
-    'horizon': lambda v, f: expect_int(v, f, minimum=1, maximum=200),
-    'q_position': lambda v, f: expect_number(v, f, nonnegative=True),
-    'q_velocity': lambda v, f: expect_number(v, f, nonnegative=True),
-    'r_input': lambda v, f: expect_number(v, f, positive=True),
-    'q_terminal': lambda v, f: expect_number(v, f, nonnegative=True),
+    'horizon': expect_horizon,
+    'q_position': lambda v, f: expect_number(v, f, nonnegative=True, maximum=MAX_WEIGHT),
+    'q_velocity': lambda v, f: expect_number(v, f, nonnegative=True, maximum=MAX_WEIGHT),
+    'r_input': lambda v, f: expect_number(v, f, positive=True, maximum=MAX_WEIGHT),
+    'q_terminal': lambda v, f: expect_number(v, f, nonnegative=True, maximum=MAX_WEIGHT),
     'terminal': lambda v, f: expect_choice(v, f, TERMINALS),
     'solver': lambda v, f: BACKENDS.check(v, f),
     'max_sqp_iterations': lambda v, f: expect_int(v, f, minimum=1, maximum=50),
@@ -283,10 +284,10 @@ def _filter_name(value: Any) -> Any:
 
 
 _RUN_CHECKS = {
-    'time_limit_s': lambda v, f: expect_number(v, f, positive=True),
+    'time_limit_s': lambda v, f: expect_number(v, f, positive=True, maximum=MAX_TIME_S),
     'goal_tolerance_m': lambda v, f: expect_number(v, f, positive=True),
     'rest_speed_mps': lambda v, f: expect_number(v, f, positive=True),
-    'deadlock_window_s': lambda v, f: expect_number(v, f, positive=True),
+    'deadlock_window_s': lambda v, f: expect_number(v, f, positive=True, maximum=MAX_TIME_S),
     'deadlock_progress_m': lambda v, f: expect_number(v, f, nonnegative=True),
 }
 
@@ -301,11 +302,13 @@ def scenario_from_dict(data: Any) -> Scenario:
     name = expect_str(data.get('name', 'scenario'), 'name')
     description = expect_str(data.get('description', ''), 'description')
     domain = domain_from_dict(data['domain'], 'domain')
-    v_max = expect_number(data['v_max'], 'v_max', positive=True)
-    u_max = expect_number(data['u_max'], 'u_max', positive=True)
+    v_max = expect_number(data['v_max'], 'v_max', positive=True, maximum=MAX_LENGTH_M)
+    u_max = expect_number(data['u_max'], 'u_max', positive=True, maximum=MAX_LENGTH_M)
     dt = expect_number(data.get('dt', 0.1), 'dt', positive=True, maximum=10.0)
+    check_braking(v_max, u_max, dt)
     mpc = _dataclass_from(data.get('mpc'), MPCSettings, 'mpc', _MPC_CHECKS)
     run = _dataclass_from(data.get('run'), RunSettings, 'run', _RUN_CHECKS)
+    check_sizes(data['drones'], domain, dt, run.time_limit_s)    # before anything is allocated per drone or step
 
     def margins(radii) -> tuple[float, float]:          # what the controller keeps at the steps (MPCSettings)
         return resolve_margins(radii, v_max, u_max, dt, mpc)
@@ -556,22 +559,33 @@ def _antipodal_pairs(region, radii, rng, margin, min_travel, centre, attempts, t
     return None
 
 
+PLACEMENT_CHUNK = 128
+"""Candidates :func:`_sequential` tests against the placed drones at once: the first acceptable one of the
+4000 drawn is found after a chunk or two while the domain is not full (1000 drones: seconds, not minutes)."""
+
+
 def _sequential(region: Domain, radii: np.ndarray, rng: np.random.Generator, margin: float,
                 accept=None, accept_i=None, tries_per_drone: int = 4000) -> np.ndarray | None:
-    """Random sequential addition of separated points in ``region`` (None when stuck)."""
+    """Random sequential addition of separated points in ``region`` (None when stuck): each drone takes the
+    first of ``tries_per_drone`` uniform candidates that keeps r_i + r_j + ``margin`` from every placed drone
+    and passes ``accept`` / ``accept_i``, tested :data:`PLACEMENT_CHUNK` candidates at a time.
+    """
     pts = np.zeros((len(radii), 3))
     for i, r in enumerate(radii):
         cand = region.sample_uniform(rng, tries_per_drone)
-        ok = np.ones(len(cand), bool)
-        if i:
-            d = np.linalg.norm(cand[:, None, :] - pts[None, :i, :], axis=-1)
-            ok &= np.all(d >= radii[None, :i] + r + margin, axis=1)
-        idx = np.flatnonzero(ok)
         chosen = None
-        for k in idx:
-            p = cand[k]
-            if (accept is None or accept(p)) and (accept_i is None or accept_i(p, i)):
-                chosen = p
+        for start in range(0, len(cand), PLACEMENT_CHUNK):
+            block = cand[start:start + PLACEMENT_CHUNK]
+            ok = np.ones(len(block), bool)
+            if i:
+                d = np.linalg.norm(block[:, None, :] - pts[None, :i, :], axis=-1)
+                ok &= np.all(d >= radii[None, :i] + r + margin, axis=1)
+            for k in np.flatnonzero(ok):
+                p = block[k]
+                if (accept is None or accept(p)) and (accept_i is None or accept_i(p, i)):
+                    chosen = p
+                    break
+            if chosen is not None:
                 break
         if chosen is None:
             return None

@@ -5,27 +5,27 @@ asks :class:`CommandTiming` every timing question of a real-time tick, and
 :class:`ClockEstimate` what ROS time it is in the middle of a long callback.
 
 Units. Durations are seconds [s] of ROS time, as the node's parameters give them, unless the
-name ends in ``_ns``. Instants of ROS time that are compared (a tick's stamp and effective
-time, the time now, /clock samples) and the system times of /clock samples (DDS source
-timestamps) are integer nanoseconds [ns]: near the wall-clock epoch (1.8e9 s, ROS time without
-``use_sim_time``) a float second has a resolution of about 240 ns.
+name ends in ``_ns``. Instants of ROS time (a tick's stamp and effective time, the time now,
+/clock samples) and the system times of /clock samples (DDS source timestamps) are integer
+nanoseconds [ns]: near the wall-clock epoch (1.8e9 s, ROS time without ``use_sim_time``) a
+float second has a resolution of about 240 ns.
 
-The stamps a tick publishes are computed as the coordinator has always stamped them: the
-float tick time ``k dt`` (plus the float lead) rounded to the nanosecond, which drones on
-their own float grid of ``k dt`` expect; exact grid nanoseconds would differ by up to 256 ns
-near the epoch and make a drone there see a command for its current step as late.
+A tick's stamps are exact on the grid: tick k is stamped ``k dt_ns`` and its commands take effect
+at ``k dt_ns + lead_ns``, where ``dt_ns`` is the control period rounded to the nanosecond once and
+a lead of whole periods is that many ``dt_ns``; the drones step on the same integer grid.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from fractions import Fraction
 
 import numpy as np
 
-__all__ = ['DELIVERY_WALL_S', 'PUBLISH_RESERVE', 'TICK_TOLERANCE', 'CLOCK_WINDOW_S', 's_to_ns', 'Tick', 'CommandTiming',
-           'ClockEstimate']
+from .prediction import NS_PER_S, seconds_to_ns
+
+__all__ = ['DELIVERY_WALL_S', 'PUBLISH_RESERVE', 'TICK_TOLERANCE', 'CLOCK_WINDOW_S', 's_to_ns', 'ns_to_s', 'whole_periods',
+           'Tick', 'CommandTiming', 'ClockEstimate']
 
 DELIVERY_WALL_S = 0.025
 """Real time: the wall time [s] the default publish margin leaves at least for commands to reach the drones."""
@@ -40,27 +40,37 @@ CLOCK_WINDOW_S = 5.0
 """The clock's rate is fitted over the /clock samples of the last this many seconds [s of system time]."""
 
 
-def s_to_ns(t: float) -> int:
-    """Seconds -> integer nanoseconds, rounded to the nearest (as ROS stamps are made)."""
-    return int(round(t * 1e9))
+s_to_ns = seconds_to_ns
+"""Seconds -> integer nanoseconds, rounded to the nearest (:func:`.prediction.seconds_to_ns`)."""
+
+
+def ns_to_s(t_ns: int) -> float:
+    """Integer nanoseconds -> seconds (the nearest float: for logs, statistics and durations within a process)."""
+    return int(t_ns) / NS_PER_S
+
+
+def whole_periods(duration_s: float, dt: float) -> int | None:
+    """``duration_s`` [s] as a whole number of control periods ``dt`` [s] (to 1e-9 of a period), or None."""
+    n = duration_s / dt
+    return int(round(n)) if abs(n - round(n)) <= 1e-9 else None
 
 
 @dataclass(frozen=True)
 class Tick:
     """One control tick: when it is, and when its commands take effect.
 
-    The float times are those the statistics report and the controller predicts to; the
-    integer ones are what is stamped and compared.
+    The integer times are what is stamped, predicted to and compared; the float ones (the same
+    instants, to float resolution) are what the statistics report and the logs show.
     """
 
     t_s: float
-    """The tick's ROS time [s]: k dt (lock-step: the /clock time)."""
+    """The tick's ROS time [s]: ``stamp_ns`` in seconds."""
     stamp_ns: int
-    """The tick's stamp [ns of ROS time]."""
+    """The tick's stamp [ns of ROS time]: k dt_ns (lock-step: the /clock time)."""
     effective_s: float
-    """When its commands take effect [s of ROS time]: ``t_s`` plus the command lead."""
+    """When its commands take effect [s of ROS time]: ``effective_ns`` in seconds."""
     effective_ns: int
-    """The commands' stamp [ns of ROS time]."""
+    """The commands' stamp [ns of ROS time]: ``stamp_ns`` plus the command lead."""
     index: int | None = None
     """k (real time); None in lock-step, where the tick is the clock's."""
 
@@ -81,11 +91,12 @@ class CommandTiming:
     Parameters
     ----------
     dt : float
-        Control period [s].
+        Control period [s]; the grid is ``dt_ns``, this rounded to the nanosecond.
     lockstep : bool
         Lock-step: commands take effect at the tick itself.
     command_lead_s, publish_margin_s, max_command_lead_s : float
         The node's parameters [s]; negative: the defaults (two periods, see above, five periods).
+        A lead or a longest lead of whole periods is that many ``dt_ns`` exactly.
 
     Raises
     ------
@@ -96,39 +107,53 @@ class CommandTiming:
     def __init__(self, dt: float, *, lockstep: bool = False, command_lead_s: float = -1.0, publish_margin_s: float = -1.0,
                  max_command_lead_s: float = -1.0):
         self.dt = float(dt)
-        self.lead_s = 0.0 if lockstep else (2 * self.dt if command_lead_s < 0 else command_lead_s)
-        """The command lead in force [s]."""
+        self.dt_ns = seconds_to_ns(self.dt)
+        """The control period [ns]: ticks are stamped k dt_ns."""
+        self.lead_ns = 0 if lockstep else (2 * self.dt_ns if command_lead_s < 0 else self._periods_ns(command_lead_s))
+        """The command lead in force [ns]."""
         self.margin_fixed = publish_margin_s >= 0
         """Whether the margin is a fixed value (the parameter, or grown) rather than the rate-dependent default."""
         self.publish_margin_s = publish_margin_s if self.margin_fixed else 0.5 * self.dt
         """The fixed margin, or the default's lower bound of half a period [s]."""
-        self.max_lead_s = max(self.lead_s, 5 * self.dt if max_command_lead_s < 0 else max_command_lead_s)
-        """The longest lead the growth may reach [s]."""
+        self.max_lead_ns = max(self.lead_ns, 5 * self.dt_ns if max_command_lead_s < 0 else self._periods_ns(max_command_lead_s))
+        """The longest lead the growth may reach [ns]."""
         self.drone_late: dict[str, int] = {}
         """Late commands each drone reported, by its diagnostics status name."""
         if not lockstep and self.publish_margin_s >= self.lead_s:
             raise ValueError(f"parameter 'publish_margin_s' = {self.publish_margin_s:g}: must be below the command lead "
                              f"({self.lead_s:g} s), or no tick could ever be published")
-        # dt = p / q, the period as written (its shortest decimal: 0.1 s exactly, not the binary float's
-        # 0.1000000000000000055, whose multiples drift 94 ns off the 100 ms grid by 1.7e9 s)
-        p, q = Fraction(repr(self.dt)).as_integer_ratio()
-        self._tick_num, self._tick_den, self._tick_off = q * 10**6, p * 10**15, p * 10**9
+
+    def _periods_ns(self, duration_s: float) -> int:
+        """A duration [s] in [ns]: that many ``dt_ns`` when it is a whole number of periods, else rounded to the ns."""
+        n = whole_periods(duration_s, self.dt)
+        return n * self.dt_ns if n is not None else seconds_to_ns(duration_s)
+
+    @property
+    def lead_s(self) -> float:
+        """The command lead in force [s]."""
+        return ns_to_s(self.lead_ns)
+
+    @property
+    def max_lead_s(self) -> float:
+        """The longest lead the growth may reach [s]."""
+        return ns_to_s(self.max_lead_ns)
 
     # -- ticks -----------------------------------------------------------------------------------------
     def tick_index(self, now_ns: int) -> int:
-        """The tick of ROS time ``now_ns`` [ns]: floor(now / dt + :data:`TICK_TOLERANCE`), in exact arithmetic
-        (dt as written: 0.1 s is exactly 100 ms).
-        """
-        return (now_ns * self._tick_num + self._tick_off) // self._tick_den
+        """The tick of ROS time ``now_ns`` [ns]: floor(now / dt_ns + :data:`TICK_TOLERANCE`), in integers."""
+        per = round(1 / TICK_TOLERANCE)                      # floor((now + dt_ns / per) / dt_ns), exactly
+        return (int(now_ns) * per + self.dt_ns) // (self.dt_ns * per)
 
     def tick(self, k: int) -> Tick:
-        """Real-time tick k, at ROS time k dt."""
-        return self.tick_at(k * self.dt, k)
+        """Real-time tick k, at ROS time k dt_ns exactly."""
+        return self.tick_at(k * self.dt_ns, k)
 
-    def tick_at(self, t_s: float, index: int | None = None) -> Tick:
-        """The tick at ROS time ``t_s`` [s] (lock-step: the /clock time)."""
-        effective_s = t_s + self.lead_s
-        return Tick(t_s=t_s, stamp_ns=s_to_ns(t_s), effective_s=effective_s, effective_ns=s_to_ns(effective_s), index=index)
+    def tick_at(self, stamp_ns: int, index: int | None = None) -> Tick:
+        """The tick at ROS time ``stamp_ns`` [ns] (lock-step: the /clock time); its commands take effect the lead later."""
+        stamp_ns = int(stamp_ns)
+        effective_ns = stamp_ns + self.lead_ns
+        return Tick(t_s=ns_to_s(stamp_ns), stamp_ns=stamp_ns, effective_s=ns_to_s(effective_ns), effective_ns=effective_ns,
+                    index=index)
 
     # -- margin, deadline, withholding ---------------------------------------------------------------------
     def margin_s(self, rate: float = 1.0) -> float:
@@ -166,16 +191,16 @@ class CommandTiming:
         rate : float
             The clock's rate [ROS s per wall s].
         """
-        if self.lead_s <= 0:
+        if self.lead_ns <= 0:
             return None
-        due_ns = min(self.publish_by_ns(tick, rate), tick.stamp_ns + s_to_ns(self.dt)) - s_to_ns(PUBLISH_RESERVE * self.dt)
+        due_ns = min(self.publish_by_ns(tick, rate), tick.stamp_ns + self.dt_ns) - s_to_ns(PUBLISH_RESERVE * self.dt)
         return perf_now + (due_ns - now_ns) * 1e-9 / max(rate, 1e-6)
 
     def withheld(self, tick: Tick, now_ns: int, rate: float = 1.0) -> bool:
         """Whether a tick finished at ROS time ``now_ns`` [ns] is too late to publish (real time only):
         its commands could not reach every drone before they take effect, so none is sent.
         """
-        return self.lead_s > 0 and now_ns > self.publish_by_ns(tick, rate) + 1
+        return self.lead_ns > 0 and now_ns > self.publish_by_ns(tick, rate) + 1
 
     # -- lead growth -----------------------------------------------------------------------------------------
     def report_late_commands(self, late: Mapping[str, int], rate: float = 1.0) -> str | None:
@@ -198,11 +223,11 @@ class CommandTiming:
             self.drone_late[name] = max(n, self.drone_late.get(name, 0))
         if not grew:
             return None
-        if self.lead_s + self.dt > self.max_lead_s + 1e-9:
+        if self.lead_ns + self.dt_ns > self.max_lead_ns:
             return 'at_max'
         self.publish_margin_s = self.margin_s(rate) + self.dt
         self.margin_fixed = True
-        self.lead_s += self.dt
+        self.lead_ns += self.dt_ns
         return 'grown'
 
     @property

@@ -6,14 +6,12 @@ Every function takes already aggregated numbers and a path; nothing here reads r
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from .cache import FILE_MODE
+from ..io.atomic import atomic_path
 
 __all__ = ['plot_heatmap_grid', 'plot_vs_horizon', 'plot_validation', 'plot_table_match', 'HEATMAP_PANELS']
 
@@ -44,17 +42,12 @@ def _save(fig, path: str | Path) -> None:
     """Save atomically (temporary file + rename), metadata without version or date."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.png', dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, metadata={'Software': None})
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
+        with atomic_path(path, fsync=False) as tmp:
+            fig.savefig(tmp, dpi=110, metadata={'Software': None})
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    fig.clf()
-    _pyplot().close(fig)
+        fig.clf()
+        _pyplot().close(fig)
 
 
 def _cell_text(v: float) -> str:

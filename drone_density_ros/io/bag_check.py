@@ -7,8 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from ..core.yaml_safe import BAG_METADATA_LIMITS, parse_yaml
 from .bag_files import bag_files, metadata_or_none, read_metadata_yaml
 from .bag_writer import DEFAULT_CHUNK_SIZE, BagWriter
 from .decoding import decoder_cache
@@ -204,9 +203,9 @@ def _qos_of(channel) -> list[dict[str, Any]]:
     """The offered QoS profiles stored in a channel's metadata (empty if absent or unreadable)."""
     text = channel.metadata.get('offered_qos_profiles', '')
     try:
-        items = yaml.safe_load(text) if text else []
+        items = parse_yaml(text, 'offered_qos_profiles', BAG_METADATA_LIMITS) if text else []
         return [qos_profile_dict(p) for p in items or []]
-    except (yaml.YAMLError, ValueError, TypeError, KeyError):
+    except (ValueError, TypeError, KeyError):          # (ConfigError is a ValueError)
         return []
 
 

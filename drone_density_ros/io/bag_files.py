@@ -7,8 +7,8 @@ import struct
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from ..core.config_checks import ConfigError
+from ..core.yaml_safe import BAG_METADATA_LIMITS, read_yaml_file
 from .errors import BagReadError, describe_os_error
 from .mcap_scan import MAGIC
 
@@ -49,11 +49,11 @@ def read_metadata_yaml(folder: str | os.PathLike) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+        data = read_yaml_file(path, BAG_METADATA_LIMITS, source='metadata.yaml')
     except OSError as err:
         raise BagReadError(path, describe_os_error(err)) from None
-    except yaml.YAMLError as err:
-        raise BagReadError(path, f'metadata.yaml is not valid YAML: {err}') from None
+    except ConfigError as err:
+        raise BagReadError(path, str(err)) from None
     if not isinstance(data, dict) or not isinstance(data.get('rosbag2_bagfile_information'), dict):
         raise BagReadError(path, 'metadata.yaml has no rosbag2_bagfile_information mapping')
     return data['rosbag2_bagfile_information']

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .atomic import write_atomic
 from .rosbag2_yaml import dump
 
 __all__ = ['METADATA_VERSION', 'ROS_DISTRO', 'NO_MESSAGES_START_NS', 'TopicRecord', 'bag_metadata',
@@ -122,7 +123,8 @@ def metadata_file_text(metadata: dict[str, Any]) -> str:
 def write_metadata_file(folder: str | os.PathLike, metadata: dict[str, Any]) -> Path:
     """Write ``<folder>/metadata.yaml`` atomically (temporary file, fsync, rename).
 
-    A crash while writing leaves the previous ``metadata.yaml`` intact.
+    A crash while writing leaves the previous ``metadata.yaml`` intact, and a failed write (a full disk, a
+    vanished folder) leaves no temporary file behind (:func:`.atomic.atomic_path`).
 
     Parameters
     ----------
@@ -141,11 +143,4 @@ def write_metadata_file(folder: str | os.PathLike, metadata: dict[str, Any]) -> 
     OSError
         If the file cannot be written (the caller wraps it in its own error).
     """
-    path = Path(folder) / 'metadata.yaml'
-    tmp = path.with_name('.metadata.yaml.tmp')
-    with open(tmp, 'w', encoding='utf-8') as out:
-        out.write(metadata_file_text(metadata))
-        out.flush()
-        os.fsync(out.fileno())
-    os.replace(tmp, path)
-    return path
+    return write_atomic(Path(folder) / 'metadata.yaml', metadata_file_text(metadata))

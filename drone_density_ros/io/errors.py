@@ -43,13 +43,15 @@ class MessageDefinitionError(LookupError):
     """The ``.msg`` definition or the type hash of a ROS message type cannot be found."""
 
 
-def describe_os_error(err: OSError) -> str:
+def describe_os_error(err: OSError, with_file: bool = True) -> str:
     """A one-line description of an ``OSError``: the C library's words plus the file it concerns.
 
     Parameters
     ----------
     err : OSError
         The error to describe.
+    with_file : bool
+        Name the file (off where it is a temporary one).
 
     Returns
     -------
@@ -59,6 +61,6 @@ def describe_os_error(err: OSError) -> str:
     text = err.strerror or str(err) or type(err).__name__
     if err.errno is not None:
         text += f' (errno {err.errno} {errno.errorcode.get(err.errno, "?")})'
-    if err.filename is not None:
+    if with_file and err.filename is not None:
         text += f' on {os.fspath(err.filename)!r}'
     return text

@@ -18,6 +18,7 @@ tests check both directions against rclpy's own serialisation.
 
 from __future__ import annotations
 
+import operator
 import struct
 
 import numpy as np
@@ -44,10 +45,11 @@ def _string(buf, pos: int, end: str) -> tuple[str, int]:
     return bytes(buf[4 + pos + 4:4 + pos + 4 + n - 1]).decode('utf-8'), pos + 4 + n
 
 
-def decode_odom(buf) -> tuple[float, str, str, np.ndarray]:
-    """Serialized nav_msgs/Odometry -> (stamp [s], frame_id, child_frame_id, state).
+def decode_odom(buf) -> tuple[int, str, str, np.ndarray]:
+    """Serialized nav_msgs/Odometry -> (stamp [ns, an integer], frame_id, child_frame_id, state).
 
-    ``state`` is (position, linear velocity) [m, m/s], as :func:`..nodes.common.odom_to_state`
+    The stamp is ``sec * 10^9 + nanosec`` exactly (float seconds would resolve only about 240 ns
+    near the wall-clock epoch). ``state`` is (position, linear velocity) [m, m/s], as :func:`..nodes.common.odom_to_state`
     reads it from the message object. Raises :class:`OdomCodecError` for anything shorter or
     otherwise not shaped like an Odometry message.
     """
@@ -62,7 +64,7 @@ def decode_odom(buf) -> tuple[float, str, str, np.ndarray]:
         raise OdomCodecError(f'nav_msgs/Odometry: {len(buf)} bytes, too short for its {_DOUBLES} float64 fields')
     px, py, pz = struct.unpack_from(end + '3d', buf, 4 + pos)
     vx, vy, vz = struct.unpack_from(end + '3d', buf, 4 + pos + _POSE_TO_TWIST)
-    return sec + nsec * 1e-9, frame, child, np.array([px, py, pz, vx, vy, vz])
+    return sec * 1_000_000_000 + nsec, frame, child, np.array([px, py, pz, vx, vy, vz])
 
 
 class OdomEncoder:
@@ -83,11 +85,11 @@ class OdomEncoder:
         doubles[6] = 1.0                                    # orientation w
         self._template = bytes(b'\x00\x01\x00\x00' + body + struct.pack(f'<{_DOUBLES}d', *doubles))
 
-    def encode(self, stamp_s: float, state) -> bytes:
-        """The message stamped ``stamp_s`` [s] (rounded to the nanosecond, as ``s_to_stamp`` does) with state
+    def encode(self, stamp_ns: int, state) -> bytes:
+        """The message stamped ``stamp_ns`` [ns, an integer: ``ns_to_stamp``'s sec and nanosec] with state
         (position, velocity) [m, m/s; world].
         """
-        ns = int(round(stamp_s * 1e9))
+        ns = operator.index(stamp_ns)                      # an integer (float seconds are a TypeError)
         out = bytearray(self._template)
         struct.pack_into('<iI', out, 4, ns // 1_000_000_000, ns % 1_000_000_000)
         struct.pack_into('<3d', out, self._pos, float(state[0]), float(state[1]), float(state[2]))

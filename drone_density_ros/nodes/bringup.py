@@ -17,7 +17,12 @@ from pathlib import Path
 
 from .graph import PACKAGE, GraphSpec, NodeSpec
 
-__all__ = ['ProcessGraph', 'ros_arguments', 'make_composed', 'stop_composed', 'GraphRun', 'run_graph']
+__all__ = ['ProcessGraph', 'ros_arguments', 'make_composed', 'stop_composed', 'GraphRun', 'run_graph',
+           'CONTROLLER_LOST_WAIT_S']
+
+CONTROLLER_LOST_WAIT_S = 15.0
+"""Wall time [s] the bring-up waits, once the coordinator's process died, for the monitor's outcome
+(``controller_lost``: about 3 s with its default timeouts)."""
 
 
 def _param_arg(k, v) -> str:
@@ -203,6 +208,7 @@ def run_graph(spec: GraphSpec, sc, *, composed: bool, log_dir: Path, startup_tim
         if composed:
             share_clock_subscription(nodes + [sup.node])
         wall_guard = t_start + startup_timeout_s
+        lost_since = None                            # when the coordinator's process was found dead
         while sup.outcome is None:
             executor.spin_once(timeout_sec=0.05)
             sup.send_start_when_matched()
@@ -213,6 +219,13 @@ def run_graph(spec: GraphSpec, sc, *, composed: bool, log_dir: Path, startup_tim
                 dead = {k: c for k, c in graph.dead().items() if not k.startswith('drone_')}
                 if dead:
                     error = f'node process(es) exited: {dead} (see {log_dir})'
+                # A dead coordinator is the monitor's to judge (outcome controller_lost, within seconds); any other
+                # process ends the run at once, and so does a monitor that does not decide in time.
+                if any(graph.specs[k].executable != 'coordinator' for k in dead):
+                    break
+                if dead and lost_since is None:
+                    lost_since = time.monotonic()
+                if lost_since is not None and time.monotonic() - lost_since > CONTROLLER_LOST_WAIT_S:
                     break
         wall = time.monotonic() - t_start
         run_wall = sup.run_wall_s(wall)

@@ -8,6 +8,7 @@ every drone namespaced ``drone_<i>`` (drone 0 too), stamped commands, ROS time e
 from __future__ import annotations
 
 import math
+import operator
 import sys
 from dataclasses import dataclass
 from typing import Any
@@ -19,6 +20,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
+from ..core.config_checks import shown
 from ..core.timing import s_to_ns
 from ..io.odom_cdr import OdomCodecError, decode_odom
 
@@ -29,9 +31,9 @@ __all__ = [
     'RELIABLE', 'ODOM_LATEST', 'RELIABLE_DEEP',
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s', 'stamp_to_ns', 'ns_to_stamp',
-    's_to_stamp', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg', 'drone_sim_counters',
-    'run_node', 'DIAGNOSTICS_PERIOD_S', 'DiagnosticsRate',
-    'json_default',
+    's_to_stamp', 'report_ns', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg',
+    'drone_sim_counters', 'run_node', 'DIAGNOSTICS_PERIOD_S', 'DiagnosticsRate', 'subscribe_goal', 'take_goal', 'NO_CLOCK_WAIT_S',
+    'warn_without_clock', 'json_default',
 ]
 
 WORLD_FRAME = 'world'
@@ -178,9 +180,9 @@ def declare_parameters(node, params: list[Param]) -> dict[str, Any]:
             value = float(value)
         if p.minimum is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
             if not (p.minimum <= value <= p.maximum) or (isinstance(value, float) and not math.isfinite(value)):
-                raise ParameterError(f"parameter '{p.name}' = {value}: out of range, {_range_text(p)}")
+                raise ParameterError(f"parameter '{p.name}' = {shown(value)}: out of range, {_range_text(p)}")
         if p.choices and value not in p.choices:
-            raise ParameterError(f"parameter '{p.name}' = {value!r}: must be one of {', '.join(p.choices)}")
+            raise ParameterError(f"parameter '{p.name}' = {shown(value)}: must be one of {', '.join(p.choices)}")
         values[p.name] = value
     return values
 
@@ -209,30 +211,45 @@ def help_text(prog: str, summary: str, params: list[Param], example: str) -> str
 
 
 def stamp_to_s(stamp) -> float:
-    """builtin_interfaces/Time -> seconds."""
+    """builtin_interfaces/Time -> seconds (for logs and displays: stamps are compared in :func:`stamp_to_ns`)."""
     return stamp.sec + stamp.nanosec * 1e-9
 
 
 def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time -> integer nanoseconds."""
+    """builtin_interfaces/Time -> integer nanoseconds, exactly (how the nodes match and compare stamps)."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def ns_to_stamp(ns: int):
-    """Integer nanoseconds -> builtin_interfaces/Time."""
+    """Integer nanoseconds -> builtin_interfaces/Time, exactly (``stamp_to_ns`` gives ``ns`` back)."""
     from builtin_interfaces.msg import Time
 
+    ns = operator.index(ns)                                  # an integer (float seconds are a TypeError)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def s_to_stamp(t: float):
-    """Seconds -> builtin_interfaces/Time (rounded to the nanosecond)."""
+    """Seconds -> builtin_interfaces/Time (rounded to the nanosecond; for stamps of logs and displays)."""
     return ns_to_stamp(s_to_ns(t))
+
+
+def report_ns(report: dict, *names: str) -> int:
+    """A ROS time [ns] of a JSON report (the coordinator's statistics, the monitor's summary): the first of
+    ``names`` (default ``'t'``) it has, as its integer field ``<name>_ns``, or, in a report without one, its
+    seconds ``<name>`` rounded to the nanosecond; 0 when it has none.
+    """
+    for name in names or ('t',):
+        ns, s = report.get(f'{name}_ns'), report.get(name)
+        if isinstance(ns, int) and not isinstance(ns, bool):
+            return ns
+        if isinstance(s, (int, float)) and not isinstance(s, bool):
+            return s_to_ns(s)
+    return 0
 
 
 def subscribe_odom(node, i: int, callback, qos):
     """Subscribe drone i's odometry (``drone_<i>/odom``, resolved in the node's namespace and remapped) as
-    serialized messages: ``callback(i, stamp [s], state)``.
+    serialized messages: ``callback(i, stamp_ns, state)``, the stamp in integer nanoseconds.
 
     The state is (position, linear velocity) [m, m/s; world]: the twist is the world-frame
     velocity (the body frame is kept aligned with ``world``, orientation identity). Read
@@ -244,7 +261,7 @@ def subscribe_odom(node, i: int, callback, qos):
 
     def on_raw(buf):
         try:
-            t, frame, _, x = decode_odom(buf)
+            t_ns, frame, _, x = decode_odom(buf)
         except OdomCodecError as exc:
             node.get_logger().error(f'{topic}: {exc}', throttle_duration_sec=1.0)
             return
@@ -252,7 +269,7 @@ def subscribe_odom(node, i: int, callback, qos):
             node.get_logger().error(f"{topic}: odometry in frame '{frame}' ignored (expected '{WORLD_FRAME}')",
                                     throttle_duration_sec=1.0)
             return
-        callback(i, t, x)
+        callback(i, t_ns, x)
 
     return node.create_subscription(Odometry, odom_topic(i), on_raw, qos, raw=True)
 
@@ -269,11 +286,11 @@ def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):
     return msg
 
 
-def input_plan_msg(stamp_s: float, inputs: np.ndarray, step_s: float, child_frame: str):
+def input_plan_msg(stamp_ns: int, inputs: np.ndarray, step_ns: int, child_frame: str):
     """A certified input sequence as trajectory_msgs/MultiDOFJointTrajectory.
 
-    Header: stamp = when input 0 takes effect [s of ROS time], frame ``world``; one joint,
-    the drone's ``drone_<i>/base_link``; point k: ``time_from_start`` = k step_s and
+    Header: stamp = when input 0 takes effect [ns of ROS time], frame ``world``; one joint,
+    the drone's ``drone_<i>/base_link``; point k: ``time_from_start`` = k step_ns [ns] and
     ``accelerations[0].linear`` = input k [m/s^2; world] (no transforms or velocities: it is
     an input plan, held constant over each step).
     """
@@ -282,11 +299,11 @@ def input_plan_msg(stamp_s: float, inputs: np.ndarray, step_s: float, child_fram
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
     msg = MultiDOFJointTrajectory()
-    msg.header.stamp = s_to_stamp(stamp_s)
+    msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = WORLD_FRAME
     msg.joint_names = [child_frame]
     for k, u in enumerate(np.asarray(inputs, float).reshape(-1, 3)):
-        ns = int(round(k * step_s * 1e9))
+        ns = k * operator.index(step_ns)
         acc = Twist()
         acc.linear.x, acc.linear.y, acc.linear.z = (float(v) for v in u)
         msg.points.append(MultiDOFJointTrajectoryPoint(accelerations=[acc], time_from_start=Duration(
@@ -294,11 +311,11 @@ def input_plan_msg(stamp_s: float, inputs: np.ndarray, step_s: float, child_fram
     return msg
 
 
-def input_plan_from_msg(msg) -> tuple[float, np.ndarray, float]:
-    """(stamp [s], inputs (K, 3) [m/s^2], step [s]) of an input plan (:func:`input_plan_msg`).
+def input_plan_from_msg(msg) -> tuple[int, np.ndarray, int]:
+    """(stamp [ns], inputs (K, 3) [m/s^2], step [ns]) of an input plan (:func:`input_plan_msg`), times in integers.
 
     Raises ValueError naming the problem: wrong frame, no points, a point without exactly one
-    acceleration, non-finite values, or points not evenly spaced from 0.
+    acceleration, non-finite values, or points not evenly spaced from 0 to the nanosecond.
     """
     if msg.header.frame_id != WORLD_FRAME:
         raise ValueError(f"frame '{msg.header.frame_id}' (expected '{WORLD_FRAME}')")
@@ -310,11 +327,11 @@ def input_plan_from_msg(msg) -> tuple[float, np.ndarray, float]:
                   for pt in msg.points], dtype=float)
     if not np.all(np.isfinite(u)):
         raise ValueError('non-finite accelerations')
-    t = np.array([pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in msg.points])
-    step = float(t[1] - t[0]) if len(t) > 1 else 0.0
-    if abs(t[0]) > 1e-9 or (len(t) > 1 and (step <= 0 or np.abs(np.diff(t) - step).max() > 1e-6)):
+    t = [stamp_to_ns(pt.time_from_start) for pt in msg.points]
+    step = t[1] - t[0] if len(t) > 1 else 0
+    if t[0] != 0 or (len(t) > 1 and (step <= 0 or any(b - a != step for a, b in zip(t, t[1:])))):
         raise ValueError('points must start at time_from_start 0 and be evenly spaced')
-    return stamp_to_s(msg.header.stamp), u, step
+    return stamp_to_ns(msg.header.stamp), u, step
 
 
 def drone_sim_counters(msg) -> dict[str, dict[str, int]]:
@@ -326,6 +343,106 @@ def drone_sim_counters(msg) -> dict[str, dict[str, int]]:
         if st.name.startswith('drone_') and st.name.endswith('/sim'):
             out[st.name] = {kv.key: int(kv.value) for kv in st.values if kv.value.isdigit()}
     return out
+
+
+def subscribe_goal(node, i: int, callback) -> None:
+    """Subscribe drone i's goal (``drone_<i>/goal``, geometry_msgs/PoseStamped) from reliable publishers of
+    either durability: ``callback(i, position (3,) [m], frame_id)`` once per message.
+
+    Two subscriptions: a transient-local one (the coordinator's latched goals, so a late joiner
+    gets the goal in force) matches only transient-local publishers, so a volatile one takes the
+    others (``create_publisher``'s default QoS, a user's own tool). A transient-local publisher
+    reaches both; its messages are passed on once (the same publication time and sequence number).
+    """
+    from collections import deque
+
+    from geometry_msgs.msg import PoseStamped
+
+    seen: deque = deque(maxlen=32)
+
+    def on_goal(msg, info) -> None:
+        key = (info['source_timestamp'], info['publication_sequence_number'])
+        if key in seen:
+            return
+        seen.append(key)
+        p = msg.pose.position
+        callback(i, np.array([p.x, p.y, p.z], dtype=float), msg.header.frame_id)
+
+    for qos in (LATCHED, RELIABLE):
+        node.create_subscription(PoseStamped, goal_topic(i), on_goal, qos)
+
+
+def take_goal(node, goals, i: int, goal: np.ndarray, frame: str, diag_pub, status_name: str) -> bool:
+    """Offer drone i a new goal [m] in ``frame`` (:meth:`..core.goals.GoalsInForce.offer`): log an accepted one;
+    a refused one is logged once with the reason and reported at once on ``/diagnostics`` (WARN
+    ``<status_name>``, naming the drone and the reason). Returns whether the goal in force changed.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    decision = goals.offer(i, goal, frame)
+    shown_goal = np.round(goal, 4).tolist()
+    if decision.status == 'accepted':
+        node.get_logger().info(f'drone {i}: new goal {shown_goal}')
+    elif decision.status == 'refused':
+        text = f'drone {i}: goal {shown_goal} refused: {decision.reason}'
+        node.get_logger().warning(text)
+        st = DiagnosticStatus(name=status_name, hardware_id=drone_ns(i), level=DiagnosticStatus.WARN, message=text,
+                              values=[KeyValue(key='drone', value=str(i)), KeyValue(key='goal', value=str(shown_goal)),
+                                      KeyValue(key='frame', value=frame), KeyValue(key='reason', value=decision.reason)])
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = node.get_clock().now().to_msg()
+        diag_pub.publish(arr)
+    return decision.status == 'accepted'
+
+
+NO_CLOCK_WAIT_S = 2.0
+"""Wall time [s] a node with ``use_sim_time`` waits for its first /clock message before it says there is none."""
+
+
+def warn_without_clock(node, diag_pub, status_name: str, wait_s: float = NO_CLOCK_WAIT_S) -> None:
+    """With ``use_sim_time``: when no /clock message arrives within ``wait_s`` of wall time, say so (a log
+    warning, and WARN ``<status_name>`` on ``/diagnostics`` every ``wait_s`` until the clock comes), naming
+    the parameter and the fix: ROS time then stands at 0 and a node that works on ROS time does nothing
+    at all. Said OK (and logged) when the clock comes after all. The subscription is gone after the first
+    message and the timer with it; a wall-clock timer, since a missing clock cannot be seen on ROS time.
+    """
+    if not node.get_parameter('use_sim_time').value:
+        return
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.clock import Clock as WallClock
+    from rclpy.clock import ClockType
+    from rosgraph_msgs.msg import Clock
+
+    state = {'seen': False, 'warned': False}
+
+    def report(level, text: str) -> None:
+        arr = DiagnosticArray(status=[DiagnosticStatus(name=status_name, hardware_id='clock', level=level, message=text)])
+        arr.header.stamp = node.get_clock().now().to_msg()
+        diag_pub.publish(arr)
+
+    def on_clock(_msg) -> None:
+        if state['seen']:
+            return
+        state['seen'] = True
+        node.destroy_subscription(sub)
+        node.destroy_timer(timer)
+        if state['warned']:
+            node.get_logger().info('/clock arrived: ROS time runs')
+            report(DiagnosticStatus.OK, '/clock arrived')
+
+    def check() -> None:
+        if state['seen']:
+            return
+        text = (f'use_sim_time is true but no /clock message arrived in {wait_s:g} s of wall time: ROS time stands '
+                'still and this node does nothing; start the clock (ros2 run drone_density_ros sim_clock) or run '
+                'with -p use_sim_time:=false')
+        if not state['warned']:
+            node.get_logger().warning(text)
+        state['warned'] = True
+        report(DiagnosticStatus.WARN, text)
+
+    sub = node.create_subscription(Clock, '/clock', on_clock, CLOCK_SUB)
+    timer = node.create_timer(wait_s, check, clock=WallClock(clock_type=ClockType.STEADY_TIME))
 
 
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -394,7 +511,8 @@ def run_node(make_node, argv=None, prog: str = '', summary: str = '', params: li
     """Standard main: ``--help``, rclpy init, build the node, spin, clean shutdown.
 
     A :class:`ParameterError` or :class:`~..core.config_checks.ConfigError` from the node's
-    construction is printed as one line and exits 2.
+    construction is printed as one line and exits 2; otherwise the exit status is the node's
+    ``exit_code`` attribute after :meth:`close` (0 when it has none).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -433,6 +551,7 @@ def run_node(make_node, argv=None, prog: str = '', summary: str = '', params: li
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            code = code or int(getattr(node, 'exit_code', 0))     # e.g. the recorder's 3: its bag is cut short
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -1,7 +1,9 @@
 """``coordinator``: the 10 Hz joint-MPC coordinator (paper Section 3.2) as a ROS node.
 
 Subscribes every drone's ``drone_<i>/odom`` and ``drone_<i>/goal`` (goals may change
-while running; the scenario's goals are published there, latched, at start), calls the
+while running, from transient-local and volatile publishers alike, and are taken when
+:class:`..core.goals.GoalsInForce` accepts them, the monitor's check too; the scenario's goals
+are published there, latched, at start), calls the
 scenario's controller (:func:`..core.controller.make_controller`: the joint MPC of
 :mod:`..core.mpc`) every control period of ROS time, and publishes each
 drone's first input on ``drone_<i>/cmd_accel`` and the certified input sequence it belongs
@@ -18,6 +20,12 @@ than the newest of the others by ``stale_timeout_s`` is reported (log and diagno
 as a static obstacle at its last known position, never silently dropped. In lock-step
 (``lockstep: true``, with ``sim_clock``) it solves once per clock tick, as soon as every
 live drone's state for that tick has arrived, and then announces ``~/tick``.
+
+Times that are stamped or compared are integer nanoseconds of ROS time: the odometry stamps, the
+schedules sent (the prediction), the ticks (``k dt_ns``) and their commands (``k dt_ns + lead_ns``),
+stale detection, the lock-step match of states to the clock (exact equality). Float seconds are
+left for the logs and the statistics' seconds fields (beside which ``t_ns``, ``t_start_ns`` give the
+same instants exactly).
 """
 
 from __future__ import annotations
@@ -35,12 +43,13 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.metrics import stale_drones
 from ..core.controller import FALLBACKS, make_controller
-from ..core.prediction import propagate
-from ..core.timing import ClockEstimate, CommandTiming, Tick
+from ..core.goals import GoalsInForce
+from ..core.prediction import NS_PER_S, propagate
+from ..core.timing import ClockEstimate, CommandTiming, Tick, ns_to_s, s_to_ns, whole_periods
 from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate,
                      GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
                      drone_sim_counters, goal_topic, heard, input_plan_msg, json_default, ns_to_stamp, plan_topic, run_node,
-                     s_to_stamp, stamp_to_ns, stamp_to_s, subscribe_odom)
+                     stamp_to_ns, subscribe_goal, subscribe_odom, take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -52,7 +61,8 @@ PARAMS = SWARM_PARAMS + [
     Param('publish_margin_s', -1.0, 'real time: a tick finished later than this before its commands take effect is '
           'not published (every drone then carries on along the previous certified plan, together) [s]; the slack '
           'the commands have to reach every drone (-1 = half a control period, at least 25 ms of wall time)', -1.0, 10.0),
-    Param('command_lead_s', -1.0, 'real time: commands take effect this long after the tick [s]; the MPC starts from '
+    Param('command_lead_s', -1.0, 'real time: commands take effect this long after the tick [s], a whole number of '
+          'control periods (the drones take commands stamped on the control grid only); the MPC starts from '
           'the state predicted for then (-1 = two control periods: one to solve, one to deliver)', -1.0, 10.0),
     Param('max_command_lead_s', -1.0, 'real time: when drones report commands that reached them late, the lead grows by '
           'one period up to this [s] (-1 = five control periods)', -1.0, 10.0),
@@ -70,23 +80,28 @@ class Coordinator(GraphNode):
         sc = self.scenario
         self.n, self.dt = sc.n, sc.dt
         self.lockstep = bool(p['lockstep'])
-        self.stale_timeout = p['stale_timeout_s']
+        self.stale_timeout_ns = s_to_ns(p['stale_timeout_s'])
+        if p['command_lead_s'] >= 0 and whole_periods(p['command_lead_s'], self.dt) is None:
+            raise ParameterError(f"parameter 'command_lead_s' = {p['command_lead_s']:g}: must be a whole number of control "
+                                 f"periods ({self.dt:g} s): the drones take commands stamped on the control grid only")
         try:
             self.timing = CommandTiming(self.dt, lockstep=self.lockstep, command_lead_s=p['command_lead_s'],
                                         publish_margin_s=p['publish_margin_s'], max_command_lead_s=p['max_command_lead_s'])
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
-        self.sent: list[list] = [[] for _ in range(sc.n)]   # (t_effective, inputs (K, 3), dt) per drone: the prediction
+        self.dt_ns = self.timing.dt_ns                        # the control grid [ns]
+        self.sent: list[list] = [[] for _ in range(sc.n)]   # (t_effective [ns], inputs (K, 3), dt [ns]) per drone
         self.late_ticks = 0
         self.controller = make_controller(sc)
-        self.goals = sc.goals.copy()
-        self.states = [None] * self.n              # latest (stamp [s], state) per drone
+        self.goals_in_force = GoalsInForce.for_scenario(sc)   # the goals the MPC steers to: checked as the monitor does
+        self.goals = self.goals_in_force.goals                 # (N, 3) [m; world], changed in place
+        self.states = [None] * self.n              # latest (stamp [ns], state) per drone
         self.tick = 0
-        self.last_tick_t: float | None = None      # ROS time of the last tick [s] (lock-step: of its /clock)
+        self.last_tick_ns: int | None = None       # ROS time of the last tick [ns] (lock-step: of its /clock)
         self.last_tick_k: int | None = None        # real time: index of the last tick
         self.last_cmds: list | None = None
-        self.clock_t: float | None = None              # lock-step: no tick before the first /clock
-        self.t_start: float | None = None
+        self.clock_ns: int | None = None               # lock-step: no tick before the first /clock
+        self.t_start_ns: int | None = None
         self.stale_reported: set[int] = set()
         self.cmd_pubs = [self.create_publisher(AccelStamped, cmd_topic(i), RELIABLE) for i in range(self.n)]
         self.cmd_plan_pubs = [self.create_publisher(MultiDOFJointTrajectory, cmd_plan_topic(i), RELIABLE)
@@ -101,7 +116,7 @@ class Coordinator(GraphNode):
         self.diag_rate = DiagnosticsRate()
         for i in range(self.n):
             subscribe_odom(self, i, self.on_odom, ODOM_LATEST if not self.lockstep else RELIABLE)
-            self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
+            subscribe_goal(self, i, self.on_goal)
         if p['publish_goals']:
             for i in range(self.n):
                 self.goal_pubs[i].publish(self._goal_msg(self.goals[i]))
@@ -116,17 +131,14 @@ class Coordinator(GraphNode):
                 self.create_subscription(Clock, '/clock', self.on_clock_seen, CLOCK_SUB)
             self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 100)
             self.create_timer(self.dt, self.on_timer)
+        warn_without_clock(self, self.diag_pub, 'coordinator/clock')
         self.get_logger().info(f'{self.n} drones, {sc.domain.kind}, H = {sc.mpc.horizon}, solver {sc.mpc.solver}, '
                                f'{"lock-step" if self.lockstep else f"every {self.dt:g} s"}')
 
     # -- inputs ----------------------------------------------------------------------------------
-    def now_s(self) -> float:
-        """Current ROS time [s]."""
-        return self.get_clock().now().nanoseconds * 1e-9
-
     def _goal_msg(self, g) -> PoseStamped:
         msg = PoseStamped()
-        msg.header.stamp = s_to_stamp(self.now_s())
+        msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = WORLD_FRAME
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in g)
         msg.pose.orientation.w = 1.0
@@ -151,8 +163,8 @@ class Coordinator(GraphNode):
         estimate = self.clock_estimate.now_ns(time.time_ns()) if self.use_sim_time else None
         return now if estimate is None else max(now, estimate)
 
-    def on_odom(self, i: int, t: float, x: np.ndarray) -> None:
-        """Store drone i's state x (position, velocity) [m, m/s] stamped t [s]; in lock-step, try the tick."""
+    def on_odom(self, i: int, t: int, x: np.ndarray) -> None:
+        """Store drone i's state x (position, velocity) [m, m/s] stamped t [ns]; in lock-step, try the tick."""
         if not np.all(np.isfinite(x)):
             self.get_logger().error(f'drone {i}: non-finite odometry ignored', throttle_duration_sec=1.0)
             return
@@ -160,33 +172,30 @@ class Coordinator(GraphNode):
         if self.lockstep:
             self._maybe_lockstep_tick()
 
-    def on_goal(self, i: int, msg: PoseStamped) -> None:
-        """Accept a new goal for drone i when it is world-framed, finite and its ball fits the airspace."""
-        g = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
-        r = float(self.scenario.radii[i])
-        if msg.header.frame_id != WORLD_FRAME or not np.all(np.isfinite(g)) or not self.scenario.domain.contains_ball(g, r):
-            self.get_logger().error(f'drone {i}: goal {g.tolist()} in frame {msg.header.frame_id!r} refused '
-                                    f'(needs frame {WORLD_FRAME!r} and the safety ball inside the airspace)')
-            return
-        if not np.allclose(g, self.goals[i]):
-            self.get_logger().info(f'drone {i}: new goal {np.round(g, 3).tolist()}')
-            self.goals[i] = g
+    def on_goal(self, i: int, g: np.ndarray, frame: str) -> None:
+        """A goal [m] for drone i, taken when :class:`..core.goals.GoalsInForce` accepts it (else logged and
+        reported as a WARN ``coordinator/goals`` on /diagnostics); a taken one is republished on the latched
+        goal topic, so a node that joins later (a monitor, a recorder) gets the goal in force.
+        """
+        if take_goal(self, self.goals_in_force, i, g, frame, self.diag_pub, 'coordinator/goals'):
+            self.goal_pubs[i].publish(self._goal_msg(self.goals[i]))
 
     def on_clock(self, msg: Clock) -> None:
         """Lock-step: a clock tick (or heartbeat) arrived."""
-        self.clock_t = stamp_to_s(msg.clock)
-        if self.last_tick_t is not None and abs(self.clock_t - self.last_tick_t) < 1e-6 and self.last_cmds:
+        self.clock_ns = stamp_to_ns(msg.clock)
+        if self.clock_ns == self.last_tick_ns and self.last_cmds:
             for pub, m in zip(self.cmd_pubs, self.last_cmds):        # heartbeat: repeat (drones ignore duplicates)
                 if m is not None:
                     pub.publish(m)
-            self.tick_pub.publish(Header(stamp=s_to_stamp(self.last_tick_t), frame_id=WORLD_FRAME))
+            self.tick_pub.publish(Header(stamp=ns_to_stamp(self.last_tick_ns), frame_id=WORLD_FRAME))
             return
         self._maybe_lockstep_tick()
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         """Real time: a drone reporting more late commands makes the commands take effect one period later
         (:meth:`..core.timing.CommandTiming.report_late_commands`: up to ``max_command_lead_s``, the publish
-        margin growing with it).
+        margin growing with it). Only ``late_commands`` count: the drones' ``foreign_commands`` (commands not
+        from this node's stream, :mod:`..core.commands`) say nothing about its timing.
         """
         late = {name: counts.get('late_commands', 0) for name, counts in drone_sim_counters(msg).items()}
         grown = self.timing.report_late_commands(late, self.clock_estimate.rate)
@@ -219,37 +228,39 @@ class Coordinator(GraphNode):
         self._control(self.timing.tick(k))
 
     def _maybe_lockstep_tick(self) -> None:
-        t = self.clock_t
+        t = self.clock_ns
         if t is None:
             return
-        if self.last_tick_t is not None and t <= self.last_tick_t + 1e-6:
+        if self.last_tick_ns is not None and t <= self.last_tick_ns:
             return
         if any(s is None for s in self.states):
             return
-        fresh = [abs(s[0] - t) < 1e-6 for s in self.states]
-        gone = [i in self.missing or t - s[0] > self.stale_timeout for i, s in enumerate(self.states)]
+        fresh = [s[0] == t for s in self.states]
+        gone = [i in self.missing or t - s[0] > self.stale_timeout_ns for i, s in enumerate(self.states)]
         if all(f or g for f, g in zip(fresh, gone)):
             self._control(self.timing.tick_at(t))
 
     # -- the tick ------------------------------------------------------------------------------------
     def _control(self, tick: Tick) -> None:
-        t, t_eff = tick.t_s, tick.effective_s
-        lead = self.timing.lead_s
-        stamps = np.array([s[0] for s in self.states])
-        stale = stale_drones(stamps, self.stale_timeout) | np.array(
-            [i in self.missing and t - s[0] > 1e-6 for i, s in enumerate(self.states)])
-        if t - stamps.max() > self.stale_timeout:
-            self.get_logger().warning(f'tick at t = {t:.2f} s: the newest odometry is {t - stamps.max():.2f} s old (this '
-                                      'node is behind, or every drone is silent); predicting along the sent plans',
+        t, t_eff = tick.t_s, tick.effective_s                 # [s]: for the logs
+        t_ns, eff_ns = tick.stamp_ns, tick.effective_ns
+        stamps = np.array([s[0] for s in self.states], dtype=np.int64)
+        newest = int(stamps.max())
+        stale = stale_drones(stamps, self.stale_timeout_ns) | np.array(
+            [i in self.missing and t_ns > s[0] for i, s in enumerate(self.states)])
+        if t_ns - newest > self.stale_timeout_ns:
+            self.get_logger().warning(f'tick at t = {t:.2f} s: the newest odometry is {ns_to_s(t_ns - newest):.2f} s old '
+                                      '(this node is behind, or every drone is silent); predicting along the sent plans',
                                       throttle_duration_sec=2.0)
-        if lead > 0:
-            x = np.array([s[1] if stale[i] else propagate(s[1], s[0], t_eff, self.sent[i], self.dt, self.scenario.u_max)
+        if self.timing.lead_ns > 0:
+            x = np.array([s[1] if stale[i] else propagate(s[1], s[0], eff_ns, self.sent[i], self.dt_ns, self.scenario.u_max)
                           for i, s in enumerate(self.states)])
         else:
             x = np.array([s[1] for s in self.states])
         for i in np.flatnonzero(stale):
             if i not in self.stale_reported:
-                self.get_logger().error(f'drone {i}: odometry stale or missing ({t - self.states[i][0]:.2f} s old); '
+                age = ns_to_s(t_ns - self.states[i][0])
+                self.get_logger().error(f'drone {i}: odometry stale or missing ({age:.2f} s old); '
                                         'kept as a static obstacle at its last position')
                 self.stale_reported.add(int(i))
         for i in list(self.stale_reported):
@@ -259,7 +270,7 @@ class Coordinator(GraphNode):
         # Real time: the optional work of the tick (the braking QP that certifies a new plan) stops at the solve
         # deadline; the verified backup goes out on time instead (the same motion a withheld tick leaves the drones to).
         deadline = None
-        if lead > 0:
+        if self.timing.lead_ns > 0:
             deadline = self.timing.solve_deadline(tick, self.ros_now_ns(), time.perf_counter(), self.clock_estimate.rate)
         try:
             res = self.controller.solve(x, self.goals, frozen=stale, deadline_s=deadline)
@@ -272,11 +283,11 @@ class Coordinator(GraphNode):
             # Too late to reach every drone before it takes effect: publish nothing, so that all drones carry on
             # along the previous certified plan together (a plan some drones got and others not is no plan).
             self.late_ticks += 1
-            self.get_logger().warning(f'tick at t = {t:.2f} s finished {(now_ns - tick.stamp_ns) * 1e-9:.3f} s after it '
+            self.get_logger().warning(f'tick at t = {t:.2f} s finished {ns_to_s(now_ns - t_ns):.3f} s after it '
                                       'started, too late '
                                       f'for t = {t_eff:.2f} s ({self.late_ticks} late ticks); not published, the drones '
                                       'follow the previous certified plan', throttle_duration_sec=1.0)
-        stamp = ns_to_stamp(tick.effective_ns)
+        stamp = ns_to_stamp(eff_ns)
         cmds = []
         for i in range(self.n):
             if stale[i] or late:
@@ -284,8 +295,9 @@ class Coordinator(GraphNode):
                 continue
             if not self.lockstep:                          # in lock-step the drones step on cmd_accel alone
                 backup = res.backup_inputs[i]
-                self.sent[i] = [c for c in self.sent[i] if c[0] + len(c[1]) * c[2] > t - 2.0] + [(t_eff, backup.copy(), self.dt)]
-                self.cmd_plan_pubs[i].publish(input_plan_msg(t_eff, backup, self.dt, base_frame(i)))
+                self.sent[i] = ([c for c in self.sent[i] if c[0] + len(c[1]) * c[2] > t_ns - 2 * NS_PER_S]
+                                + [(eff_ns, backup.copy(), self.dt_ns)])
+                self.cmd_plan_pubs[i].publish(input_plan_msg(eff_ns, backup, self.dt_ns, base_frame(i)))
             m = AccelStamped()
             m.header.stamp = stamp
             m.header.frame_id = WORLD_FRAME
@@ -293,34 +305,35 @@ class Coordinator(GraphNode):
             self.cmd_pubs[i].publish(m)
             cmds.append(m)
         self.last_cmds = cmds
-        self.last_tick_t, self.last_tick_k = t, tick.index
-        self.tick_pub.publish(Header(stamp=ns_to_stamp(tick.stamp_ns), frame_id=WORLD_FRAME))
+        self.last_tick_ns, self.last_tick_k = t_ns, tick.index
+        self.tick_pub.publish(Header(stamp=ns_to_stamp(t_ns), frame_id=WORLD_FRAME))
         self.tick += 1
-        self._publish_plans(res, t_eff)
-        self._publish_stats(res, t, stale, published=not late)
+        self._publish_plans(res, eff_ns)
+        self._publish_stats(res, tick, stale, published=not late)
 
-    def _publish_plans(self, res, t: float) -> None:
+    def _publish_plans(self, res, t_ns: int) -> None:
         for i in range(self.n):
             if not heard(self.plan_pubs[i]):
                 continue
             path = Path()
-            path.header.stamp = s_to_stamp(t)
+            path.header.stamp = ns_to_stamp(t_ns)
             path.header.frame_id = WORLD_FRAME
             for h, xs in enumerate(res.plan_states[i]):
                 ps = PoseStamped()
-                ps.header.stamp = s_to_stamp(t + h * self.dt)
+                ps.header.stamp = ns_to_stamp(t_ns + h * self.dt_ns)
                 ps.header.frame_id = WORLD_FRAME
                 ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in xs[:3])
                 ps.pose.orientation.w = 1.0
                 path.poses.append(ps)
             self.plan_pubs[i].publish(path)
 
-    def _publish_stats(self, res, t: float, stale, published: bool = True) -> None:
-        if self.t_start is None:
-            self.t_start = t
-        lead = self.timing.lead_s
-        stats = {'tick': self.tick, 't': t, 't_start': self.t_start, 't_effective': t + lead,
-                 'command_lead_s': lead, 'status': res.status,
+    def _publish_stats(self, res, tick: Tick, stale, published: bool = True) -> None:
+        if self.t_start_ns is None:
+            self.t_start_ns = tick.stamp_ns
+        t = tick.t_s
+        stats = {'tick': self.tick, 't': t, 't_start': ns_to_s(self.t_start_ns), 't_effective': tick.effective_s,
+                 't_ns': tick.stamp_ns, 't_start_ns': self.t_start_ns,
+                 'command_lead_s': self.timing.lead_s, 'status': res.status,
                  'fallback': res.fallback, 'verified': res.verified,
                  'solver_status': res.solver_status, 'solve_time_ms': res.solve_time_s * 1000.0,
                  'iterations': res.iterations, 'pairs_kept': res.pairs_kept,
@@ -348,7 +361,7 @@ class Coordinator(GraphNode):
         st.values = [KeyValue(key=k, value=str(stats[k])) for k in
                      ('tick', 'status', 'fallback', 'solve_time_ms', 'fallbacks_total', 'infeasible_streak', 'stale')]
         arr = DiagnosticArray(status=[st])
-        arr.header.stamp = s_to_stamp(t)
+        arr.header.stamp = ns_to_stamp(tick.stamp_ns)
         self.diag_pub.publish(arr)
 
 

@@ -8,9 +8,12 @@ input followed by its verified stop), publishes ``odom`` (nav_msgs/Odometry, fra
 child ``drone_<i>/base_link``, stamped with ROS time) and TF ``world -> drone_<i>/base_link``
 on ``/tf``; ``drone_id`` names the frame (tf2 has no tf_prefix) and the diagnostics.
 It enforces its physical limits itself (clamps ||u|| to u_max and ||v|| to v_max, counting
-clamps), ignores non-finite or wrongly framed commands with a throttled error (counted),
-and, when no command is in force (a single acceleration command lasts ``cmd_timeout_s``; a
-plan lasts until its last input), brakes straight to rest. A drone that gets no newer
+clamps), ignores non-finite or wrongly framed commands with a throttled error (counted as
+``rejected_commands``), takes commands from the coordinator's stream only (within its limits,
+stamped on the control grid, each newer than the last: :mod:`..core.commands`; any other is
+dropped, never applied, and counted as ``foreign_commands``), and, when no command is in
+force (a single acceleration command lasts ``cmd_timeout_s``; a plan lasts until its last
+input), brakes straight to rest. A drone that gets no newer
 command thus carries on along the last certified plan, like every other drone of the
 swarm, which keeps them separated while the coordinator is late.
 
@@ -22,6 +25,11 @@ Two stepping modes:
   control period when the command for its current time arrives and publishes the
   resulting state stamped t + dt, which lets the clock advance. Bit-for-bit the
   headless engine's plant step.
+
+Times are integer nanoseconds of ROS time (the state's time, the physics grid, the command queue,
+timeouts, lock-step matching: exact equality): the parameters in seconds are converted once, here,
+and a ``physics_dt`` that does not divide ``control_dt`` in whole nanoseconds is refused (commands
+take effect on the control grid, which must be a point of the physics grid).
 """
 
 from __future__ import annotations
@@ -30,18 +38,19 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, TransformStamped
 from nav_msgs.msg import Odometry
-from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from ..core.commands import CommandGate
 from ..core.dynamics import DoubleIntegrator
-from ..core.prediction import brake_straight, command_in_force
+from ..core.prediction import NS_PER_S, brake_straight, command_in_force
 from ..core.scenario import load_scenario
+from ..core.timing import ns_to_s, s_to_ns
 from ..io.odom_cdr import OdomEncoder
 from .common import (CLOCK_SUB, CMD_ACCEL, CMD_PLAN, HISTORY_PUB, ODOM, RELIABLE, WORLD_FRAME, GraphNode, Param,
-                     ParameterError, base_frame, declare_parameters, heard, input_plan_from_msg, run_node, s_to_stamp,
-                     stamp_to_s)
+                     ParameterError, base_frame, declare_parameters, heard, input_plan_from_msg, ns_to_stamp, run_node,
+                     stamp_to_ns, warn_without_clock)
 
 PARAMS = [
     Param('drone_id', 0, 'index i of this drone: frame drone_<i>/base_link, diagnostics drone_<i>/sim (run it in '
@@ -51,10 +60,13 @@ PARAMS = [
     Param('radius', 1.0, 'safety radius [m] (reported in diagnostics)', 1e-6, 1e6),
     Param('v_max', 2.5, 'speed limit, 2-norm [m/s]', 1e-6, 1e6),
     Param('u_max', 3.0, 'acceleration limit, 2-norm [m/s^2]', 1e-6, 1e6),
-    Param('physics_dt', 0.1, 'physics step [s]; odometry is published every step', 1e-4, 10.0),
+    Param('physics_dt', 0.1, 'physics step [s]; odometry is published every step; must divide control_dt in whole '
+          'nanoseconds', 1e-4, 10.0),
     Param('control_dt', 0.1, 'control period [s] (lock-step: one step of this length per command)', 1e-4, 10.0),
     Param('cmd_timeout_s', 0.1, 'a command is in force this long after its stamp [s of ROS time]; without a newer '
           'one the drone then brakes to rest (default: one control period, the safety filter\'s backup)', 1e-3, 1e6),
+    Param('max_command_ahead_s', 1.0, 'real time: a command stamped further ahead of the drone\'s time than this [s] '
+          'is foreign (the coordinator\'s take effect at most its max_command_lead_s after the tick)', 1e-3, 1e6),
     Param('lockstep', False, 'step on each command (for sim_clock lock-step) instead of on a timer'),
     Param('publish_tf', True, 'publish TF world -> drone_<i>/base_link'),
 ]
@@ -80,17 +92,24 @@ class DroneSim(GraphNode):
             raise ParameterError("parameter 'start': must be three finite numbers [m]")
         self.radius = radius
         self.plant = DoubleIntegrator(v_max, u_max, p['physics_dt'])
-        self.control_dt = p['control_dt']
-        self.cmd_timeout = p['cmd_timeout_s']
+        self.physics_ns, self.control_ns = s_to_ns(p['physics_dt']), s_to_ns(p['control_dt'])   # the grids [ns]
+        if self.control_ns % self.physics_ns:
+            raise ParameterError(f"parameter 'physics_dt' = {p['physics_dt']:g}: must divide control_dt = "
+                                 f"{p['control_dt']:g} s in whole nanoseconds ({self.physics_ns} ns into {self.control_ns} "
+                                 'ns): commands take effect on the control grid, which must lie on the physics grid')
+        self.cmd_timeout_ns = s_to_ns(p['cmd_timeout_s'])
         self.lockstep = bool(p['lockstep'])
         self.publish_tf = bool(p['publish_tf'])
         self.state = np.concatenate([start, np.zeros(3)])
-        self.t_state: float | None = None            # ROS time of self.state [s]
-        self.clock_t: float | None = None            # lock-step: the last /clock time seen [s]
+        self.t_state: int | None = None              # ROS time of self.state [ns]
+        self.clock_t: int | None = None              # lock-step: the last /clock time seen [ns]
         self.u = np.zeros(3)
-        self.counts = {'accel_clamps': 0, 'speed_clamps': 0, 'rejected_commands': 0, 'late_commands': 0,
-                       'braking_timeouts': 0, 'odom_published': 0}
-        self.queue: list = []                       # (stamp [s], inputs (K, 3), step [s]) by stamp, real time
+        self.counts = {'accel_clamps': 0, 'speed_clamps': 0, 'rejected_commands': 0, 'foreign_commands': 0,
+                       'late_commands': 0, 'braking_timeouts': 0, 'odom_published': 0}
+        self.last_foreign = ''                      # why the last foreign command was dropped
+        self.gate = CommandGate(self.control_ns, u_max, lockstep=self.lockstep,
+                                max_ahead_ns=s_to_ns(p['max_command_ahead_s']))
+        self.queue: list = []                       # (stamp [ns], inputs (K, 3), step [ns]) by stamp, real time
         self.child = base_frame(self.i)
         self.odom_pub = self.create_publisher(Odometry, ODOM, HISTORY_PUB)
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 100)
@@ -102,23 +121,28 @@ class DroneSim(GraphNode):
         else:
             self.create_timer(self.plant.dt, self.on_physics)
         self.create_timer(1.0, self.publish_diagnostics)
+        warn_without_clock(self, self.diag_pub, f'drone_{self.i}/clock')
         self.odom_encoder = OdomEncoder(WORLD_FRAME, self.child)
-        t0 = self.now_s()
-        self._publish(round(t0 / self.plant.dt) * self.plant.dt if not self.lockstep else t0)
+        t0 = self.now_ns()
+        self._publish(self._on_physics_grid(t0) if not self.lockstep else t0)
         self.get_logger().info(f'drone {self.i} at {np.round(start, 3).tolist()} m, odometry on {self.odom_pub.topic_name}, '
                                f'{"lock-step" if self.lockstep else f"physics every {self.plant.dt:g} s"}')
 
     # -- helpers ---------------------------------------------------------------------------------
-    def now_s(self) -> float:
-        """Current ROS time [s]."""
-        return self.get_clock().now().nanoseconds * 1e-9
+    def now_ns(self) -> int:
+        """Current ROS time [ns]."""
+        return self.get_clock().now().nanoseconds
 
-    def _publish(self, t: float) -> None:
+    def _on_physics_grid(self, t_ns: int) -> int:
+        """The point of the physics grid (k physics_dt [ns]) nearest to ``t_ns`` [ns]."""
+        return (t_ns + self.physics_ns // 2) // self.physics_ns * self.physics_ns
+
+    def _publish(self, t: int) -> None:
         self.t_state = t
         self.odom_pub.publish(self.odom_encoder.encode(t, self.state))
         self.counts['odom_published'] += 1
         if self.publish_tf and heard(self.tf_pub):
-            stamp = s_to_stamp(t)
+            stamp = ns_to_stamp(t)
             tf = TransformStamped()
             tf.header.stamp = stamp
             tf.header.frame_id = WORLD_FRAME
@@ -128,9 +152,8 @@ class DroneSim(GraphNode):
             tf.transform.rotation.w = 1.0
             self.tf_pub.publish(TFMessage(transforms=[tf]))
 
-    def _integrate(self, u: np.ndarray, duration: float) -> None:
-        steps = max(1, int(round(duration / self.plant.dt)))
-        for _ in range(steps):
+    def _integrate(self, u: np.ndarray, duration_ns: int) -> None:
+        for _ in range(max(1, duration_ns // self.physics_ns)):
             self.state, u_over, v_over = self.plant.step(self.state, u)
             self.counts['accel_clamps'] += int(u_over)
             self.counts['speed_clamps'] += int(v_over)
@@ -141,25 +164,42 @@ class DroneSim(GraphNode):
         self.get_logger().error(f'drone {self.i}: ignored command with {why} '
                                 f'({self.counts["rejected_commands"]} rejected so far)', throttle_duration_sec=1.0)
 
+    def _from_coordinator(self, stamp_ns: int, inputs: np.ndarray, step_ns: int) -> bool:
+        """Whether a well-formed command may be the coordinator's (:class:`..core.commands.CommandGate`); a
+        foreign one is dropped here, counted and logged (throttled), before it can touch the plan in force.
+        """
+        now_ns = self.t_state if self.t_state is not None else self.now_ns()
+        why = self.gate.foreign(stamp_ns, inputs, step_ns, now_ns)
+        if why is None:
+            self.gate.accept(stamp_ns, inputs)
+            return True
+        self.counts['foreign_commands'] += 1
+        self.last_foreign = why
+        self.get_logger().warning(f'drone {self.i}: foreign command dropped: {why} '
+                                  f'({self.counts["foreign_commands"]} foreign so far)', throttle_duration_sec=1.0)
+        return False
+
     def on_cmd(self, msg: AccelStamped) -> None:
-        """Accept a finite, world-framed acceleration command; it takes effect at its stamp.
+        """Accept a finite, world-framed acceleration command from the coordinator's stream; it takes effect at its stamp.
 
         Real time: in force from its stamp for ``cmd_timeout_s`` (a plan of one input).
         Lock-step: the command for our current time is applied at once, for one period.
         """
         u = np.array([msg.accel.linear.x, msg.accel.linear.y, msg.accel.linear.z])
-        if msg.header.frame_id != WORLD_FRAME or not np.all(np.isfinite(u)):
-            self._reject(f"frame '{msg.header.frame_id}' (expected '{WORLD_FRAME}')" if msg.header.frame_id != WORLD_FRAME
-                         else f'non-finite values {u.tolist()}')
+        bad = self.gate.malformed(msg.header.frame_id, u)
+        if bad is not None:
+            self._reject(bad)
             return
-        t_cmd = stamp_to_s(msg.header.stamp)
+        t_cmd = stamp_to_ns(msg.header.stamp)
+        if not self._from_coordinator(t_cmd, u[None, :], 0):
+            return
         if self.lockstep:
-            if self.t_state is not None and abs(t_cmd - self.t_state) < 1e-6:
+            if t_cmd == self.t_state:
                 self.u = u
-                self._integrate(u, self.control_dt)
-                self._publish(self.t_state + self.control_dt)
+                self._integrate(u, self.control_ns)
+                self._publish(self.t_state + self.control_ns)
             return
-        self._schedule(t_cmd, u[None, :], self.cmd_timeout)
+        self._schedule(t_cmd, u[None, :], self.cmd_timeout_ns)
 
     def on_plan(self, msg: MultiDOFJointTrajectory) -> None:
         """Accept a certified input plan (real time): input k is in force over
@@ -169,33 +209,37 @@ class DroneSim(GraphNode):
         if self.lockstep:
             return
         try:
-            t_cmd, inputs, step = input_plan_from_msg(msg)
+            t_cmd, inputs, step_ns = input_plan_from_msg(msg)
         except ValueError as exc:
             self._reject(f'a bad plan: {exc}')
             return
-        self._schedule(t_cmd, inputs, step if step > 0 else self.control_dt)
+        if not self._from_coordinator(t_cmd, inputs, step_ns):
+            return
+        self._schedule(t_cmd, inputs, step_ns if step_ns > 0 else self.control_ns)
 
-    def _schedule(self, t_cmd: float, inputs: np.ndarray, step_s: float) -> None:
-        """Queue a command by stamp; one that arrives after it was due is dropped and counted.
+    def _schedule(self, t_cmd: int, inputs: np.ndarray, step_ns: int) -> None:
+        """Queue a command by stamp [ns], its inputs held ``step_ns`` [ns] each; one that arrives after it was due
+        is dropped and counted.
 
         Applying a late command would follow neither its plan nor the one in force (the drone
         already carries on along the previous certified plan). For one stamp, the longer of
         an acceleration command and a plan is kept (a plan starts with the same input).
         """
-        if self.t_state is not None and t_cmd < self.t_state - 1e-9:
+        if self.t_state is not None and t_cmd < self.t_state:
             self.counts['late_commands'] += 1
-            self.get_logger().warning(f'drone {self.i}: command for t = {t_cmd:.2f} s arrived at {self.t_state:.2f} s, '
-                                      f'dropped ({self.counts["late_commands"]} late so far)', throttle_duration_sec=1.0)
+            self.get_logger().warning(f'drone {self.i}: command for t = {ns_to_s(t_cmd):.2f} s arrived at '
+                                      f'{ns_to_s(self.t_state):.2f} s, dropped ({self.counts["late_commands"]} late so far)',
+                                      throttle_duration_sec=1.0)
             return
-        same = [c for c in self.queue if abs(c[0] - t_cmd) <= 1e-9]
+        same = [c for c in self.queue if c[0] == t_cmd]
         if same and len(same[0][1]) > len(inputs):
             return
-        self.queue = [c for c in self.queue if c[0] < t_cmd - 1e-9] + [(t_cmd, inputs, step_s)]
+        self.queue = [c for c in self.queue if c[0] < t_cmd] + [(t_cmd, inputs, step_ns)]
 
-    def active_command(self, t: float) -> np.ndarray | None:
-        """The input in force at ROS time t (:func:`..core.prediction.command_in_force`), or None."""
+    def active_command(self, t: int) -> np.ndarray | None:
+        """The input in force at ROS time t [ns] (:func:`..core.prediction.command_in_force`), or None."""
         u = command_in_force(self.queue, t)
-        due = [c for c in self.queue if c[0] <= t + 1e-9]
+        due = [c for c in self.queue if c[0] <= t]
         if len(due) > 1:
             self.queue = self.queue[len(due) - 1:]
         return u
@@ -204,10 +248,10 @@ class DroneSim(GraphNode):
         """Lock-step: when the clock repeats a time (sim_clock's heartbeat: it is waiting), repeat our state
         of that time (lost-message insurance); the first message of a time needs no answer.
         """
-        t = stamp_to_s(msg.clock)
-        repeat = self.clock_t is not None and abs(self.clock_t - t) < 1e-9
+        t = stamp_to_ns(msg.clock)
+        repeat = self.clock_t == t
         self.clock_t = t
-        if repeat and self.t_state is not None and abs(self.t_state - t) < 1e-6:
+        if repeat and self.t_state == t:
             self._publish(self.t_state)
 
     def on_physics(self) -> None:
@@ -215,10 +259,11 @@ class DroneSim(GraphNode):
         and publish the state after each (a late timer catches up, the odometry keeps its declared rate in
         ROS time: one message per physics step, stamped on the physics grid).
         """
-        now = self.now_s()
-        if self.t_state is None or now < self.t_state - 1.0:           # first call, or the clock jumped back
-            self.t_state = round(now / self.plant.dt) * self.plant.dt
-        while self.t_state + self.plant.dt <= now + 1e-9:
+        now = self.now_ns()
+        if self.t_state is None or now < self.t_state - NS_PER_S:      # first call, or the clock jumped back
+            self.t_state = self._on_physics_grid(now)
+            self.gate.reset()
+        while self.t_state + self.physics_ns <= now:
             u = self.active_command(self.t_state)
             if u is None:
                 if self.queue and np.linalg.norm(self.state[3:]) > 1e-6:   # a plan that ended at rest is no timeout
@@ -226,20 +271,23 @@ class DroneSim(GraphNode):
                     self.get_logger().warning(f'drone {self.i}: no command in force, braking', throttle_duration_sec=2.0)
                 self.state = brake_straight(self.state, self.plant.dt, self.plant.u_max)
             else:
-                self._integrate(u, self.plant.dt)
-            self._publish(round((self.t_state + self.plant.dt) / self.plant.dt) * self.plant.dt)
+                self._integrate(u, self.physics_ns)
+            self._publish(self.t_state + self.physics_ns)
 
     def publish_diagnostics(self) -> None:
-        """Counts of clamps, rejected commands and braking timeouts on /diagnostics."""
+        """Counts of clamps, rejected, foreign and late commands and braking timeouts on /diagnostics."""
         st = DiagnosticStatus(name=f'drone_{self.i}/sim', hardware_id=self.child)
-        bad = self.counts['rejected_commands'] or self.counts['accel_clamps'] or self.counts['speed_clamps']
+        c = self.counts
+        bad = c['rejected_commands'] or c['foreign_commands'] or c['accel_clamps'] or c['speed_clamps']
         st.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
-        st.message = 'commands rejected or limits clamped' if bad else 'ok'
+        st.message = 'commands rejected or foreign, or limits clamped' if bad else 'ok'
         st.values = [KeyValue(key=k, value=str(v)) for k, v in self.counts.items()]
+        if self.last_foreign:
+            st.values.append(KeyValue(key='last_foreign', value=self.last_foreign))
         st.values.append(KeyValue(key='speed_mps', value=f'{np.linalg.norm(self.state[3:]):.4f}'))
         st.values.append(KeyValue(key='radius', value=repr(float(self.radius))))
         arr = DiagnosticArray(status=[st])
-        arr.header.stamp = Time(seconds=self.now_s()).to_msg()
+        arr.header.stamp = ns_to_stamp(self.now_ns())
         self.diag_pub.publish(arr)
 
 

@@ -14,31 +14,44 @@ publishes, at ``rate_hz`` of ROS time (or once per complete tick in lock-step):
 * the conflict graph's maximum degree against kappa(H) (Lemma 3, Thm 5);
 * cut-set demand (drones that still have to cross the configured plane) against its
   capacity (Thm 4), as the least time needed to clear it;
-* progress and the run outcome, with the core's definitions (:mod:`..core.metrics`).
+* progress and the run outcome, with the core's definitions (:mod:`..core.metrics`), judged by the
+  goals in force: a goal changed on ``drone_<i>/goal`` counts once :class:`..core.goals.GoalsInForce`
+  accepts it, the check the coordinator makes (a refused one: a log line and a WARN ``monitor/goals``);
+* the coordinator itself: when its statistics stop (:class:`..core.metrics.ControllerWatch`, on
+  wall time, since a stopped ROS clock is one of the faults) an ERROR ``monitor/controller``, and
+  the outcome ``controller_lost`` when they stay away.
 
 Outputs: ``/diagnostics`` (OK/WARN/ERROR with key-values), ``~/markers``
 (safety spheres coloured by margin, the airspace), plain ``std_msgs/Float64`` topics under
 ``~/`` for plotting, ``~/summary`` (JSON) and ``~/outcome`` (latched): in the default graph
 ``/monitor/markers``, ``/monitor/<margin>``, ... (names are relative or private, so a namespace
 or a remap moves them).
+
+Stamps are integer nanoseconds of ROS time, kept and matched exactly (states of one stamp, the
+ticks of the coordinator's statistics by their ``t_ns``); the summary's ``t`` is seconds, ``t_ns``
+the same instant exactly.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PoseStamped
+from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core import bounds as B
-from ..core.metrics import ProgressTracker, classify, stale_drones
+from ..core.goals import GoalsInForce
+from ..core.metrics import ControllerWatch, ProgressTracker, classify, stale_drones
 from ..core.safety import SEPARATION_TOL_M, step_margins
+from ..core.timing import ns_to_s, s_to_ns
 from .common import (LATCHED, MISSING_TOPIC, RELIABLE_DEEP, STATS_TOPIC, WORLD_FRAME, DiagnosticsRate, GraphNode, Param,
-                     declare_parameters, goal_topic, heard, json_default, run_node, s_to_stamp, subscribe_odom)
+                     declare_parameters, heard, json_default, ns_to_stamp, report_ns, run_node, subscribe_goal, subscribe_odom,
+                     take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -50,16 +63,16 @@ PARAMS = SWARM_PARAMS + [
     Param('cut_position', float('nan'), 'position of the cut-set plane along cut_axis [m]; NaN = domain centre'),
     Param('coverage_grid', 16, 'grid points per axis for the coverage fractions', 4, 64),
     Param('finite_packing', True, 'compute the verified finite-domain packing at start (about a second)'),
+    Param('controller_timeout_s', 1.0, 'coordinator/stats silent this long [s of wall time] while it owes ticks (ROS time 5 '
+          'control periods past its last tick, or past it and stopped) make the coordinator missing: ERROR on '
+          '/diagnostics', 0.05, 1e6),
+    Param('controller_lost_s', 2.0, 'a coordinator missing this much longer [s of wall time] is lost: the outcome '
+          'controller_lost', 0.0, 1e6),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
 HISTORY_TICKS = 100
 """States kept per drone (by stamp) for pairing and lock-step evaluation (at least 2 s at 50 Hz)."""
-
-
-def _key(t: float) -> int:
-    """A ROS time [s] as integer microseconds (stamps on the tick grid compare exactly)."""
-    return int(round(t * 1e6))
 
 
 FLOAT_TOPICS = ('min_separation_m', 'min_margin_m', 'boundary_clearance_m', 'min_margin_ct_m', 'boundary_clearance_ct_m',
@@ -79,7 +92,7 @@ class Monitor(GraphNode):
         sc = self.scenario
         self.n, self.r = sc.n, sc.radii
         self.lockstep = bool(p['lockstep'])
-        self.stale_timeout = p['stale_timeout_s']
+        self.stale_timeout_ns = s_to_ns(p['stale_timeout_s'])
         r_max = float(self.r.max())
         self.report = B.bounds_report(sc.domain, r_max, sc.v_max, sc.u_max, sc.mpc.horizon, sc.dt, n_drones=sc.n,
                                       finite_packing=bool(p['finite_packing']))
@@ -87,24 +100,30 @@ class Monitor(GraphNode):
         self.cut_axis = int(p['cut_axis'])
         cut = p['cut_position']
         self.cut_pos = float(sc.domain.center[self.cut_axis]) if not math.isfinite(cut) else float(cut)
-        self.goals = sc.goals.copy()
-        self.latest_t = np.full(self.n, np.nan)             # latest stamp [s] per drone (NaN: none yet)
+        self.goals_in_force = GoalsInForce.for_scenario(sc)   # the goals the run is judged by: checked as the coordinator does
+        self.goals = self.goals_in_force.goals                 # (N, 3) [m; world], changed in place
+        self.seen = np.zeros(self.n, dtype=bool)            # whether a state of each drone arrived
+        self.latest_t = np.zeros(self.n, dtype=np.int64)    # latest stamp [ns] per drone (where seen)
         self.latest_x = np.zeros((self.n, 6))               # ... and its state [m, m/s]
-        self.history: list[dict[int, np.ndarray]] = [{} for _ in range(self.n)]   # stamp [us] -> state
-        self.verified_at: dict[int, bool] = {}             # lock-step: tick [us] -> controller verified
-        self.dt_us = _key(sc.dt)
+        self.history: list[dict[int, np.ndarray]] = [{} for _ in range(self.n)]   # stamp [ns] -> state
+        self.verified_at: dict[int, bool] = {}             # lock-step: tick [ns] -> controller verified
+        self.dt_ns = s_to_ns(sc.dt)
         self.period = 1.0 / p['rate_hz'] if not self.lockstep else sc.dt
         self.tracker = ProgressTracker(self.goals, sc.run, self.period)
         self.violation_events: list[dict] = []
         self.violating = np.zeros((self.n, self.n), dtype=bool)   # pairs in an open violation event (symmetric)
-        self.ct_key: int | None = None                      # the last stamp [us] checked in continuous time
+        self.ct_key: int | None = None                      # the last stamp [ns] checked in continuous time
         self.ct = {'min_margin_ct_m': float('inf'), 'boundary_clearance_ct_m': float('inf'),
                    'min_margin_ct_run_m': float('inf'), 'boundary_clearance_ct_run_m': float('inf')}
         self.airspace_violations = 0                        # intervals in which a ball left the airspace
         self.no_plan_streak = 0
-        self.t0: float | None = None
+        self.t0_ns: int | None = None                       # the coordinator's first tick [ns]
         self.outcome = 'running'
-        self.last_eval_t: float | None = None
+        self.watch = ControllerWatch(sc.dt, p['controller_timeout_s'], p['controller_lost_s'])
+        self.controller_state = 'waiting'                   # ControllerWatch.state: waiting, ok, missing, lost
+        self.controller_message = 'waiting for the first coordinator tick'
+        self.last_out: dict | None = None                    # the last evaluation
+        self.last_eval_ns: int | None = None
         self.pubs = {k: self.create_publisher(Float64, f'~/{k}', 100) for k in FLOAT_TOPICS}
         self.summary_pub = self.create_publisher(String, '~/summary', 100)
         self.outcome_pub = self.create_publisher(String, '~/outcome', LATCHED)
@@ -113,24 +132,27 @@ class Monitor(GraphNode):
         self.diag_rate = DiagnosticsRate()
         for i in range(self.n):
             subscribe_odom(self, i, self.on_odom, RELIABLE_DEEP)
-            self.create_subscription(PoseStamped, goal_topic(i), lambda m, i=i: self.on_goal(i, m), LATCHED)
+            subscribe_goal(self, i, self.on_goal)
         self.create_subscription(String, STATS_TOPIC, self.on_stats, RELIABLE_DEEP)
         self.missing: set[int] = set()
         self.create_subscription(String, MISSING_TOPIC, self.on_missing, LATCHED)
         if not self.lockstep:
             self.create_timer(self.period, self.on_timer)
+        from rclpy.clock import Clock, ClockType
+        self.create_timer(0.1, self.on_watch, clock=Clock(clock_type=ClockType.STEADY_TIME))   # wall time: see on_watch
+        warn_without_clock(self, self.diag_pub, 'monitor/clock')
         self.outcome_pub.publish(String(data=self.outcome))
         rep = self.report
         self.get_logger().info(f'N = {self.n}: packing {rep.packing_number:.2f} (finite >= {rep.packing_finite_lower_bound}), '
                                f'dynamic jam {rep.dynamic_jamming_number:.2f}, kappa(H) = {rep.kappa}')
 
-    def now_s(self) -> float:
-        """Current ROS time [s]."""
-        return self.get_clock().now().nanoseconds * 1e-9
+    def now_ns(self) -> int:
+        """Current ROS time [ns]."""
+        return self.get_clock().now().nanoseconds
 
     # -- inputs ----------------------------------------------------------------------------------
-    def on_odom(self, i: int, t: float, x: np.ndarray) -> None:
-        """Store drone i's state x (position, velocity) [m, m/s] stamped t [s] and check its separation to
+    def on_odom(self, i: int, t: int, x: np.ndarray) -> None:
+        """Store drone i's state x (position, velocity) [m, m/s] stamped t [ns] and check its separation to
         every other drone at the same stamp.
 
         Messages of different drones arrive in any order (one DDS reader each), so states are
@@ -139,32 +161,32 @@ class Monitor(GraphNode):
         """
         if not np.all(np.isfinite(x)):
             return
-        key = _key(t)
         hist = self.history[i]
-        hist[key] = x
+        hist[t] = x
         if len(hist) > 2 * HISTORY_TICKS:
             for k in sorted(hist)[:-HISTORY_TICKS]:
                 del hist[k]
-        if np.isnan(self.latest_t[i]) or t >= self.latest_t[i]:
-            self.latest_t[i], self.latest_x[i] = t, x
+        if not self.seen[i] or t >= self.latest_t[i]:
+            self.seen[i], self.latest_t[i], self.latest_x[i] = True, t, x
         # Every other drone j at stamp t: its own state of that stamp when in, else its latest carried to t at
         # constant velocity (drones on other physics grids); the double integrator deviates from that by at most
         # u_max gap^2 / 2, so only a violation deeper than that counts (none is invented from states of different
         # times). States more than half a period from t are not compared. One vector pass; Python only for pairs
         # that violate or were violating.
-        gap = t - self.latest_t
+        gap_ns = t - self.latest_t
+        gap = gap_ns / 1e9                                            # [s]
         others = self.latest_x[:, :3] + gap[:, None] * self.latest_x[:, 3:]
         slack = 0.5 * self.scenario.u_max * gap * gap
-        usable = np.abs(gap) < 0.5 * self.scenario.dt                # False where there is no state yet (NaN)
+        usable = self.seen & (2 * np.abs(gap_ns) < self.dt_ns)        # False where there is no state yet
         for j in range(self.n):
-            same = self.history[j].get(key) if gap[j] != 0.0 else None
+            same = self.history[j].get(t) if gap_ns[j] != 0 else None
             if same is not None:
                 others[j], slack[j], usable[j] = same[:3], 0.0, True
         usable[i] = False
         depth = self.r[i] + self.r - np.linalg.norm(others - x[:3], axis=1)
         flagged = usable & (depth > SEPARATION_TOL_M + slack)
         for j in np.flatnonzero(flagged | (self.violating[i] & usable)):
-            self._pair_depth(i, int(j), float(depth[j]), t, float(slack[j]))
+            self._pair_depth(i, int(j), float(depth[j]), ns_to_s(t), float(slack[j]))
         if self.lockstep:
             self._lockstep_eval()
 
@@ -196,9 +218,9 @@ class Monitor(GraphNode):
         keys = sorted(k for k in common if self.ct_key is None or k >= self.ct_key)
         sc = self.scenario
         for a, b in zip(keys, keys[1:]):
-            if b - a > 2 * self.dt_us:
+            if b - a > 2 * self.dt_ns:
                 continue
-            span = (b - a) * 1e-6
+            span = ns_to_s(b - a)
             x0 = np.array([h[a] for h in self.history])
             x1 = np.array([h[b] for h in self.history])
             m = step_margins(x0, (x1[:, 3:] - x0[:, 3:]) / span, x1, self.r, sc.domain, span)
@@ -207,13 +229,13 @@ class Monitor(GraphNode):
             self.ct['boundary_clearance_ct_run_m'] = min(self.ct['boundary_clearance_ct_run_m'], m.clearance_ct_m)
             for i, j, depth in m.pair_violations:
                 if not self.violating[i, j]:                # an overlap the samples show is already an event
-                    self.violation_events.append({'pair': (i, j), 't': a * 1e-6, 'depth_m': depth,
+                    self.violation_events.append({'pair': (i, j), 't': ns_to_s(a), 'depth_m': depth,
                                                   'between_samples': True})
                     self.get_logger().error(f'separation violated between the samples: drones {(i, j)} in '
-                                            f't = [{a * 1e-6:.2f}, {b * 1e-6:.2f}] s, {depth:.6f} m deep')
+                                            f't = [{ns_to_s(a):.2f}, {ns_to_s(b):.2f}] s, {depth:.6f} m deep')
             for i, depth in m.airspace_violations:
                 self.airspace_violations += 1
-                self.get_logger().error(f'drone {i} left the airspace in t = [{a * 1e-6:.2f}, {b * 1e-6:.2f}] s, '
+                self.get_logger().error(f'drone {i} left the airspace in t = [{ns_to_s(a):.2f}, {ns_to_s(b):.2f}] s, '
                                         f'{depth:.6f} m deep', throttle_duration_sec=1.0)
         if keys:
             self.ct_key = keys[-1]
@@ -225,24 +247,24 @@ class Monitor(GraphNode):
         for j in range(self.n):
             if key in self.history[j]:
                 continue
-            if not (j in self.missing and not np.isnan(self.latest_t[j]) and _key(self.latest_t[j]) < key):
+            if not (j in self.missing and self.seen[j] and self.latest_t[j] < key):
                 return False
-        prev = key - self.dt_us
-        return self.t0 is None or prev < _key(self.t0) or prev in self.verified_at
+        prev = key - self.dt_ns
+        return self.t0_ns is None or prev < self.t0_ns or prev in self.verified_at
 
     def _lockstep_eval(self) -> None:
         """Lock-step: evaluate, in tick order, every complete tick not evaluated yet."""
-        last = _key(self.last_eval_t) if self.last_eval_t is not None else None
+        last = self.last_eval_ns
         live = [j for j in range(self.n) if j not in self.missing]
         if not live:
             return
         for k in sorted(k for k in self.history[live[0]] if last is None or k > last):   # a tick has every live state
             if not self._tick_complete(k):
                 continue
-            if self.t0 is not None and k - self.dt_us >= _key(self.t0):
-                self.no_plan_streak = 0 if self.verified_at.get(k - self.dt_us, True) else self.no_plan_streak + 1
-            self.evaluate(k * 1e-6, [(k * 1e-6, self.history[j][k]) if k in self.history[j]
-                                     else (self.latest_t[j], self.latest_x[j]) for j in range(self.n)])
+            if self.t0_ns is not None and k - self.dt_ns >= self.t0_ns:
+                self.no_plan_streak = 0 if self.verified_at.get(k - self.dt_ns, True) else self.no_plan_streak + 1
+            self.evaluate(k, [(k, self.history[j][k]) if k in self.history[j]
+                              else (int(self.latest_t[j]), self.latest_x[j]) for j in range(self.n)])
 
     def on_missing(self, msg: String) -> None:
         """Drones the lock-step clock no longer waits for."""
@@ -253,11 +275,11 @@ class Monitor(GraphNode):
         if self.lockstep:
             self._lockstep_eval()
 
-    def on_goal(self, i: int, msg: PoseStamped) -> None:
-        """A new goal restarts the progress window."""
-        g = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
-        if msg.header.frame_id == WORLD_FRAME and np.all(np.isfinite(g)) and not np.allclose(g, self.goals[i]):
-            self.goals[i] = g
+    def on_goal(self, i: int, g: np.ndarray, frame: str) -> None:
+        """A goal [m] for drone i, in force when :class:`..core.goals.GoalsInForce` accepts it (as the coordinator
+        does): it restarts the progress window. A refused one is logged and reported (WARN ``monitor/goals``).
+        """
+        if take_goal(self, self.goals_in_force, i, g, frame, self.diag_pub, 'monitor/goals'):
             self.tracker.reset(self.goals)
 
     def on_stats(self, msg: String) -> None:
@@ -266,10 +288,12 @@ class Monitor(GraphNode):
             st = json.loads(msg.data)
         except ValueError:
             return
-        if self.t0 is None:
-            self.t0 = float(st.get('t_start', st.get('t', 0.0)))
+        t_ns = report_ns(st)
+        self.watch.heard(time.monotonic(), t_ns)
+        if self.t0_ns is None:
+            self.t0_ns = report_ns(st, 't_start', 't')
         if self.lockstep:                 # counted in tick order when the tick is evaluated
-            self.verified_at[_key(float(st.get('t', 0.0)))] = bool(st.get('verified', True))
+            self.verified_at[t_ns] = bool(st.get('verified', True))
             if len(self.verified_at) > 2 * HISTORY_TICKS:
                 for k in sorted(self.verified_at)[:-HISTORY_TICKS]:
                     del self.verified_at[k]
@@ -279,23 +303,59 @@ class Monitor(GraphNode):
 
     def on_timer(self) -> None:
         """Real time: evaluate at rate_hz."""
-        if not np.isnan(self.latest_t).any():
-            self.evaluate(self.now_s())
+        if self.seen.all():
+            self.evaluate(self.now_ns())
+
+    def on_watch(self) -> None:
+        """Every 0.1 s of wall time: whether the coordinator's statistics stopped (:class:`..core.metrics.ControllerWatch`).
+
+        Missing: an ERROR ``monitor/controller`` on /diagnostics at once (and no outcome is decided
+        while it lasts: a run without its controller is neither reached nor deadlocked); back: OK again;
+        lost: the outcome ``controller_lost``. A wall-clock timer, as the one thing that must work when
+        ROS time stops.
+        """
+        wall, ros_ns = time.monotonic(), self.get_clock().now().nanoseconds
+        state = self.watch.state(wall, ros_ns)
+        if state == self.controller_state:
+            return
+        prev, self.controller_state = self.controller_state, state
+        silent_wall, owed, stopped = self.watch.silence(wall, ros_ns)
+        if state in ('missing', 'lost'):
+            self.controller_message = (f'no statistics from the coordinator for {silent_wall:.1f} s of wall time, ROS time '
+                                       f'{owed:.2f} s past its last tick' +
+                                       (f' and stopped at {ns_to_s(ros_ns):.2f} s' if stopped else ''))
+        else:
+            self.controller_message = 'coordinator ticking'
+        if state == 'missing':
+            self.get_logger().error(f'coordinator missing: {self.controller_message}; the drones follow their last '
+                                    'certified plans to rest')
+        elif state == 'lost':
+            self.get_logger().error(f'coordinator lost: {self.controller_message}; outcome controller_lost')
+            if self.outcome == 'running':
+                self.outcome = 'controller_lost'
+                self.outcome_pub.publish(String(data=self.outcome))
+        elif prev in ('missing', 'lost'):
+            self.get_logger().info('coordinator statistics back')
+        if state == 'lost' and self.seen.all():
+            self.evaluate(self.now_ns())                   # the summary and diagnostics of the outcome
+        elif self.last_out is not None:
+            self.diag_pub.publish(self._diagnostics(self.last_out))
 
     # -- evaluation ------------------------------------------------------------------------------------
-    def evaluate(self, t: float, states: list | None = None) -> dict:
-        """Compute every live margin for the configuration at ROS time t and publish it.
+    def evaluate(self, t_ns: int, states: list | None = None) -> dict:
+        """Compute every live margin for the configuration at ROS time ``t_ns`` [ns] and publish it.
 
-        ``states``: (stamp [s], state) per drone; default the latest of each.
+        ``states``: (stamp [ns], state) per drone; default the latest of each.
         """
-        self.last_eval_t = t
+        self.last_eval_ns = t_ns
+        t = ns_to_s(t_ns)
         states = list(zip(self.latest_t, self.latest_x)) if states is None else states
         sc, rep = self.scenario, self.report
         x = np.array([s[1] for s in states])
         p = x[:, :3]
-        old = stale_drones([s[0] for s in states], self.stale_timeout)
-        stale = [i for i, s in enumerate(states) if old[i] or (i in self.missing and s[0] < t)]
-        out = {'t': t, 'n_drones': self.n, 'stale': stale}
+        old = stale_drones(np.array([s[0] for s in states], dtype=np.int64), self.stale_timeout_ns)
+        stale = [i for i, s in enumerate(states) if old[i] or (i in self.missing and s[0] < t_ns)]
+        out = {'t': t, 't_ns': int(t_ns), 'n_drones': self.n, 'stale': stale}
         if self.n > 1:
             i, j = np.triu_indices(self.n, 1)
             d = np.linalg.norm(p[i] - p[j], axis=1)
@@ -330,8 +390,8 @@ class Monitor(GraphNode):
         out['airspace_violations'] = self.airspace_violations
         out['violation_events'] = self.violation_events[-10:]
         out['max_violation_depth_m'] = max((e['depth_m'] for e in self.violation_events), default=0.0)
-        run_t = t - self.t0 if self.t0 is not None else 0.0
-        if self.t0 is not None and self.outcome == 'running':
+        run_t = ns_to_s(t_ns - self.t0_ns) if self.t0_ns is not None else 0.0
+        if self.t0_ns is not None and self.outcome == 'running' and self.controller_state not in ('missing', 'lost'):
             decided = classify(x, self.goals, run_t, sc.run, self.tracker, self.no_plan_streak)
             if decided is not None:
                 self.outcome = decided
@@ -339,6 +399,9 @@ class Monitor(GraphNode):
                 self.outcome_pub.publish(String(data=decided))
         out['outcome'] = self.outcome
         out['run_time_s'] = run_t
+        out['goals'] = self.goals.tolist()                 # in force (the supervisor measures the run by them)
+        out['controller'] = self.controller_state
+        self.last_out = out
         self._publish(out, x)
         return out
 
@@ -349,9 +412,9 @@ class Monitor(GraphNode):
                 self.pubs[k].publish(Float64(data=float(v)))
         self.summary_pub.publish(String(data=json.dumps(out, default=json_default)))
         if heard(self.marker_pub):
-            self.marker_pub.publish(self._markers(x, out['t']))
+            self.marker_pub.publish(self._markers(x, out['t_ns']))
         key = (out['violations'], tuple(out['stale']), out['outcome'], out['horizon_infeasible'],
-               out['packing_ratio'] > 1, out['dyn_jam_ratio'] > 1)
+               out['packing_ratio'] > 1, out['dyn_jam_ratio'] > 1, self.controller_state)
         if self.diag_rate.due(out['t'], key):
             self.diag_pub.publish(self._diagnostics(out))
 
@@ -386,14 +449,16 @@ class Monitor(GraphNode):
                    progress_m=out['progress_m'], outcome=out['outcome']),
             status('odometry', err if out['stale'] else ok, f"stale drones {out['stale']}" if out['stale'] else 'fresh',
                    stale=out['stale']),
+            status('controller', err if self.controller_state in ('missing', 'lost') else ok, self.controller_message,
+                   state=self.controller_state),
         ]
         arr = DiagnosticArray(status=sts)
-        arr.header.stamp = s_to_stamp(out['t'])
+        arr.header.stamp = ns_to_stamp(out['t_ns'])
         return arr
 
-    def _markers(self, x: np.ndarray, t: float) -> MarkerArray:
+    def _markers(self, x: np.ndarray, t_ns: int) -> MarkerArray:
         arr = MarkerArray()
-        stamp = s_to_stamp(t)
+        stamp = ns_to_stamp(t_ns)
         p = x[:, :3]
         for i in range(self.n):
             others = np.delete(np.arange(self.n), i)

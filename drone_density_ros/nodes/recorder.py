@@ -13,7 +13,8 @@ flushed at the latest ``max_chunk_age_s`` after their first message, so a killed
 loses at most about that much data (``bag_check BAG --recover OUT`` repairs the file).
 SIGINT / SIGTERM close the file properly. An unwritable folder or a full disk is reported at
 once, with the path, in the log and as an ERROR on ``/diagnostics``; the recorder then stops
-writing and stays alive, so the graph keeps running. Counters (messages received / written
+writing and stays alive, so the graph keeps running, and exits with status 3 (its bag is missing
+or cut short: the chunks flushed before the failure stay readable). Counters (messages received / written
 per topic) are published on the latched ``~/status`` (``/recorder/status`` in the default graph; JSON) and on
 ``/diagnostics``.
 
@@ -418,6 +419,11 @@ class Recorder(GraphNode):
         self.publish_status()
 
     # -- reporting -------------------------------------------------------------------------------
+    @property
+    def exit_code(self) -> int:
+        """The process's exit status after :meth:`close`: 3 when writing the bag failed (missing or cut short), else 0."""
+        return 3 if self.error is not None else 0
+
     def status(self) -> dict[str, Any]:
         """The recorder's state and counters (what ``/recorder/status`` carries).
 

@@ -24,10 +24,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
 from mcap.reader import make_reader
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ..core.config_checks import ConfigError
+from ..core.yaml_safe import BAG_METADATA_LIMITS, parse_yaml
 from ..io import BagReadError
 from ..io.bag_files import bag_files, has_footer
 from .recorder import message_class
@@ -156,8 +157,8 @@ def open_bag(path: str | Path) -> BagIndex:
 def _profiles(metadata: dict) -> list:
     """The offered QoS profiles stored in a channel's metadata (empty if absent or unreadable)."""
     try:
-        items = yaml.safe_load(metadata.get('offered_qos_profiles', '') or '[]')
-    except yaml.YAMLError:
+        items = parse_yaml(metadata.get('offered_qos_profiles', '') or '[]', 'offered_qos_profiles', BAG_METADATA_LIMITS)
+    except ConfigError:
         return []
     return [p for p in items or [] if isinstance(p, dict)]
 

@@ -22,6 +22,10 @@ This node keeps wall time itself (``use_sim_time`` must be false for it); in loc
 the clock has not advanced for ``heartbeat_s`` it repeats the current time (every ``heartbeat_s``
 until it advances) so late joiners and lost messages recover; a clock that keeps advancing
 sends nothing else, since every message wakes every node of the graph.
+
+Times are integer nanoseconds: lock-step time is exactly ``k dt_ns`` (the control period rounded
+to the nanosecond once), real time the scaled wall time in nanoseconds, and the drones' and the
+coordinator's stamps are matched against them exactly.
 """
 
 from __future__ import annotations
@@ -33,16 +37,18 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Empty, Header, String
 
+from ..core.limits import MAX_DRONES
 from ..core.scenario import load_scenario
-from .common import (LATCHED, RELIABLE, TICK_TOPIC, GraphNode, Param, ParameterError, declare_parameters, run_node, s_to_stamp,
-                     stamp_to_s, subscribe_odom)
+from ..core.timing import ns_to_s, s_to_ns
+from .common import (LATCHED, RELIABLE, TICK_TOPIC, GraphNode, Param, ParameterError, declare_parameters, ns_to_stamp,
+                     run_node, stamp_to_ns, subscribe_odom)
 
 PARAMS = [
     Param('mode', 'realtime', 'realtime (scaled wall time) or lockstep (advance when the tick is complete)',
           choices=('realtime', 'lockstep')),
     Param('rate', 1.0, 'real-time factor in realtime mode (1.0 = real time)', 1e-3, 1e4),
     Param('scenario', '', 'scenario YAML (for the number of drones and the control period)'),
-    Param('num_drones', 0, 'number of drones to wait for in lockstep (without a scenario)', 0, 100000),
+    Param('num_drones', 0, 'number of drones to wait for in lockstep (without a scenario)', 0, MAX_DRONES),
     Param('control_dt', 0.1, 'control period [s] (without a scenario)', 1e-4, 10.0),
     Param('publish_period_s', 0.005, 'wall-time period of /clock in realtime mode [s]', 1e-4, 1.0),
     Param('heartbeat_s', 0.1, 'lockstep: /clock is repeated after this much wall time without an advance, and as '
@@ -72,13 +78,15 @@ class SimClock(GraphNode):
             sc = load_scenario(p['scenario'])
             n, dt = sc.n, sc.dt
         self.mode, self.rate, self.dt, self.n = p['mode'], p['rate'], dt, n
+        self.dt_ns = s_to_ns(dt)                    # the lock-step grid [ns]
         self.timeout = p['lockstep_timeout_s']
         self.heartbeat_s = p['heartbeat_s']
         self.pub = self.create_publisher(Clock, '/clock', 10)
         self.missing_pub = self.create_publisher(String, '~/missing', LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.k = 0                                  # lock-step tick index: t = k dt
+        self.k = 0                                  # lock-step tick index: t = k dt_ns
         self.wall0 = time.monotonic()
+        self.wall0_ns = time.monotonic_ns()
         self.waits = []
         for item in p['wait_for_subscribers']:
             if not item:
@@ -97,9 +105,9 @@ class SimClock(GraphNode):
         if self.mode == 'lockstep':
             if self.n < 1:
                 raise ParameterError("parameter 'num_drones': lockstep needs the drones (a scenario or num_drones >= 1)")
-            self.drone_t = [None] * self.n
+            self.drone_t: list[int | None] = [None] * self.n     # each drone's latest stamp [ns]
             self.missing: set[int] = set()
-            self.coord_t: float | None = None
+            self.coord_t: int | None = None                      # the coordinator's latest tick [ns]
             self.wait_since = time.monotonic()
             for i in range(self.n):
                 subscribe_odom(self, i, self.on_odom, RELIABLE)
@@ -112,11 +120,11 @@ class SimClock(GraphNode):
                                                       f', {self.n} drones, dt {self.dt:g} s'))
 
     @property
-    def t(self) -> float:
-        """The current simulated time [s]."""
+    def t_ns(self) -> int:
+        """The current simulated time [ns]: k dt_ns in lock-step, ``rate`` x the wall time since the start in real time."""
         if self.mode == 'lockstep' or not self.started:
-            return self.k * self.dt
-        return self.rate * (time.monotonic() - self.wall0)
+            return self.k * self.dt_ns
+        return int(round(self.rate * (time.monotonic_ns() - self.wall0_ns)))
 
     def ready(self) -> bool:
         """Whether the subscribers waited for are there (or the start timeout passed); starts the clock once."""
@@ -131,6 +139,7 @@ class SimClock(GraphNode):
             self.get_logger().warning(f'starting without all subscribers: {missing} (topic, wanted, seen)')
         self.started = True
         self.wall0 = time.monotonic()
+        self.wall0_ns = time.monotonic_ns()
         self.wait_since = time.monotonic()
         self.get_logger().info('clock started')
         return True
@@ -139,19 +148,19 @@ class SimClock(GraphNode):
         """The bring-up's subscriptions are matched: the clock may start."""
         self.start_signal = True
 
-    def _publish(self, t: float) -> None:
-        self.pub.publish(Clock(clock=s_to_stamp(t)))
+    def _publish(self, t_ns: int) -> None:
+        self.pub.publish(Clock(clock=ns_to_stamp(t_ns)))
         self.ticks_published += 1
 
     def on_realtime(self) -> None:
         """Realtime mode: publish scaled wall time (0 until the clock starts)."""
         self.ready()
-        self._publish(self.t)
+        self._publish(self.t_ns)
 
-    def on_odom(self, i: int, t: float, _state) -> None:
-        """Lock-step: drone i reported its state of time t [s]."""
+    def on_odom(self, i: int, t: int, _state) -> None:
+        """Lock-step: drone i reported its state of time t [ns]."""
         self.drone_t[i] = t
-        if i in self.missing and t >= self.t + self.dt - 1e-6:
+        if i in self.missing and t >= self.t_ns + self.dt_ns:
             self.missing.discard(i)
             self.get_logger().info(f'drone {i} is back')
             self.missing_pub.publish(String(data=json.dumps(sorted(self.missing))))
@@ -159,7 +168,7 @@ class SimClock(GraphNode):
 
     def on_tick(self, msg: Header) -> None:
         """Lock-step: the coordinator published the commands of a tick."""
-        self.coord_t = stamp_to_s(msg.stamp)
+        self.coord_t = stamp_to_ns(msg.stamp)
         self._maybe_advance()
 
     def on_heartbeat(self) -> None:
@@ -170,27 +179,27 @@ class SimClock(GraphNode):
             return
         if time.monotonic() - self.wait_since < self.heartbeat_s:
             return
-        coord_done = self.coord_t is not None and self.coord_t >= self.t - 1e-6
+        coord_done = self.coord_t is not None and self.coord_t >= self.t_ns
         if coord_done and time.monotonic() - self.wait_since > self.timeout:
-            target = self.t + self.dt - 1e-6
-            late = [i for i in range(self.n) if i not in self.missing and (self.drone_t[i] or -1.0) < target]
+            target = self.t_ns + self.dt_ns
+            late = [i for i in range(self.n) if i not in self.missing and (self.drone_t[i] is None or self.drone_t[i] < target)]
             for i in late:
                 self.missing.add(i)
-                self.get_logger().error(f'drone {i}: no state for t = {self.t + self.dt:.2f} s after '
+                self.get_logger().error(f'drone {i}: no state for t = {ns_to_s(target):.2f} s after '
                                         f'{self.timeout:g} s of wall time; no longer waited for')
             if late:
                 self.missing_pub.publish(String(data=json.dumps(sorted(self.missing))))
             self._maybe_advance()
-        self._publish(self.t)
+        self._publish(self.t_ns)
 
     def _maybe_advance(self) -> None:
-        if not self.started or self.coord_t is None or self.coord_t < self.t - 1e-6:
+        if not self.started or self.coord_t is None or self.coord_t < self.t_ns:
             return
-        target = self.t + self.dt - 1e-6
+        target = self.t_ns + self.dt_ns
         if all(i in self.missing or (self.drone_t[i] is not None and self.drone_t[i] >= target) for i in range(self.n)):
             self.k += 1
             self.wait_since = time.monotonic()
-            self._publish(self.t)
+            self._publish(self.t_ns)
 
     def publish_diagnostics(self) -> None:
         """Mode, time, and missing drones on /diagnostics."""
@@ -199,11 +208,13 @@ class SimClock(GraphNode):
         st.level = DiagnosticStatus.ERROR if missing else DiagnosticStatus.OK
         st.message = f'missing drones {missing}' if missing else 'ok'
         wall = time.monotonic() - self.wall0
-        st.values = [KeyValue(key='mode', value=self.mode), KeyValue(key='sim_time_s', value=f'{self.t:.3f}'),
-                     KeyValue(key='sim_per_wall', value=f'{self.t / wall if wall > 0 else 0.0:.3f}'),
+        t_ns = self.t_ns
+        t = ns_to_s(t_ns)
+        st.values = [KeyValue(key='mode', value=self.mode), KeyValue(key='sim_time_s', value=f'{t:.3f}'),
+                     KeyValue(key='sim_per_wall', value=f'{t / wall if wall > 0 else 0.0:.3f}'),
                      KeyValue(key='missing', value=str(missing))]
         arr = DiagnosticArray(status=[st])
-        arr.header.stamp = s_to_stamp(self.t)
+        arr.header.stamp = ns_to_stamp(t_ns)
         self.diag_pub.publish(arr)
 
 

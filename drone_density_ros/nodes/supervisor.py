@@ -1,10 +1,13 @@
 """The bring-up's supervisor: collects what the run's summary needs and rebuilds the run as a ``RunResult``.
 
 A node of its own (``swarm_supervisor``, in the bring-up's process) that subscribes every drone's
-odometry with its start-up history, the coordinator's statistics, the monitor's summary and
-outcome, and the drones' diagnostics; it gives the clock its go on :data:`.graph.START_TOPIC`
-once all of them are matched. :meth:`Supervisor.result` turns what arrived into the same
+odometry with its start-up history, the coordinator's statistics, the monitor's summary (with the
+goals in force, which the run's goal distances are measured by) and outcome, and the drones'
+diagnostics (their clamp and command counts, which the summary reports); it gives the clock its
+go on :data:`.graph.START_TOPIC` once all of them are matched. :meth:`Supervisor.result` turns what arrived into the same
 :class:`..core.engine.RunResult` as the headless engine's (``simulate``), plus the graph's extras.
+Stamps are integer nanoseconds of ROS time, and states are matched to ticks by equal stamps exactly
+(the odometry's, the statistics' and the summaries' ``t_ns``).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 from ..core.engine import RunResult
 from ..core.metrics import closed_loop_margins
 from ..core.safety import min_separation
+from ..core.timing import s_to_ns
 from .graph import START_TOPIC
 
 __all__ = ['Supervisor']
@@ -31,11 +35,11 @@ class Supervisor:
         from std_msgs.msg import Empty, String
 
         from .common import (HISTORY_SUB, LATCHED, OUTCOME_TOPIC, STATS_TOPIC, SUMMARY_TOPIC, GraphNode, drone_sim_counters,
-                             subscribe_odom)
+                             report_ns, subscribe_odom)
 
         self.sc = sc
         self.node = GraphNode('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
-        self.odom: dict[int, dict[int, np.ndarray]] = {i: {} for i in range(sc.n)}
+        self.odom: dict[int, dict[int, np.ndarray]] = {i: {} for i in range(sc.n)}   # stamp [ns] -> state, per drone
         self.stats: list[dict] = []
         # (tick, system time [s]) of the earliest tick's statistics as published (DDS source timestamp): a late
         # match gets the first ticks from the transient-local history, so their arrival time would be too late
@@ -43,10 +47,12 @@ class Supervisor:
         self.outcome: str | None = None
         self.outcome_summary: dict | None = None
         self.last_summary: dict | None = None
+        self.goal_changes: list[tuple[int, list]] = []      # (ROS time [ns], goals in force) as the monitor reports them
         self._counters = drone_sim_counters
+        self._report_ns = report_ns
 
-        def on_odom(i, t, x):
-            self.odom[i][int(round(t * 1e6))] = x
+        def on_odom(i, t_ns, x):
+            self.odom[i][t_ns] = x
 
         self.needed = [subscribe_odom(self.node, i, on_odom, HISTORY_SUB) for i in range(sc.n)]
         self.needed.append(self.node.create_subscription(String, STATS_TOPIC, self._on_stats, HISTORY_SUB))
@@ -88,6 +94,9 @@ class Supervisor:
         except ValueError:
             return
         self.last_summary = s
+        goals = s.get('goals')
+        if goals is not None and (not self.goal_changes or goals != self.goal_changes[-1][1]):
+            self.goal_changes.append((self._report_ns(s), goals))
         if s.get('outcome', 'running') != 'running' and self.outcome_summary is None:
             self.outcome_summary = s
             self.outcome = s['outcome']
@@ -99,14 +108,27 @@ class Supervisor:
         if m.data != 'running' and self.outcome is None:
             self.outcome = m.data
 
+    def goals_at(self, t_ns: int) -> np.ndarray:
+        """The goals in force at ROS time ``t_ns`` [ns] (N, 3) [m], as the monitor reported them (the scenario's before)."""
+        goals = self.sc.goals
+        for t_change, g in self.goal_changes:
+            if t_change > t_ns:
+                break
+            goals = np.asarray(g, dtype=float)
+        return goals
+
+    def drone_count(self, key: str) -> int:
+        """A counter summed over the drones' last ``/diagnostics`` reports (once per second of ROS time)."""
+        return int(sum(c.get(key, 0) for c in self.drone_counts.values()))
+
     def has_final_states(self) -> bool:
         """Whether the monitor's deciding summary and every drone's state at its time have arrived
         (the latched outcome can overtake the summary: they are separate topics).
         """
         if not self.outcome_summary:
             return False
-        key = int(round(float(self.outcome_summary['t']) * 1e6))
-        return all(any(k >= key - 1 for k in self.odom[i]) for i in range(self.sc.n))
+        key = self._report_ns(self.outcome_summary)
+        return all(any(k >= key for k in self.odom[i]) for i in range(self.sc.n))
 
     def result(self, wall_s: float, rate: float = 1.0, run_wall_s: float | None = None) -> tuple[RunResult, dict]:
         """The run as a :class:`RunResult` (same summary code as ``simulate``) plus graph extras.
@@ -117,18 +139,19 @@ class Supervisor:
         run_wall_s = wall_s if run_wall_s is None else run_wall_s
         sc = self.sc
         stats = sorted({s['tick']: s for s in self.stats}.values(), key=lambda s: s['tick'])
-        t0 = stats[0].get('t_start', stats[0]['t']) if stats else 0.0
-        t_end = self.outcome_summary['t'] if self.outcome_summary else (stats[-1]['t'] + sc.dt if stats else t0)
-        stats = [s for s in stats if s['t'] < t_end - 1e-6]
-        tick_times = [s['t'] for s in stats] + [t_end]
+        stamp, dt_ns = self._report_ns, s_to_ns(sc.dt)
+        t0 = stamp(stats[0], 't_start', 't') if stats else 0
+        t_end = stamp(self.outcome_summary) if self.outcome_summary else (stamp(stats[-1]) + dt_ns if stats else t0)
+        stats = [s for s in stats if stamp(s) < t_end]
+        tick_times = [stamp(s) for s in stats] + [t_end]                # [ns]
         states, exact = [], []
-        for t in tick_times:
-            row, key, hit = [], int(round(t * 1e6)), True
+        for key in tick_times:
+            row, hit = [], True
             for i in range(sc.n):
-                keys = [k for k in self.odom[i] if k <= key + 1]
+                keys = [k for k in self.odom[i] if k <= key]
                 # Before a drone's first odometry reached us it was at rest at its start (it waits for commands).
                 row.append(self.odom[i][max(keys)] if keys else sc.initial_state[i])
-                hit = hit and bool(keys) and max(keys) >= key - 1
+                hit = hit and bool(keys) and max(keys) == key
             states.append(row)
             exact.append(hit)
         st = np.array(states, dtype=float).reshape(-1, sc.n, 6)
@@ -140,23 +163,24 @@ class Supervisor:
         # drones held over the period, as they do on the control grid; an average where a drone braked mid-period).
         margins = closed_loop_margins(st, None, sc.radii, sc.domain, sc.dt, observed=np.array(exact, bool))
         res = RunResult(
-            scenario=sc, outcome=self.outcome or 'unknown', times=np.array(tick_times) - t0, states=st,
+            scenario=sc, outcome=self.outcome or 'unknown', times=(np.array(tick_times, dtype=np.int64) - t0) / 1e9, states=st,
             inputs=np.array([s['u0'] for s in stats], dtype=float).reshape(-1, sc.n, 3),
             step_s=np.array([s['solve_time_ms'] / 1000.0 for s in stats]), statuses=[s['status'] for s in stats],
             fallbacks=[s['fallback'] or '' for s in stats], iterations=np.array([s['iterations'] for s in stats]),
             pairs_kept=np.array([s['pairs_kept'] for s in stats]),
             min_separation_m=np.array([s[0] for s in seps]), min_margin_m=np.array([s[1] for s in seps]),
-            goal_distance_m=np.linalg.norm(st[:, :, :3] - sc.goals, axis=-1), violations=margins.pair_violations,
-            clamps={'accel': 0, 'speed': 0}, wall_time_s=wall_s, margins=margins)
-        gaps = np.diff(tick_times[:-1]) if len(stats) > 1 else np.zeros(0)
+            # the goals in force at each tick (changed ones, once the monitor accepted them), not the scenario's
+            goal_distance_m=np.linalg.norm(st[:, :, :3] - np.array([self.goals_at(t) for t in tick_times]), axis=-1),
+            violations=margins.pair_violations, wall_time_s=wall_s, margins=margins,
+            clamps={'accel': self.drone_count('accel_clamps'), 'speed': self.drone_count('speed_clamps')})
+        gaps = np.diff(tick_times[:-1]) if len(stats) > 1 else np.zeros(0, dtype=np.int64)     # [ns]
         # On time: the tick took its slot (no period skipped before it), solved within a period of wall time, and
         # its commands went out (a tick finished too late for its effective time is withheld: not on time).
         on_time = sum(1 for k, s in enumerate(stats) if s['solve_time_ms'] <= sc.dt * 1000.0 / rate
-                      and (k == 0 or gaps[k - 1] <= 1.5 * sc.dt) and s.get('published', True))
-        expected = max(1, int(round((tick_times[-2] - t0) / sc.dt)) + 1) if len(stats) else 1
-        span = tick_times[-1] - t0
-        rates = [sum(1 for k in self.odom[i] if t0 * 1e6 - 1 <= k <= t_end * 1e6 + 1) / span for i in range(sc.n)] \
-            if span > 0 else [0.0]
+                      and (k == 0 or 2 * gaps[k - 1] <= 3 * dt_ns) and s.get('published', True))
+        expected = max(1, round((tick_times[-2] - t0) / dt_ns) + 1) if len(stats) else 1
+        span = (tick_times[-1] - t0) / 1e9                                 # [s]
+        rates = [sum(1 for k in self.odom[i] if t0 <= k <= t_end) / span for i in range(sc.n)] if span > 0 else [0.0]
         extra = {'ticks_on_time_fraction': on_time / expected, 'ticks': len(stats),
                  'odom_rate_hz_median': float(np.median(rates)), 'odom_rate_hz_min': float(np.min(rates)),
                  # throughput of the running graph (start-up, i.e. process launch and discovery, is reported apart)
@@ -168,8 +192,10 @@ class Supervisor:
                  'deadline_skips': int(stats[-1].get('deadline_skips', 0)) if stats else 0,
                  'tick_states_complete_fraction': float(np.mean(exact)) if exact else 0.0,
                  # commands that reached a drone after they were due (real time): that drone then followed an older
-                 # certified plan than the others, which is not certified together (last reports, 1 Hz)
-                 'late_commands': int(sum(c.get('late_commands', 0) for c in self.drone_counts.values()))}
+                 # certified plan than the others, which is not certified together (last reports, 1 Hz); commands
+                 # not from the coordinator's stream (dropped), malformed ones (dropped)
+                 'late_commands': self.drone_count('late_commands'), 'foreign_commands': self.drone_count('foreign_commands'),
+                 'rejected_commands': self.drone_count('rejected_commands')}
         if self.last_summary:
             extra['bounds_live'] = {k: self.last_summary.get(k) for k in (
                 'packing_ratio', 'packing_finite_ratio', 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r',

@@ -8,8 +8,10 @@ keeps a process of its own so that it does not compete with the controller for t
 the monitor decides the outcome (reached, deadlock, infeasible, time limit), shuts every
 node down cleanly and prints a summary; ``--out DIR`` puts the bag (when recording),
 ``summary.json`` (the keys of ``simulate --json`` plus ``ticks_on_time_fraction``),
-``trajectory.npz`` and the node logs there. A malformed scenario stops the bring-up
-before any node starts.
+``trajectory.npz`` and the node logs there. A malformed scenario or option stops the bring-up
+before any node starts (exit 2). When the run's files cannot be written (a full disk, a read-only
+or vanished folder) the summary still reaches stdout, nothing half-written is left and the exit
+status is 3.
 
 This module is the command line only: the graph is :mod:`.graph`'s specification, brought up by
 :mod:`.bringup` and watched by :mod:`.supervisor`.
@@ -20,19 +22,20 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-from ..core.config_checks import ConfigError
+from ..cli.common import EXIT_STATUS_HELP, OneLineParser
+from ..core.config_checks import ConfigError, expect_number
 from ..core.scenario import load_scenario
 from .graph import CLOCK_MODES, GraphOptions, graph_spec
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line options of ``swarm``."""
-    p = argparse.ArgumentParser(prog='swarm', description=__doc__.split('\n\n')[0].replace('``', ''),
-                                epilog='Example: swarm config/default.yaml --clock lockstep --out runs/default')
+    p = OneLineParser(prog='swarm', description=__doc__.split('\n\n')[0].replace('``', ''),
+                      epilog='Example: swarm config/default.yaml --clock lockstep --out runs/default. '
+                             + EXIT_STATUS_HELP.replace('the run failed', 'the run failed (a node died)'))
     p.add_argument('scenario', help='scenario YAML file')
     p.add_argument('--composed', action='store_true', help='all nodes in this process on one executor')
     p.add_argument('--clock', choices=CLOCK_MODES, default='lockstep', help='sim_clock mode (default lockstep)')
@@ -59,30 +62,26 @@ def graph_options(args, output_dir: str = 'runs') -> GraphOptions:
 
 def run_swarm(args) -> int:
     """Bring up, run and summarise (see the module docstring)."""
-    from ..cli.common import dump_json
+    from ..cli.common import OUTPUT_FAULT, dump_json, override_scenario, write_outputs
     from ..cli.simulate import format_summary
     from .bringup import run_graph
 
     scenario_path = str(Path(args.scenario).resolve())
-    sc = load_scenario(scenario_path)              # a bad file stops us here, before any node starts
-    if args.time_limit is not None:
-        if not args.time_limit > 0:
-            raise ConfigError('--time-limit', f'must be positive, got {args.time_limit}')
-        patched = sc.to_dict()
-        patched['run']['time_limit_s'] = args.time_limit
-        tmp = tempfile.NamedTemporaryFile('w', suffix='.yaml', delete=False)
-        import yaml
-        yaml.safe_dump(patched, tmp)
-        tmp.close()
-        scenario_path = tmp.name
-        sc = load_scenario(scenario_path)
-    if not args.rate > 0:
-        raise ConfigError('--rate', f'must be positive, got {args.rate}')
+    sc = load_scenario(scenario_path)              # a bad file or option stops us here, before any node starts
+    sc = override_scenario(sc, {'--solver': ('mpc.solver', args.solver),
+                                '--time-limit': ('run.time_limit_s', args.time_limit)})
+    check_options(args)
     out = Path(args.out) if args.out else Path('runs') / f"{sc.name}_{time.strftime('%Y%m%d-%H%M%S')}"
     if args.record and (out / 'bag').exists() and any((out / 'bag').iterdir()):
         raise ConfigError('--out', f'{out / "bag"} already holds a bag; choose another output folder')
     try:
         (out / 'logs').mkdir(parents=True, exist_ok=True)
+        if args.time_limit is not None:            # the nodes read the scenario from a file: the one with the limit
+            from ..io.atomic import write_atomic
+
+            import yaml
+            scenario_path = str(write_atomic(out / 'scenario.yaml', yaml.safe_dump(sc.to_dict(), sort_keys=False))
+                                .resolve())
     except OSError as exc:
         raise ConfigError('--out', f'cannot create {out}: {exc.strerror or exc}') from None
     spec = graph_spec(scenario_path, sc, graph_options(args, str(out.resolve())))
@@ -94,8 +93,10 @@ def run_swarm(args) -> int:
                    bag=str(out / 'bag') if args.record else None, exit_codes=codes, error=error)
     if published:
         summary['odom_published'] = published
-    (out / 'summary.json').write_text(dump_json(summary) + '\n')
-    result.save_npz(out / 'trajectory.npz')
+    lost = write_outputs(out, {'summary.json': dump_json(summary) + '\n', 'trajectory.npz': result.save_npz})
+    if args.record and codes.get('recorder') == OUTPUT_FAULT:
+        cut = f'the bag is cut short or missing: the recorder could not write it (see {out / "logs" / "recorder.log"})'
+        lost = f'{lost}; {cut}' if lost else f'the run finished but {cut} (the summary is on stdout)'
     if args.json:
         print(dump_json(summary))
     else:
@@ -106,16 +107,24 @@ def run_swarm(args) -> int:
         print(f'output      {out}')
     if error:
         print(f'error: {error}', file=sys.stderr)
-        return 1
-    return 0
+    if lost:
+        print(f'error: {lost}', file=sys.stderr)
+    return 1 if error else OUTPUT_FAULT if lost else 0
+
+
+def check_options(args) -> None:
+    """The graph options of ``swarm`` within the ranges its nodes accept (``ConfigError`` naming the flag)."""
+    expect_number(args.rate, '--rate', minimum=1e-3, maximum=1e4)                  # sim_clock's 'rate'
+    if args.odom_rate:                                        # (0: the control rate) drone_sim's 'physics_dt' = 1/rate
+        expect_number(args.odom_rate, '--odom-rate', minimum=0.1, maximum=1e4)
+    expect_number(args.startup_timeout, '--startup-timeout', positive=True, maximum=86400.0)
 
 
 def main(argv=None) -> int:
     """Entry point of ``swarm``."""
     argv = sys.argv[1:] if argv is None else argv
-    args = build_parser().parse_args(argv)
     try:
-        return run_swarm(args)
+        return run_swarm(build_parser().parse_args(argv))
     except ConfigError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2

@@ -9,13 +9,14 @@ Everything is validated by the core, so errors name the field.
 
 from __future__ import annotations
 
+from ..core.limits import MAX_DRONES, MAX_HORIZON
 from ..core.scenario import TERMINALS, Scenario, load_scenario, scenario_from_dict
 from ..core.config_checks import ConfigError
 from .common import Param, ParameterError, declare_parameters
 
 SWARM_PARAMS = [
     Param('scenario', '', 'scenario YAML file (drones, domain, limits, MPC settings); empty: use the parameters below'),
-    Param('num_drones', 0, 'number of drones N (without a scenario file)', 0, 100000),
+    Param('num_drones', 0, 'number of drones N (without a scenario file)', 0, MAX_DRONES),
     Param('radius', 1.0, 'safety radius of every drone [m] (without a scenario file)', 1e-6, 1e6),
     Param('radii', [0.0], 'per-drone safety radii [m] (overrides radius when N values are given)'),
     Param('goals', [0.0], 'goals, flattened [x0, y0, z0, x1, ...] [m; world] (without a scenario file)'),
@@ -25,7 +26,7 @@ SWARM_PARAMS = [
     Param('v_max', 2.5, 'speed limit [m/s] (without a scenario file)', 1e-6, 1e6),
     Param('u_max', 3.0, 'acceleration limit [m/s^2] (without a scenario file)', 1e-6, 1e6),
     Param('control_dt', 0.1, 'control period [s] (without a scenario file; else the scenario dt)', 1e-3, 10.0),
-    Param('horizon', 0, 'MPC horizon H [steps]; 0 = from the scenario (default 5)', 0, 200),
+    Param('horizon', 0, 'MPC horizon H [steps]; 0 = from the scenario (default 5)', 0, MAX_HORIZON),
     Param('solver', '', "MPC back-end: fast | exact | a plug-in 'package.module:Factory'; empty = from the scenario"),
     Param('terminal', '', 'terminal condition none | rest; empty = from the scenario', choices=('',) + TERMINALS),
 ]

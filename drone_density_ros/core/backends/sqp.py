@@ -18,7 +18,7 @@ import numpy as np
 from ..prediction import rollout
 from . import Proposal
 
-__all__ = ['SQPBackend']
+__all__ = ['SQPBackend', 'convexified_rounds']
 
 
 class SQPBackend:
@@ -46,27 +46,41 @@ class SQPBackend:
 
     def propose(self, tick, guess: np.ndarray) -> Proposal:
         """Up to ``max_sqp_iterations`` convexified solves (see the module docstring)."""
-        s, x, dt = self.settings, tick.states, self.problem.dt
-        lin = rollout(x, guess, dt)[:, 1:, :3]
-        out = Proposal()
         need = tick.planning_need[tick.kept]
         frozen = tick.frozen if tick.any_frozen else None
-        for k in range(s.max_sqp_iterations):
-            if k and tick.past_deadline():
-                break
-            sol = self.qp.solve(x, tick.goals, self.pairs.index[tick.kept],
-                                self.pairs.normals(lin, tick.kept, s.symmetry_break, need), need, frozen)
-            out.solves += 1
-            out.iterations += sol.iterations
-            out.status = sol.status
-            if sol.inputs is None:
-                break
-            out.candidates.insert(0, (sol.inputs, sol.status == 'Solved'))
-            new_lin = rollout(x, sol.inputs, dt)[:, 1:, :3]
-            moved = float(np.abs(new_lin - lin).max()) if new_lin.size else 0.0
-            lin = new_lin
-            if moved <= s.sqp_tolerance_m:      # converged: linearising again would change the plan by O(moved^2)
-                break
-        # Only the newest solution counts as exact; older ones are inexact fall-backs of the SQP.
-        out.candidates = [(u, ok and i == 0) for i, (u, ok) in enumerate(out.candidates)]
-        return out
+        pairs = self.pairs.index[tick.kept]
+
+        def solve(lin):
+            normals = self.pairs.normals(lin, tick.kept, self.settings.symmetry_break, need)
+            return self.qp.solve(tick.states, tick.goals, pairs, normals, need, frozen,
+                                 airspace_radii=tick.planning_radii)
+
+        return convexified_rounds(tick, guess, self.settings, self.problem.dt, solve)
+
+
+def convexified_rounds(tick, guess: np.ndarray, settings, dt: float, solve) -> Proposal:
+    """The rounds of a sequential convexification: ``solve(lin)`` (a :class:`..qp.QPSolution`) around the planned
+    positions ``lin`` (N, H, 3) [m], first those of ``guess`` (N, H, 3) [m/s^2], then those of the last solution,
+    until ``settings.max_sqp_iterations`` solves, a move below ``settings.sqp_tolerance_m`` or the tick's deadline.
+    Every solution is a candidate, newest first; only the newest counts as solved exactly.
+    """
+    x = tick.states
+    lin = rollout(x, guess, dt)[:, 1:, :3]
+    out = Proposal()
+    for k in range(settings.max_sqp_iterations):
+        if k and tick.past_deadline():
+            break
+        sol = solve(lin)
+        out.solves += 1
+        out.iterations += sol.iterations
+        out.status = sol.status
+        if sol.inputs is None:
+            break
+        out.candidates.insert(0, (sol.inputs, sol.status == 'Solved'))
+        new_lin = rollout(x, sol.inputs, dt)[:, 1:, :3]
+        moved = float(np.abs(new_lin - lin).max()) if new_lin.size else 0.0
+        lin = new_lin
+        if moved <= settings.sqp_tolerance_m:      # converged: linearising again would change the plan by O(moved^2)
+            break
+    out.candidates = [(u, ok and i == 0) for i, (u, ok) in enumerate(out.candidates)]
+    return out

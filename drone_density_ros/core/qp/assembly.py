@@ -111,23 +111,38 @@ class AssemblyMixin:
         t = np.empty((n, self.nsoc))
         t[:, :H] = prob.u_max
         t[:, H:H + hv] = prob.v_max
-        if self.sphere:
-            t[:, H + hv:] = (prob.domain.radius - prob.planning_radii - DOMAIN_MARGIN_M)[:, None]
-        self.inv_t = 1.0 / t
-        self.inv_t2 = self.inv_t ** 2
+        self._t = t
         self.nx = n * hw * 3
         self.nq = n * self.nsoc
         self.nbox = 0 if self.sphere else n * H * 3
-        if not self.sphere:
-            lo, hi = prob.domain.bounding_box
-            rr = prob.planning_radii[:, None, None] + DOMAIN_MARGIN_M
-            self.box_hi = np.asarray(hi, float) - rr           # (N, 1, 3)
-            self.box_lo = np.asarray(lo, float) + rr
+        self._airspace_radii = None
+        self._set_airspace(prob.planning_radii, rows=False)
         self.x_bound = prob.u_max * math.sqrt(max(self.nx / 3, 1))   # ||w|| <= x_bound when feasible (certificate)
         self._hdt = (np.arange(1, H + 1) * dt)[None, :, None]
         self._newton_static()
         self._static_rows()
         self._sep_template()
+
+    def _set_airspace(self, radii: np.ndarray, rows: bool = True) -> None:
+        """The airspace rows for balls of these radii [m] (N,): box bounds, or the sphere cones' bounds
+        t = R - r (their G rows are scaled by 1 / t, so those are rebuilt with ``rows``).
+        """
+        radii = np.asarray(radii, float).reshape(self.n)
+        if self._airspace_radii is not None and np.array_equal(radii, self._airspace_radii):
+            return
+        self._airspace_radii = radii.copy()
+        prob, H, hv = self.problem, self.h, self.hv
+        if self.sphere:
+            self._t[:, H + hv:] = (prob.domain.radius - radii - DOMAIN_MARGIN_M)[:, None]
+        else:
+            lo, hi = prob.domain.bounding_box
+            rr = radii[:, None, None] + DOMAIN_MARGIN_M
+            self.box_hi = np.asarray(hi, float) - rr           # (N, 1, 3)
+            self.box_lo = np.asarray(lo, float) + rr
+        self.inv_t = 1.0 / self._t
+        self.inv_t2 = self.inv_t ** 2
+        if rows and self.sphere:
+            self._static_rows()
 
     def _col(self, k, j, a):
         """Column of G of input block j, axis a of drone k (w flattened (N, H', 3))."""
@@ -168,16 +183,19 @@ class AssemblyMixin:
         self.tpl_cnt_obs = one.reshape(H, -1).sum(axis=1)
 
     # -- per-solve data ---------------------------------------------------------------------------------
-    def _setup(self, states, goals, pairs, normals, dist, frozen, obstacles=None):
+    def _setup(self, states, goals, pairs, normals, dist, frozen, obstacles=None, airspace_radii=None):
         """Linear cost q, right-hand side h, the CSR matrix G and the separation data of one solve.
 
         ``dist`` (P,) are the required distances plus margin [m]; a ``frozen`` drone keeps w = 0:
         its columns of G and entries of q are zero and its Newton block is just P (its constant
         constraint rows stay and are checked like any other). ``obstacles`` (drones (Q,), unit
         normals (Q, H, 3), bounds (Q, H) [m], margin included) are one-drone rows
-        ``n . p_k(h) >= bound``, placed after the pair rows.
+        ``n . p_k(h) >= bound``, placed after the pair rows. ``airspace_radii`` (N,) [m] replaces the
+        problem's planning radii in the airspace rows for this solve and the next ones.
         """
         n, H, hw = self.n, self.h, self.hw
+        if airspace_radii is not None:
+            self._set_airspace(airspace_radii)
         x0 = np.asarray(states, float).reshape(n, 6)
         g = np.asarray(goals, float).reshape(n, 3)
         v0 = x0[:, None, 3:]

@@ -49,7 +49,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg.lapack import dpotrs
 
 from .cones import NTScaling, max_step, min_eig, shift_into_cone
 from .linalg import DIAG6, SYM_A, SYM_B, inf_norm
@@ -91,7 +90,7 @@ class InteriorPointMixin:
             c = self._factor(np.ones(ml), B6)
             if c is None:
                 return None
-            x = dpotrs(c, self.G.rmv(hv) - self.q, lower=1)[0]
+            x = c.solve(self.G.rmv(hv) - self.q)
             SZ[0] = hv - G.mv(x)
             SZ[1] = -SZ[0]
             shift_into_cone(SZ[0], ml, nc)
@@ -251,7 +250,7 @@ class InteriorPointMixin:
         ``refine`` up to three steps of iterative refinement on the augmented system.
         """
         G, Pm = self.G, self.Pm
-        dx = dpotrs(c, (r1 + G.rmv(sc.wsq(r2, True))).T, lower=1)[0].T
+        dx = c.solve((r1 + G.rmv(sc.wsq(r2, True))).T).T
         gdx = G.mv(dx)
         dz = sc.wsq(gdx - r2, True)
         if refine:
@@ -261,7 +260,7 @@ class InteriorPointMixin:
                 e2 = r2 - gdx + sc.wsq(dz, False)
                 if max(inf_norm(e1), inf_norm(e2)) <= 1e-14 * rnorm:
                     break
-                ddx = dpotrs(c, (e1 + G.rmv(sc.wsq(e2, True))).T, lower=1)[0].T
+                ddx = c.solve((e1 + G.rmv(sc.wsq(e2, True))).T).T
                 gddx = G.mv(ddx)
                 dx += ddx
                 gdx += gddx

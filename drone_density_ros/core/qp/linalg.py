@@ -30,6 +30,17 @@ is written, which is all ``dpotrf`` reads; one factorisation serves the three ri
 sides of an iteration. If it fails, the diagonal is shifted by ``1e-10`` relatively plus
 ``1e-12`` and it is tried once more.
 
+Three factorisations of the same matrix, chosen by its structure (:meth:`NewtonMatrixMixin._factor`):
+
+* no coupling rows (every separation row is a one-drone row: the braking subset against fixed
+  drones, or the distributed back-end against the neighbours' last plans) and more than
+  ``BLOCK_MIN_VARS`` variables: the matrix is block-diagonal, N Cholesky factors of 3H' x 3H'
+  (:class:`BlockCholesky`), linear in N;
+* coupling rows and more than ``SPARSE_MIN_VARS`` variables: a supernodal sparse Cholesky
+  (CHOLMOD, :class:`SparseCholesky`) of the block-sparse matrix, whose blocks are the drones and
+  the kept pairs (a few per drone at any density), assembled without the dense matrix;
+* otherwise dense ``dpotrf`` (:class:`DenseCholesky`), fastest for a few hundred variables.
+
 Schur complement of the active-set method (:func:`schur_blocks`)
 ----------------------------------------------------------------
 ``S = A H^-1 A'`` for active gradients A (na, nx) and H^-1 block-diagonal per drone; each row
@@ -46,14 +57,85 @@ import os
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg.lapack import dpotrf
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 try:                                                           # scipy's compiled sparse kernels (see SparseOp)
     from scipy.sparse import _sparsetools as _st
 except ImportError:                                            # pragma: no cover
     _st = None
 
-__all__ = ['SparseOp', 'BlasThreads', 'NewtonMatrixMixin', 'schur_blocks', 'inf_norm', 'DIAG6', 'SYM_A', 'SYM_B']
+__all__ = ['SparseOp', 'BlasThreads', 'NewtonMatrixMixin', 'schur_blocks', 'inf_norm', 'DIAG6', 'SYM_A', 'SYM_B',
+           'DenseCholesky', 'BlockCholesky', 'SparseCholesky', 'BLOCK_MIN_VARS', 'SPARSE_MIN_VARS']
+
+BLOCK_MIN_VARS = 240
+"""A Newton matrix without coupling is factored per drone block beyond this many variables (nx)."""
+
+SPARSE_MIN_VARS = 600
+"""A coupled Newton matrix is factored sparsely (CHOLMOD) beyond this many variables (nx = 3 N H'): measured
+on the N = 100 matrix (nx 1500, 5 % dense) 7 ms instead of 40-400 ms for dense ``dpotrf``."""
+
+
+class DenseCholesky:
+    """A dense Cholesky factor (LAPACK, lower): ``solve(b)`` for b (nx,) or (nx, k)."""
+
+    def __init__(self, c):
+        self.c = c
+
+    def solve(self, b):
+        """X with M x = b."""
+        return dpotrs(self.c, b, lower=1)[0]
+
+
+class BlockCholesky:
+    """Cholesky factors L_k (n, b, b) of a block-diagonal matrix: ``solve(b)`` for b (n b,) or (n b, k)."""
+
+    def __init__(self, factors):
+        self.L = factors
+
+    def solve(self, rhs):
+        """X with M x = b: two batched triangular solves per block."""
+        n, b, _ = self.L.shape
+        shape = rhs.shape
+        y = np.asarray(rhs, float).reshape(n, b, -1)
+        y = np.linalg.solve(self.L, y)
+        y = np.linalg.solve(self.L.transpose(0, 2, 1), y)
+        return y.reshape(shape)
+
+
+class SparseCholesky:
+    """CHOLMOD's supernodal factor of a sparse positive-definite matrix (cvxopt): ``solve(b)`` for b (nx,) or (nx, k).
+
+    ``symbolic`` (the analysis and fill-reducing ordering of the pattern) is reused while the
+    pattern stays (the pairs of one solve), so each interior-point iteration only refactors
+    numerically.
+    """
+
+    def __init__(self, matrix, symbolic):
+        self.A, self.F = matrix, symbolic
+
+    @staticmethod
+    def analyse(matrix):
+        """The symbolic factor of a cvxopt ``spmatrix`` (lower triangle)."""
+        from cvxopt import cholmod
+        return cholmod.symbolic(matrix, uplo='L')
+
+    @classmethod
+    def factor(cls, matrix, symbolic):
+        """The numeric factor, or None when the matrix is not positive definite."""
+        from cvxopt import cholmod
+        try:
+            cholmod.numeric(matrix, symbolic)
+        except ArithmeticError:
+            return None
+        return cls(matrix, symbolic)
+
+    def solve(self, rhs):
+        """X with M x = b."""
+        from cvxopt import cholmod, matrix
+        b = np.asarray(rhs, float)
+        x = matrix(np.asfortranarray(b.reshape(b.shape[0], -1)))
+        cholmod.solve(self.F, x)
+        return np.array(x).reshape(b.shape)
 
 SYM6 = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))    # the entries a <= b of a symmetric 3 x 3 block
 DIAG6 = [0, 3, 5]                                          # ... and which of them are diagonal
@@ -219,16 +301,15 @@ class NewtonMatrixMixin:
             E[a, b] = E[b, a] = 1.0
             Qd[:, t] = np.einsum('rij,ab->riajb', O, E).reshape(self.nrow, 3 * hw, 3 * hw)
         self.Qd = Qd.transpose(1, 0, 2, 3).reshape(6 * self.nrow, -1)          # rows (a<=b, i)
-        n, m3 = self.n, 3 * hw
-        self._mbuf = np.zeros((n, m3, n, m3))
-        st = self._mbuf.strides                                # view of the diagonal blocks (k, :, k, :)
-        self._mdiag = np.lib.stride_tricks.as_strided(self._mbuf, shape=(n, m3, m3), strides=(st[0] + st[2], st[1], st[3]))
+        self._mbuf = None                                      # the dense matrix, built on first use
+        self._sparse_pattern = None                            # (key, symbolic factor, index maps) of the sparse path
 
-    def _newton_matrix(self, Dl, B6):
-        """P + G' W^-2 G, dense (nx, nx) C-ordered, for the orthant weights Dl (ml,) and SOC blocks B6 (6, nq).
+    def _newton_blocks(self, Dl, B6):
+        """The blocks of P + G' W^-2 G for the orthant weights Dl (ml,) and SOC blocks B6 (6, nq): the diagonal
+        blocks Kd (n, 3H', 3H') and the coupling blocks (pair blocks Kp (P, 3H', 3H') or None, in pair order of
+        ``pk``/``pl``, pairs given twice summed: (rows, cols, blocks)); see the module docstring.
 
-        B6 holds the entries (a <= b) of the lower-right 3 x 3 block of W^-2 of each SOC. Only the
-        upper triangle of the coupling blocks (k < l) is written: ``dpotrf`` reads no more.
+        B6 holds the entries (a <= b) of the lower-right 3 x 3 block of W^-2 of each SOC.
         """
         n, H = self.n, self.h
         m3 = 3 * self.hw
@@ -241,8 +322,7 @@ class NewtonMatrixMixin:
             Bw[~self.free] = 0.0
         Kd = Bw.reshape(n, -1) @ self.Qd
         Kd += self.Pblk_flat
-        M = self._mbuf                                         # reused: no fresh pages to fault in
-        M.fill(0.0)
+        coupling = None
         if self.nobs:
             d_obs = Dl[2 * nb + self.npair * H:].reshape(self.nobs, 1, H)
             Kd += self.Eobs @ np.matmul(self.GoT * d_obs, self.Go).reshape(self.nobs, -1)
@@ -255,20 +335,95 @@ class NewtonMatrixMixin:
                 uk, ul, inv = self.dup
                 Ku = np.zeros((len(uk), m3, m3))
                 np.add.at(Ku, inv, Kp)
-                M[uk, :, ul, :] = -Ku
+                coupling = (uk, ul, -Ku)
             else:
-                M[self.pk, :, self.pl, :] = -Kp
-        self._mdiag[...] = Kd.reshape(n, m3, m3)
+                coupling = (self.pk, self.pl, -Kp)
+        return Kd.reshape(n, m3, m3), coupling
+
+    def _newton_matrix(self, Dl, B6):
+        """P + G' W^-2 G, dense (nx, nx) C-ordered (:meth:`_newton_blocks`). Only the upper triangle of the
+        coupling blocks (k < l) is written: ``dpotrf`` reads no more.
+        """
+        n, m3 = self.n, 3 * self.hw
+        if self._mbuf is None:
+            self._mbuf = np.zeros((n, m3, n, m3))
+            st = self._mbuf.strides                            # view of the diagonal blocks (k, :, k, :)
+            self._mdiag = np.lib.stride_tricks.as_strided(self._mbuf, shape=(n, m3, m3),
+                                                          strides=(st[0] + st[2], st[1], st[3]))
+        Kd, coupling = self._newton_blocks(Dl, B6)
+        M = self._mbuf                                         # reused: no fresh pages to fault in
+        M.fill(0.0)
+        if coupling is not None:
+            rows, cols, blocks = coupling
+            M[rows, :, cols, :] = blocks
+        self._mdiag[...] = Kd
         return M.reshape(self.nx, self.nx)
 
     def _factor(self, Dl, B6):
-        """Cholesky factor (lower, Fortran order) of the Newton matrix; a tiny diagonal shift if it fails."""
+        """A factor of the Newton matrix with ``solve`` (the three paths of the module docstring), None if it is
+        not positive definite even after a tiny diagonal shift.
+        """
+        if self.npair == 0 and self.nx > BLOCK_MIN_VARS:
+            return self._factor_blocks(Dl, B6)
+        if self.npair and self.nx > SPARSE_MIN_VARS:
+            return self._factor_sparse(Dl, B6)
         M = self._newton_matrix(Dl, B6)
         c, info = dpotrf(M.T, lower=1, overwrite_a=1, clean=0)
         if info == 0:
-            return c
+            return DenseCholesky(c)
         M = self._newton_matrix(Dl, B6)
         d = M.flat[::self.nx + 1]
         M.flat[::self.nx + 1] = d * (1.0 + 1e-10) + 1e-12
         c, info = dpotrf(M.T, lower=1, overwrite_a=1, clean=0)
-        return c if info == 0 else None
+        return DenseCholesky(c) if info == 0 else None
+
+    def _factor_blocks(self, Dl, B6):
+        Kd, _ = self._newton_blocks(Dl, B6)
+        for shift in (False, True):
+            if shift:
+                i = np.arange(Kd.shape[1])
+                Kd[:, i, i] = Kd[:, i, i] * (1.0 + 1e-10) + 1e-12
+            try:
+                return BlockCholesky(np.linalg.cholesky(Kd))
+            except np.linalg.LinAlgError:
+                continue
+        return None
+
+    def _factor_sparse(self, Dl, B6):
+        """The sparse path: the lower triangle of the block-sparse matrix, its symbolic analysis kept while the
+        solve's pairs stay (a new pattern is analysed once).
+        """
+        from cvxopt import spmatrix
+
+        Kd, (rows, cols, blocks) = self._newton_blocks(Dl, B6)
+        n, b = Kd.shape[0], Kd.shape[1]
+        key = (self.nx, rows.tobytes(), cols.tobytes())
+        if self._sparse_pattern is None or self._sparse_pattern[0] != key:
+            r, c = np.tril_indices(b)
+            dr = (np.arange(n)[:, None] * b + r[None, :]).ravel()          # diagonal blocks, lower triangles
+            dc = (np.arange(n)[:, None] * b + c[None, :]).ravel()
+            # coupling block (k, l), k < l: entry (i, j) at row l b + j, column k b + i of the lower triangle
+            ii, jj = np.meshgrid(np.arange(b), np.arange(b), indexing='ij')
+            cr = (cols[:, None, None] * b + jj[None]).ravel()
+            cc = (rows[:, None, None] * b + ii[None]).ravel()
+            I, J = np.concatenate([dr, cr]), np.concatenate([dc, cc])
+            # stored (column-major) position of each triplet: build with values 1..K and read them back
+            A = spmatrix(np.arange(1.0, len(I) + 1.0).tolist(), I.tolist(), J.tolist(), (self.nx, self.nx))
+            order = np.array(A.V, dtype=float).ravel().astype(np.int64) - 1
+            diag = (I == J)[order]
+            self._sparse_pattern = (key, SparseCholesky.analyse(A), (r, c), A, order, diag)
+        _, symbolic, (r, c), A, order, diag = self._sparse_pattern
+        vals = np.concatenate([Kd[:, r, c].ravel(), blocks.ravel()])[order]
+        for shift in (False, True):
+            if shift:
+                vals = np.where(diag, vals * (1.0 + 1e-10) + 1e-12, vals)
+            A.V = _cvx_matrix(vals)
+            f = SparseCholesky.factor(A, symbolic)
+            if f is not None:
+                return f
+        return None
+
+
+def _cvx_matrix(values: np.ndarray):
+    from cvxopt import matrix
+    return matrix(np.ascontiguousarray(values, dtype=float))

@@ -121,7 +121,7 @@ class StructuredQP(AssemblyMixin, NewtonMatrixMixin, ActiveSetMixin, InteriorPoi
     # -- solve -----------------------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, pairs: np.ndarray, normals: np.ndarray,
               need: np.ndarray | None = None, frozen: np.ndarray | None = None, accept=None,
-              obstacles=None) -> QPSolution:
+              obstacles=None, airspace_radii: np.ndarray | None = None) -> QPSolution:
         """Solve for states (N, 6), goals (N, 3), kept pairs (P, 2) with unit normals (P, H, 3).
 
         Parameters
@@ -149,6 +149,9 @@ class StructuredQP(AssemblyMixin, NewtonMatrixMixin, ActiveSetMixin, InteriorPoi
             against a trajectory that is not a variable (with ``offset = d + n . p_fixed(h+1)``
             the linearised separation from a drone following p_fixed). They add to drone k's
             Newton block only, so a problem over a few drones among fixed others stays small.
+        airspace_radii : array (N,), optional
+            The radii [m] of the airspace rows (default the problem's planning radii): a drone
+            already closer to the boundary than its planning radius keeps to where it is.
 
         Returns
         -------
@@ -181,7 +184,7 @@ class StructuredQP(AssemblyMixin, NewtonMatrixMixin, ActiveSetMixin, InteriorPoi
                    np.asarray(obstacles[2], float).reshape(len(ok), self.h) + SEP_MARGIN_M)
             if ok.min() < 0 or ok.max() >= self.n:
                 raise ValueError(f'obstacles: drone indices must be in [0, {self.n}), got {ok.min()}..{ok.max()}')
-        self._setup(x0, goals, pr, nr, d_in, fz, obs)
+        self._setup(x0, goals, pr, nr, d_in, fz, obs, airspace_radii)
         self._duals = None
         self._accept = accept
         if self.hw == 0:
