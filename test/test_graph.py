@@ -23,7 +23,8 @@ def old_swarm_specs(sc, clock='lockstep', rate=1.0, odom_rate=None, solver=None,
              for i in range(sc.n)]
     extra = {'solver': solver} if solver else {}
     specs.append({'exe': 'coordinator', 'name': 'coordinator', 'ns': '/', 'params': {**common, **extra, 'lockstep': lock}})
-    specs.append({'exe': 'monitor', 'name': 'monitor', 'ns': '/', 'params': {**common, **extra, 'lockstep': lock}})
+    specs.append({'exe': 'monitor', 'name': 'monitor', 'ns': '/',
+                  'params': {**common, **extra, 'lockstep': lock, 'history_qos': True}})
     rec = int(record)
     waits = [f'/coordinator/stats:{2 + rec}', f'/monitor/summary:{1 + rec}', f'/monitor/outcome:{1 + rec}']
     odom_listeners = 3 + int(lock) + rec

@@ -337,7 +337,8 @@ def test_killed_drone_is_reported_within_a_second_and_the_others_stay_separated(
 
         def stats():
             return [json.loads(m.data) for m in probe.msgs['/coordinator/stats']]
-        assert probe.wait(lambda: len(stats()) >= 20, timeout=120), (tmp_path / 'coordinator.log').read_text()
+        assert probe.wait(lambda: len(stats()) >= 20 and probe.msgs['/monitor/summary'], timeout=120), (
+            (tmp_path / 'coordinator.log').read_text(), (tmp_path / 'monitor.log').read_text())
         victim = graph.procs['drone_2/drone_sim']
         victim.kill()
         victim.wait()
@@ -348,13 +349,20 @@ def test_killed_drone_is_reported_within_a_second_and_the_others_stay_separated(
 
         def monitor_reports():
             return [json.loads(m.data) for m in probe.msgs['/monitor/summary'] if 2 in json.loads(m.data)['stale']]
-        assert probe.wait(lambda: monitor_reports(), timeout=30)
+        assert probe.wait(lambda: monitor_reports(), timeout=30), json.dumps(
+            [len(probe.msgs['/monitor/summary'])] + [(json.loads(m.data)['t_ns'], json.loads(m.data)['stale'])
+                                                     for m in probe.msgs['/monitor/summary'][-5:]])
         assert min(s['t'] for s in monitor_reports()) - t_kill <= 1.0 + 1e-6
         # Let the others fly on around the frozen drone for 3 s of ROS time.
         assert probe.wait(lambda: stats()[-1]['t'] >= first_stale + 3.0, timeout=120)
         last = json.loads(probe.msgs['/monitor/summary'][-1].data)
         assert last['violations'] == 0, last['violation_events']
-        assert all(s['verified'] for s in stats())
+        # Until the kill every tick is certified. After it the others plan around a drone that stopped where it was
+        # last seen, not along the plan they were certified against: a neighbour already inside its stopping
+        # distance of that point may have no certified plan; it then brakes (the fallback), never anything else.
+        assert all(s['verified'] for s in stats() if s['t'] < t_kill)
+        after = [s for s in stats() if not s['verified']]
+        assert all(s['fallback'] == 'brake' and s['stale'] == [2] for s in after), json.dumps(after[:3])
     finally:
         probe.close()
         codes = graph.stop()

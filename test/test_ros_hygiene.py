@@ -205,7 +205,10 @@ def test_foreign_and_unstamped_commands_are_dropped_and_counted_apart_from_late_
     # the coordinator's lead: still two periods
     stats = [json.loads(m.data) for m in probe.msgs['/coordinator/stats']]
     assert stats[-1]['command_lead_s'] == pytest.approx(0.2) and 'reached them late' not in graph.log('coordinator')
-    assert 'no /clock message' not in graph.log('coordinator') + graph.log('monitor') + graph.log('drone_0/drone_sim')
+    for node in ('coordinator', 'monitor', 'drone_0/drone_sim'):   # a clock that started late was waited for, then came
+        log = graph.log(node)
+        late = log.find('no /clock message')
+        assert late < 0 or '/clock arrived' in log[late:], log
 
 
 @pytest.mark.ros

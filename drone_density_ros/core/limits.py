@@ -1,16 +1,27 @@
 """How large a scenario may be: every size a run's memory or time grows with, bounded before anything is allocated.
 
-Measured on the 2-core reference machine with ``simulate`` on ``config/default.yaml``
-(r = 1 m, V = 2.5 m/s, U = 3 m/s^2, antipodal; N <= 8 in [0,5]^3, larger N in cubes of
-the density of [0,8]^3 with 25 drones), first 20 ticks, ``/usr/bin/time -v`` peak RSS:
+Measured on the 2-core reference machine with ``simulate`` (r = 1 m, V = 2.5 m/s, U = 3 m/s^2, N <= 8
+in [0,5]^3, larger N in cubes of the density of [0,8]^3 with 25 drones), the first ticks, peak RSS
+(``/usr/bin/time -v``, ``getrusage``), against a budget of 4 GiB:
 
-* horizon H: the memory of a tick grows as H^3 whatever N (133 MiB at H = 30, 599 MiB at 60,
-  1.3 GiB at 80, 2.6 GiB at 100, above 4 GiB at 150), its time as about N H^2.5: at N = 25
-  the median / longest tick is 145 / 352 ms at H = 10, 494 / 1229 ms at H = 12, 719 / 1656 ms
-  at H = 15 and 1.7 / 4.9 s at H = 20. :data:`MAX_HORIZON` = 12 keeps a tick near 1 s and far
-  below 1 GiB at N = 25.
-* drones N (H = 5): median tick 27 ms at N = 25, 111 ms at 50, 1.3 s at 100, 11.6 s at 200 (and
-  placing 200 drones takes 5-16 s): :data:`MAX_DRONES` = 100 keeps a tick near 1 s.
+* drones N (H = 5), memory: above 40 drones every pair computation that grows with the steps runs
+  on KD-tree candidates (:mod:`.pairs`), so what grows as N^2 is a few vectors of N (N - 1) / 2
+  numbers (4 MB each at N = 1000) and the scenario's N x N validation (8 MB). ``simulate`` on
+  random drones at the density of 25 in [0,8]^3 (N = 1000: [0, 27.4]^3), first 30 ticks: 189 MiB
+  at N = 100, 1.8 GiB at N = 1000 (3.6 GiB with all pairs checked, before), rising from 0.4 GiB
+  at the first tick as the traffic builds up; the numpy arrays of a tick peak below 150 MiB, the
+  rest is the sparse Cholesky factors of the QPs. :data:`MAX_DRONES` = 1000 keeps that under
+  4 GiB. Time is not bounded by it: a tick at N = 1000 takes 5-80 s (median 12 s), at N = 100
+  about 0.3 s (p95 1.2 s), almost all of it the convexified QP's factorisations.
+* horizon H (N = 25 in [0,8]^3, 10 random ticks), memory: 1.1 GiB at H = 40, growing as about
+  H^3 (the QP's blocks are (3 H)^2 per drone and per coupled pair); a tick then takes 29 s (median;
+  67 s p95; measured earlier: 0.5 s at H = 12, 1.7 s at H = 20). :data:`MAX_HORIZON` = 40 keeps that
+  under 4 GiB at N = 25.
+* both: the limits above are measured one at a time, and a long horizon couples more pairs (all
+  within about r_k + r_l + u_max (H dt)^2 + 2 v_max H dt), each with blocks of (3 H)^2: N = 100 at
+  H = 12 peaked at 1.0 GiB (5 ticks, kept pairs rising to 2258 of 4950), at H = 40 it needed more than
+  8 GiB in the first tick. :func:`check_coupling` bounds the estimated pairs times H^2 by
+  :data:`MAX_COUPLING` (N = 100: H <= 12; N = 1000 at the density above: H <= 5; N = 25: H <= 40).
 * steps (time_limit_s / dt) and drone-steps (N times steps): every step keeps each drone's state
   and input (about 160 bytes per drone and 500 per step with the arrays built from them):
   :data:`MAX_STEPS` = 100,000 (10^4 s at dt = 0.1 s, several minutes of computing even at N = 2) and
@@ -41,13 +52,19 @@ from .config_checks import ConfigError, expect_int, shown
 
 __all__ = ['MAX_HORIZON', 'MAX_DRONES', 'MAX_STEPS', 'MAX_DRONE_STEPS', 'MAX_TIME_S', 'MAX_LENGTH_M', 'MIN_LENGTH_M',
            'MAX_BRAKING_STEPS', 'MAX_WEIGHT', 'expect_horizon', 'check_drone_count', 'check_run_size', 'check_lengths',
-           'check_braking', 'check_sizes', 'MAX_FINITE_PACKING']
+           'check_braking', 'check_sizes', 'MAX_FINITE_PACKING', 'MAX_COUPLING', 'coupled_pairs', 'check_coupling']
 
-MAX_HORIZON = 12
-"""Largest MPC horizon [steps]: at N = 25 a tick takes about 0.5 s (median) to 1.2 s (longest), and H^3 memory."""
+MAX_HORIZON = 40
+"""Largest MPC horizon [steps] (memory, measured at N = 25: see the module docstring; many drones allow less,
+:func:`check_coupling`)."""
 
 MAX_DRONES = 1000
 """Largest number of drones (memory, measured at H = 5: see the module docstring)."""
+
+MAX_COUPLING = 750_000
+"""Largest coupling of a tick, the pairs its horizon can couple (:func:`coupled_pairs`) times H^2: N = 100 at H = 12
+(713,000) peaked at 1.0 GiB, N = 25 at H = 40 (480,000) at 1.1 GiB, N = 1000 at H = 5 (368,000) at 1.8 GiB; N = 100
+at H = 40 (7.9 million) needed more than 8 GiB in its first tick."""
 
 MAX_STEPS = 100_000
 """Largest number of control steps of a run (``run.time_limit_s / dt``)."""
@@ -81,9 +98,38 @@ def expect_horizon(value: Any, field: str) -> int:
     """An MPC horizon: an integer in [1, :data:`MAX_HORIZON`], the limit explained when exceeded."""
     h = expect_int(value, field, minimum=1)
     if h > MAX_HORIZON:
-        raise ConfigError(field, f'must be <= {MAX_HORIZON}, got {shown(h)} (a tick costs memory as H^3 and time as '
-                                 f'about N H^2.5: at N = 25, H = 12 one takes up to 1.2 s)')
+        raise ConfigError(field, f'must be <= {MAX_HORIZON}, got {shown(h)} (a tick\'s memory grows as about H^3: '
+                                 f'1.1 GiB at N = 25, H = 40, where a tick takes about 30 s)')
     return h
+
+
+def coupled_pairs(n: int, radius: float, volume: float, horizon: int, dt: float, v_max: float, u_max: float) -> float:
+    """How many pairs of ``n`` drones of radius <= ``radius`` [m] spread evenly over ``volume`` [m^3] a horizon of
+    ``horizon`` steps of ``dt`` [s] couples: those within the pruning reach 2 r + u_max (H dt)^2 + 2 v_max H dt
+    (:meth:`.pairs.PairGeometry.kept`), at most all n (n - 1) / 2. An estimate, not a bound (traffic crowds).
+    """
+    t = horizon * dt
+    reach = 2.0 * radius + u_max * t * t + 2.0 * v_max * t
+    share = min(1.0, 4.0 / 3.0 * math.pi * reach ** 3 / volume) if volume > 0 else 1.0
+    return min(n * (n - 1) / 2.0, n * (n - 1) * share / 2.0)
+
+
+def check_coupling(n: int, radius: float, domain, horizon: int, dt: float, v_max: float, u_max: float,
+                   field: str = 'mpc.horizon') -> None:
+    """Refuse a horizon whose coupling, :func:`coupled_pairs` x H^2 (the QP's pair blocks are (3 H)^2), exceeds
+    :data:`MAX_COUPLING` for these drones and this domain; the message names the longest horizon that fits.
+    """
+    def coupling(h):
+        return coupled_pairs(n, radius, domain.volume, h, dt, v_max, u_max) * h * h
+
+    if coupling(horizon) <= MAX_COUPLING:
+        return
+    fits = next((h for h in range(horizon - 1, 0, -1) if coupling(h) <= MAX_COUPLING), None)
+    raise ConfigError(field, f'{horizon} steps with {n} drones in {domain.volume:.4g} m^3: about '
+                             f'{coupled_pairs(n, radius, domain.volume, horizon, dt, v_max, u_max):.0f} pairs within '
+                             f'reach x H^2 = {coupling(horizon):.3g}, at most {MAX_COUPLING} (memory: N = 100, H = 40 '
+                             'needed more than 8 GiB); '
+                             + (f'at most H = {fits} here' if fits else 'not even H = 1 fits: fewer drones'))
 
 
 def check_drone_count(n: int, field: str, domain=None, radius: Any = None) -> None:
@@ -92,7 +138,8 @@ def check_drone_count(n: int, field: str, domain=None, radius: Any = None) -> No
     """
     if n <= MAX_DRONES:
         return
-    why = f'at most {MAX_DRONES} (a tick of the joint MPC at N = 100, H = 5 takes about 1.3 s, growing as N^2 and more)'
+    why = (f'at most {MAX_DRONES} (memory: N = 1000 at H = 5 peaked at 1.8 GiB of a 4 GiB budget in its first 30 '
+           'ticks, with ticks of 5-80 s)')
     if domain is not None and isinstance(radius, (int, float)) and not isinstance(radius, bool) and radius > 0:
         from .bounds import packing_number
 
@@ -164,9 +211,11 @@ def check_braking(v_max: float, u_max: float, dt: float) -> None:
                                    'such stops for every drone)')
 
 
-def check_sizes(drones: Any, domain, dt: float, time_limit_s: float) -> None:
+def check_sizes(drones: Any, domain, dt: float, time_limit_s: float, horizon: int | None = None,
+                v_max: float | None = None, u_max: float | None = None) -> None:
     """Refuse a population or a run larger than these limits allow, from the drones' YAML form (a list, or a
     generator's ``count``) before anything is allocated per drone or step; other problems are left to the parser.
+    With ``horizon``, ``v_max`` and ``u_max`` also the coupling of :func:`check_coupling` (largest numeric radius).
     """
     check_lengths(domain, drones)
     if isinstance(drones, list):
@@ -181,3 +230,6 @@ def check_sizes(drones: Any, domain, dt: float, time_limit_s: float) -> None:
     else:
         return
     check_run_size(n, dt, time_limit_s)
+    radii = [v for _, v, size in _lengths(drones) if size and isinstance(v, (int, float)) and not isinstance(v, bool)]
+    if horizon is not None and radii and max(radii) > 0:
+        check_coupling(n, float(max(radii)), domain, horizon, dt, v_max, u_max)

@@ -39,7 +39,7 @@ from .problem import resolve_margins
 from .registry import BACKENDS, SAFETY_FILTERS
 from .config_checks import (ConfigError, clip, expect_choice, expect_int, expect_mapping,
                          expect_number, expect_str, expect_vector, reject_unknown)
-from .limits import MAX_LENGTH_M, MAX_TIME_S, MAX_WEIGHT, check_braking, check_sizes, expect_horizon
+from .limits import MAX_LENGTH_M, MAX_TIME_S, MAX_WEIGHT, check_braking, check_coupling, check_sizes, expect_horizon
 from .yaml_safe import read_yaml_file
 
 __all__ = ['DroneSpec', 'MPCSettings', 'RunSettings', 'Scenario', 'GENERATORS', 'load_scenario',
@@ -210,7 +210,10 @@ class Scenario:
                 reject_unknown(spec, checks, key)
                 changes[key] = dataclasses.replace(getattr(self, key),
                                                    **{k: checks[k](v, f'{key}.{k}') for k, v in spec.items()})
-        return dataclasses.replace(self, **changes)
+        out = dataclasses.replace(self, **changes)
+        if out.mpc.horizon != self.mpc.horizon:
+            check_coupling(out.n, float(out.radii.max()), out.domain, out.mpc.horizon, out.dt, out.v_max, out.u_max)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """YAML form with the drones listed explicitly (round-trips through :func:`scenario_from_dict`)."""
@@ -308,7 +311,8 @@ def scenario_from_dict(data: Any) -> Scenario:
     check_braking(v_max, u_max, dt)
     mpc = _dataclass_from(data.get('mpc'), MPCSettings, 'mpc', _MPC_CHECKS)
     run = _dataclass_from(data.get('run'), RunSettings, 'run', _RUN_CHECKS)
-    check_sizes(data['drones'], domain, dt, run.time_limit_s)    # before anything is allocated per drone or step
+    check_sizes(data['drones'], domain, dt, run.time_limit_s,   # before anything is allocated per drone or step
+                horizon=mpc.horizon, v_max=v_max, u_max=u_max)
 
     def margins(radii) -> tuple[float, float]:          # what the controller keeps at the steps (MPCSettings)
         return resolve_margins(radii, v_max, u_max, dt, mpc)

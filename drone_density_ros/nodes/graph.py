@@ -132,7 +132,7 @@ def graph_spec(scenario_path: str, sc, options: GraphOptions) -> GraphSpec:
              for i in range(sc.n)]
     extra = {'solver': options.solver} if options.solver else {}
     nodes.append(NodeSpec('coordinator', 'coordinator', '/', {**common, **extra, 'lockstep': lock}))
-    nodes.append(NodeSpec('monitor', 'monitor', '/', {**common, **extra, 'lockstep': lock}))
+    nodes.append(NodeSpec('monitor', 'monitor', '/', {**common, **extra, 'lockstep': lock, 'history_qos': True}))
     clock = {'scenario': scenario_path, 'use_sim_time': False, 'mode': options.clock, 'rate': options.rate,
              'wait_for_subscribers': clock_waits(sc.n, options),
              # /clock twice per physics step of ROS time: every node wakes for each clock message,

@@ -49,14 +49,18 @@ from ..core.goals import GoalsInForce
 from ..core.metrics import ControllerWatch, ProgressTracker, classify, stale_drones
 from ..core.safety import SEPARATION_TOL_M, step_margins
 from ..core.timing import ns_to_s, s_to_ns
-from .common import (LATCHED, MISSING_TOPIC, RELIABLE_DEEP, STATS_TOPIC, WORLD_FRAME, DiagnosticsRate, GraphNode, Param,
-                     declare_parameters, heard, json_default, ns_to_stamp, report_ns, run_node, subscribe_goal, subscribe_odom,
-                     take_goal, warn_without_clock)
+from .common import (HISTORY_SUB, LATCHED, MISSING_TOPIC, RELIABLE_DEEP, STATS_TOPIC, WORLD_FRAME, DiagnosticsRate, GraphNode,
+                     Param, declare_parameters, heard, json_default, ns_to_stamp, report_ns, run_node, subscribe_goal,
+                     subscribe_odom, take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
     Param('rate_hz', 10.0, 'evaluation rate [Hz of ROS time] (real time)', 1e-3, 1000.0),
     Param('lockstep', False, 'evaluate once per complete tick (all states with the same stamp) instead of on a timer'),
+    Param('history_qos', False, 'subscribe odometry and the coordinator statistics transient-local, with their '
+          'publishers\' start-up history: no state is lost to a subscription that matched after the first samples '
+          '(the graph sets it: its drone_sim and coordinator publish that history; a volatile publisher, e.g. a '
+          'drone of your own, then does not match)'),
     Param('stale_timeout_s', 0.5, 'odometry this much older [s of ROS time] than the newest of any drone is reported '
           'stale', 1e-3, 1e6),
     Param('cut_axis', 0, 'axis of the cut-set plane (0 = x, 1 = y, 2 = z)', 0, 2),
@@ -130,11 +134,13 @@ class Monitor(GraphNode):
         self.marker_pub = self.create_publisher(MarkerArray, '~/markers', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.diag_rate = DiagnosticsRate()
+        record_qos = HISTORY_SUB if p['history_qos'] else RELIABLE_DEEP
         for i in range(self.n):
-            subscribe_odom(self, i, self.on_odom, RELIABLE_DEEP)
+            subscribe_odom(self, i, self.on_odom, record_qos)
             subscribe_goal(self, i, self.on_goal)
-        self.create_subscription(String, STATS_TOPIC, self.on_stats, RELIABLE_DEEP)
+        self.create_subscription(String, STATS_TOPIC, self.on_stats, record_qos)
         self.missing: set[int] = set()
+        self.stale: set[int] = set()                       # as last evaluated (logged when it changes)
         self.create_subscription(String, MISSING_TOPIC, self.on_missing, LATCHED)
         if not self.lockstep:
             self.create_timer(self.period, self.on_timer)
@@ -356,6 +362,14 @@ class Monitor(GraphNode):
         old = stale_drones(np.array([s[0] for s in states], dtype=np.int64), self.stale_timeout_ns)
         stale = [i for i, s in enumerate(states) if old[i] or (i in self.missing and s[0] < t_ns)]
         out = {'t': t, 't_ns': int(t_ns), 'n_drones': self.n, 'stale': stale}
+        if set(stale) != self.stale:
+            if set(stale) - self.stale:
+                self.get_logger().error(f'drones {sorted(set(stale) - self.stale)}: odometry stale at t = {t:.2f} s '
+                                        f'(older than the newest by more than {self.stale_timeout_ns / 1e9:g} s, or no '
+                                        'longer waited for by the lock-step clock)')
+            if self.stale - set(stale):
+                self.get_logger().info(f'drones {sorted(self.stale - set(stale))}: odometry back at t = {t:.2f} s')
+            self.stale = set(stale)
         if self.n > 1:
             i, j = np.triu_indices(self.n, 1)
             d = np.linalg.norm(p[i] - p[j], axis=1)
