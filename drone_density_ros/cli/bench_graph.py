@@ -9,7 +9,10 @@ Two measurements, each a real bring-up of the graph (``swarm``):
 * lock-step: N = 7 in [0,5]^3, composed and in separate processes: simulated seconds per
   wall second (target >= 5);
 * recording: the real-time set-up again with the recorder on: messages in the bag per
-  odometry topic against the number each drone published (no loss means equal).
+  odometry topic against the number each drone published (no loss means equal);
+* interop (only with ``--only interop``, its own options: ``bench_graph --only interop --help``):
+  the standalone coordinator against the outsider's setpoint drones (``examples/setpoint_drones.py``),
+  the separation they keep measured by that simulator (:mod:`.bench_interop`).
 
 ``--quick`` shortens them (N = 10 for 10 s; N = 7 for 10 s). The machine is shared: the
 numbers are medians of one run each, compare them only with runs on the same machine.
@@ -51,13 +54,29 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='bench_graph', description=__doc__.split('\n\n')[0].replace('``', ''))
     p.add_argument('--quick', action='store_true', help='N = 10 / 7 for 10 s of simulated time each')
     p.add_argument('--json', metavar='FILE', help='write both summaries to FILE')
-    p.add_argument('--only', choices=('realtime', 'lockstep', 'recording'), help='run one of the measurements')
+    p.add_argument('--only', choices=('realtime', 'lockstep', 'recording', 'interop'),
+                   help='run one of the measurements (interop: only this way; its options: --only interop --help)')
     return p
+
+
+def _interop_argv(argv) -> list | None:
+    """The arguments for :mod:`.bench_interop` when ``argv`` selects ``--only interop`` (it has its own options)."""
+    argv = list(argv)
+    for i, a in enumerate(argv):
+        if a == '--only=interop':
+            return argv[:i] + argv[i + 1:]
+        if a == '--only' and argv[i + 1:i + 2] == ['interop']:
+            return argv[:i] + argv[i + 2:]
+    return None
 
 
 @cli_main
 def main(argv) -> int:
     """Run ``bench_graph`` with ``argv``; returns the exit status."""
+    rest = _interop_argv(argv)
+    if rest is not None:
+        from .bench_interop import main as interop_main
+        return interop_main(rest)
     from ..nodes.swarm import build_parser as swarm_parser
     from ..nodes.swarm import run_swarm
 

@@ -126,5 +126,6 @@ BACKENDS = Registry('back-end', {
 SAFETY_FILTERS = Registry('safety filter', {
     'braking': 'drone_density_ros.core.safety_filter:BrakingFilter',
     'none': 'drone_density_ros.core.safety_filter:SafetyFilter',
+    'setpoint': 'drone_density_ros.core.setpoint:SetpointFilter',
 }, 'drone_density_ros.safety_filters')
 """Safety filters (``mpc.safety_filter``): ``factory(problem, settings, pairs) -> SafetyFilter`` (:mod:`.safety_filter`)."""

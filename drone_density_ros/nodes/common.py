@@ -32,6 +32,7 @@ __all__ = [
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s', 'stamp_to_ns', 'ns_to_stamp',
     's_to_stamp', 'report_ns', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg',
+    'plan_states_from_msg',
     'drone_sim_counters', 'run_node', 'DIAGNOSTICS_PERIOD_S', 'DiagnosticsRate', 'subscribe_goal', 'take_goal', 'NO_CLOCK_WAIT_S',
     'warn_without_clock', 'json_default',
 ]
@@ -286,28 +287,55 @@ def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):
     return msg
 
 
-def input_plan_msg(stamp_ns: int, inputs: np.ndarray, step_ns: int, child_frame: str):
-    """A certified input sequence as trajectory_msgs/MultiDOFJointTrajectory.
+def input_plan_msg(stamp_ns: int, inputs: np.ndarray, step_ns: int, child_frame: str, *, states=None):
+    """A certified input sequence as trajectory_msgs/MultiDOFJointTrajectory, optionally with its planned states.
 
     Header: stamp = when input 0 takes effect [ns of ROS time], frame ``world``; one joint,
-    the drone's ``drone_<i>/base_link``; point k: ``time_from_start`` = k step_ns [ns] and
-    ``accelerations[0].linear`` = input k [m/s^2; world] (no transforms or velocities: it is
-    an input plan, held constant over each step).
+    the drone's ``drone_<i>/base_link``; point k (k = 0..K-1): ``time_from_start`` = k step_ns [ns] and
+    ``accelerations[0].linear`` = input k [m/s^2; world], held constant over [stamp + k step,
+    stamp + (k+1) step).
+
+    ``states`` (keyword; (K+1, 6) or (K, 6): [position m, velocity m/s; world]): row k is the planned
+    state at stamp + k step, when input k starts. Given, point k also carries
+    ``transforms[0].translation`` = that position (rotation identity) and ``velocities[0].linear`` =
+    that velocity (angular zero), what a drone with its own position controller needs (PX4
+    trajectory setpoints, Crazyswarm2 full-state setpoints: position, velocity, acceleration). Row K
+    of a (K+1, 6) array, the state at the end of the plan, is not sent: it follows exactly from point
+    K-1 (position + velocity step + input step^2 / 2, velocity + input step). Without ``states`` every
+    point's ``transforms`` and ``velocities`` are empty lists (the message of an input plan alone);
+    that is how a reader tells the two apart (:func:`plan_states_from_msg`).
+
+    Raises ValueError for states of the wrong shape or not finite (the readers refuse such a message).
     """
     from builtin_interfaces.msg import Duration
-    from geometry_msgs.msg import Twist
+    from geometry_msgs.msg import Transform, Twist, Vector3
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+    u_all = np.asarray(inputs, float).reshape(-1, 3)
+    step_ns = operator.index(step_ns)
+    x_all = None
+    if states is not None:
+        x_all = np.asarray(states, float)
+        if x_all.ndim != 2 or x_all.shape[1] != 6 or len(x_all) not in (len(u_all), len(u_all) + 1):
+            raise ValueError(f'states of shape {x_all.shape} for {len(u_all)} inputs: expected ({len(u_all) + 1}, 6) '
+                             f'or ({len(u_all)}, 6), [position m, velocity m/s] at the start of each input')
+        if not np.all(np.isfinite(x_all)):
+            bad = int(np.flatnonzero(~np.isfinite(x_all).all(axis=1))[0])
+            raise ValueError(f'non-finite planned state {x_all[bad].tolist()} (row {bad})')
+        x_all = x_all[:len(u_all)].tolist()
     msg = MultiDOFJointTrajectory()
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = WORLD_FRAME
     msg.joint_names = [child_frame]
-    for k, u in enumerate(np.asarray(inputs, float).reshape(-1, 3)):
-        ns = k * operator.index(step_ns)
-        acc = Twist()
-        acc.linear.x, acc.linear.y, acc.linear.z = (float(v) for v in u)
-        msg.points.append(MultiDOFJointTrajectoryPoint(accelerations=[acc], time_from_start=Duration(
-            sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
+    for k, u in enumerate(u_all.tolist()):
+        ns = k * step_ns
+        pt = MultiDOFJointTrajectoryPoint(accelerations=[Twist(linear=Vector3(x=u[0], y=u[1], z=u[2]))],
+                                          time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))
+        if x_all is not None:
+            x = x_all[k]
+            pt.transforms = [Transform(translation=Vector3(x=x[0], y=x[1], z=x[2]))]     # rotation: identity
+            pt.velocities = [Twist(linear=Vector3(x=x[3], y=x[4], z=x[5]))]
+        msg.points.append(pt)
     return msg
 
 
@@ -316,6 +344,7 @@ def input_plan_from_msg(msg) -> tuple[int, np.ndarray, int]:
 
     Raises ValueError naming the problem: wrong frame, no points, a point without exactly one
     acceleration, non-finite values, or points not evenly spaced from 0 to the nanosecond.
+    Planned states, when the message has them, are not read here (:func:`plan_states_from_msg`).
     """
     if msg.header.frame_id != WORLD_FRAME:
         raise ValueError(f"frame '{msg.header.frame_id}' (expected '{WORLD_FRAME}')")
@@ -332,6 +361,35 @@ def input_plan_from_msg(msg) -> tuple[int, np.ndarray, int]:
     if t[0] != 0 or (len(t) > 1 and (step <= 0 or any(b - a != step for a, b in zip(t, t[1:])))):
         raise ValueError('points must start at time_from_start 0 and be evenly spaced')
     return stamp_to_ns(msg.header.stamp), u, step
+
+
+def plan_states_from_msg(msg) -> tuple[int, np.ndarray, int, np.ndarray | None]:
+    """(stamp [ns], inputs (K, 3) [m/s^2], step [ns], states (K, 6) or None) of a ``cmd_plan`` message.
+
+    ``states[k]`` = [position m, velocity m/s; world] planned for stamp + k step (point k's
+    ``transforms[0].translation`` and ``velocities[0].linear``; rotation and angular velocity are not
+    read); None when no point has a transform or a velocity (an input plan alone, :func:`input_plan_msg`
+    without ``states``). Raises ValueError naming the problem: anything :func:`input_plan_from_msg`
+    refuses, a point whose ``transforms`` or ``velocities`` do not hold exactly one entry when
+    another point's do (none anywhere, or one in every point), non-finite positions or velocities.
+    """
+    stamp, u, step = input_plan_from_msg(msg)
+    pts = msg.points
+    if all(not pt.transforms and not pt.velocities for pt in pts):
+        return stamp, u, step, None
+    for k, pt in enumerate(pts):
+        if len(pt.transforms) != 1 or len(pt.velocities) != 1:
+            raise ValueError(f'point {k} of {len(pts)}: {len(pt.transforms)} transforms and {len(pt.velocities)} '
+                             'velocities; a plan with planned states needs exactly one of each in every point')
+    x = np.array([[pt.transforms[0].translation.x, pt.transforms[0].translation.y, pt.transforms[0].translation.z,
+                   pt.velocities[0].linear.x, pt.velocities[0].linear.y, pt.velocities[0].linear.z] for pt in pts],
+                 dtype=float)
+    finite = np.isfinite(x)
+    if not finite.all():
+        k = int(np.flatnonzero(~finite.all(axis=1))[0])
+        what = 'position' if not finite[k, :3].all() else 'velocity'
+        raise ValueError(f'point {k}: non-finite planned {what} {x[k].tolist()}')
+    return stamp, u, step, x
 
 
 def drone_sim_counters(msg) -> dict[str, dict[str, int]]:

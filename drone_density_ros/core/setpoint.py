@@ -1,0 +1,348 @@
+"""The setpoint-drone contract: a drone that applies each acceleration command on receipt, late by up to a bound.
+
+What autopilots do (PX4 offboard acceleration setpoints, the Crazyflie commander): the drone
+applies the latest ``cmd_accel`` when it arrives, after a delay in [0, L] from its publication
+(L = :attr:`SetpointContract.latency_max_s`, default 50 ms), holds it until a newer one arrives,
+and when none arrived for T = :attr:`SetpointContract.failsafe_timeout_s` (default 0.3 s) it
+brakes at full deceleration u_max along its velocity until rest (its failsafe). Its odometry
+is stamped with the time of the state it reports (it may arrive up to L late; the stamp is
+what matters). The coordinator cannot schedule when a command takes effect; it controls when
+it publishes, and knows what it published.
+
+**Timing.** The coordinator publishes the commands of a tick whose inputs are planned from the
+grid time t_e (the effective time, a whole number of periods after the tick) at t_e - L / 2
+(waiting when the solve was quicker; a tick that cannot be published by t_e - L / 2 + J,
+J = :attr:`SetpointContract.publish_jitter_s`, is withheld). Each command then takes effect at
+t_e + eps with |eps| <= delta = L / 2 + J (:meth:`SetpointContract.switch_offset_max_s`).
+
+**The certificate** (:class:`SetpointFilter`): the motion a drone makes if this command is the
+last it gets: the command u_0 held for n_h = ceil(T / dt) periods from t_e, then straight braking
+to rest (:func:`failsafe_backup`). The true motion differs from it only by when things happen:
+the switch from the previous input u_p to u_0 (offset eps), the start of the failsafe (offset
+eps + (T - n_h dt)), and the switches of earlier commands after the odometry's stamp, which the
+coordinator's prediction of the state at t_e placed on the grid.
+
+**Derivation of the tube** (:func:`tube_radius_m`). A switch from input a to input b planned at
+s_0 and happening at s_0 + eps changes the input signal only on an interval of length |eps|, by
+at most |b - a|. After it, the velocity differs by at most |b - a| |eps| and the position at
+time t by at most |b - a| |eps| (t - s_0 + |eps| / 2) (the integral of the velocity error). For
+several switches the errors add (triangle inequality). The failsafe start is such a switch
+from u_0 to the braking input, |u_0 - u_brake| <= |u_0| + u_max, over at most delta_f =
+delta + |T - n_h dt|. From t_1 = t_e + n_h dt + delta_f on, both motions brake straight along their
+own velocity: that flow is Lipschitz in the state with constant 1 in position and v_max / u_max
+in velocity (the braking displacement f(v, tau) = v tau - u_max v/|v| tau^2 / 2, then
+v |v| / (2 u_max) at rest, has |df/dv| <= min(tau, |v| / u_max) <= v_max / u_max on the
+ball |v| <= v_max). So, with dP and dV the position and velocity bounds at t_1 (sums over all
+switches j: dV = sum |du_j| delta_j, dP = sum |du_j| delta_j (t_1 - s_j + delta_j / 2)), every
+point of the true motion lies within
+
+    e = dP + (v_max / u_max) dV + u_max dt^2 / 8
+
+of the certificate's motion at the same time: dP bounds it up to t_1 (every term grows with t),
+the Lipschitz step after; u_max dt^2 / 8 is the difference between the grid's last braking
+step (a reduced input over a whole period) and the true stop at full deceleration (largest
+when the speed left is u_max dt / 2). The certificate is checked with radii r_k + e_k
+(:func:`.safety.check_plan`: continuous time, the airspace with r_k + e_k, pairs at
+r_k + r_l + e_k + e_l); true centres within e_k of the checked ones then keep r_k + r_l and
+their balls of r_k the airspace. With the defaults (L = 50 ms, J = 10 ms, delta = 35 ms,
+T = 0.3 s = 3 dt), V = 2.5 m/s, U = 3 m/s^2 and a gentle cruise (|u_0| = 1 m/s^2, the inputs
+changing by 0.5 m/s^2 per period) e is about 0.15 m; a full-power input (|u_0| = U, changed
+by 2 U) about 0.35 m.
+
+Where the guarantee ends: a delay above L, a publication later than J (withheld: the drone
+holds the previous certified command, whose certificate holds), a drone that does not brake
+within its failsafe, odometry whose stamp is not the time of its state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .prediction import braking_plan, rollout
+from .domain import Box
+from .safety import SEPARATION_TOL_M, check_plan
+from .safety_filter import SafetyFilter
+
+__all__ = ['SetpointContract', 'hold_steps', 'failsafe_backup', 'switch_bounds', 'tube_radius_m', 'early_tube_m',
+           'SetpointFilter']
+
+
+@dataclass(frozen=True)
+class SetpointContract:
+    """What a setpoint drone declares (module docstring); times [s]."""
+
+    latency_max_s: float = 0.05
+    """Largest delay from a command's publication to its application [s]."""
+    failsafe_timeout_s: float = 0.3
+    """The drone brakes to rest after this long without a command [s]."""
+    publish_jitter_s: float = 0.01
+    """The coordinator's own bound on publishing late [s] (a later tick is withheld)."""
+
+    def __post_init__(self):
+        for name in ('latency_max_s', 'failsafe_timeout_s', 'publish_jitter_s'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f'{name}: must be a finite number >= 0 [s], got {value!r}')
+        if self.failsafe_timeout_s <= 0:
+            raise ValueError(f'failsafe_timeout_s: must be positive [s], got {self.failsafe_timeout_s!r}')
+
+    def switch_offset_max_s(self) -> float:
+        """Delta = L / 2 + J [s]: how far from its grid time a command may take effect."""
+        return 0.5 * self.latency_max_s + self.publish_jitter_s
+
+    def publish_lead_s(self) -> float:
+        """How long before its effective time a tick's commands are published: L / 2 [s]."""
+        return 0.5 * self.latency_max_s
+
+
+def hold_steps(contract: SetpointContract, dt: float) -> int:
+    """n_h = ceil(T / dt): the periods a last command is held before the failsafe (at least 1)."""
+    return max(1, math.ceil(contract.failsafe_timeout_s / dt - 1e-9))
+
+
+def failsafe_backup(states: np.ndarray, first_inputs: np.ndarray, n_hold: int, max_brake_steps: int, u_max: float,
+                    dt: float) -> np.ndarray:
+    """Inputs (N, n_hold + max_brake_steps, 3): ``first_inputs`` (N, 3) [m/s^2] held ``n_hold`` periods from
+    ``states`` (N, 6) [m, m/s; world], then straight braking to rest (:func:`.prediction.braking_plan`).
+    """
+    u0 = np.asarray(first_inputs, float).reshape(-1, 3)
+    hold = np.repeat(u0[:, None, :], n_hold, axis=1)
+    end = rollout(states, hold, dt)[:, -1]
+    return np.concatenate([hold, braking_plan(end, max_brake_steps, u_max, dt)], axis=1)
+
+
+def switch_bounds(du: np.ndarray, delta_s: np.ndarray, since_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(dP [m], dV [m/s]) per drone from switches of input jump ``du`` [m/s^2] (norms), offset at most
+    ``delta_s`` [s] and planned ``since_s`` [s] before the time the bounds are for (arrays (N, M); the
+    module docstring's sums over j).
+    """
+    du, delta, since = (np.asarray(a, float) for a in (du, delta_s, since_s))
+    dv = (du * delta).sum(axis=-1)
+    dp = (du * delta * (np.maximum(since, 0.0) + 0.5 * delta)).sum(axis=-1)
+    return dp, dv
+
+
+def tube_radius_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, onset_speed_mps: np.ndarray,
+                  contract: SetpointContract, dt: float, v_max: float, u_max: float,
+                  state_error: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """e_k [m] per drone (module docstring): how far a setpoint drone's true motion can be from the certificate
+    built on ``first_inputs`` (N, 3), the previous input in force being ``previous_inputs`` (N, 3) [m/s^2] and
+    the certificate's speed when its failsafe starts ``onset_speed_mps`` (N,).
+
+    ``state_error`` (dP0 [m], dV0 [m/s]) per drone bounds the prediction error of the state at the
+    effective time (the earlier switches since the odometry stamp, :func:`switch_bounds` at t_e); it
+    grows to dP0 + dV0 (t_1 - t_e) by t_1. The failsafe's switch jumps by |u_0| + u_max only where a
+    motion can be braking (certificate moving, or a velocity error), else by |u_0|; the braking flow's
+    Lipschitz constant is the largest speed it brakes from over u_max, min(v_max, |v_on| + dV) / u_max.
+    """
+    u0 = np.asarray(first_inputs, float).reshape(-1, 3)
+    up = np.asarray(previous_inputs, float).reshape(-1, 3)
+    v_on = np.asarray(onset_speed_mps, float).reshape(-1)
+    n_hold = hold_steps(contract, dt)
+    delta = contract.switch_offset_max_s()
+    delta_f = delta + abs(contract.failsafe_timeout_s - n_hold * dt)
+    t1 = n_hold * dt + delta_f                              # [s] after t_e
+    dp0, dv0 = (np.zeros(len(u0)), np.zeros(len(u0))) if state_error is None else \
+        (np.asarray(a, float).reshape(-1) for a in state_error)
+    own = np.linalg.norm(u0 - up, axis=1)
+    dv_on = dv0 + own * delta                               # velocity error when the failsafe may start
+    braking = (v_on > 0) | (dv_on > 0)
+    onset = np.linalg.norm(u0, axis=1) + np.where(braking, u_max, 0.0)
+    dp, dv = switch_bounds(np.stack([own, onset], axis=1), np.array([delta, delta_f]), np.array([t1, delta_f]))
+    dp, dv = dp + dp0 + dv0 * t1, dv + dv0
+    lipschitz = np.minimum(v_max, v_on + dv) / u_max
+    return dp + lipschitz * dv + np.where(braking, u_max * dt * dt / 8.0, 0.0)
+
+
+def early_tube_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, contract: SetpointContract, dt: float,
+                 state_error: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """e_k(h dt) [m] (N, n_early) for the steps h = 1..n_early that end before the failsafe can start
+    (h dt <= n_h dt - delta_f): there only the own switch and the state error act, so the deviation is at
+    most |u_0 - u_p| delta (t + delta / 2) + dP0 + dV0 t at t = h dt (the bound at the step's end holds
+    over the whole step: it grows with t). A drone still at the wall or beside another at the start of a
+    tick needs only this much more room during those steps.
+    """
+    u0 = np.asarray(first_inputs, float).reshape(-1, 3)
+    up = np.asarray(previous_inputs, float).reshape(-1, 3)
+    n_hold = hold_steps(contract, dt)
+    delta = contract.switch_offset_max_s()
+    delta_f = delta + abs(contract.failsafe_timeout_s - n_hold * dt)
+    n_early = max(0, math.floor((n_hold * dt - delta_f) / dt + 1e-9))
+    t = dt * np.arange(1, n_early + 1)
+    dp0, dv0 = (np.zeros(len(u0)), np.zeros(len(u0))) if state_error is None else \
+        (np.asarray(a, float).reshape(-1) for a in state_error)
+    own = np.linalg.norm(u0 - up, axis=1)
+    return own[:, None] * delta * (t[None, :] + 0.5 * delta) + dp0[:, None] + dv0[:, None] * t[None, :]
+
+
+_UNBOUNDED = Box((-1e9, -1e9, -1e9), (1e9, 1e9, 1e9))
+"""No airspace: the early stages check separation only (their airspace is :meth:`SetpointFilter._early_airspace`)."""
+
+
+class SetpointFilter(SafetyFilter):
+    """The ``setpoint`` filter: every applied command is certified for setpoint drones (module docstring).
+
+    A nominal candidate is certified when its first input held n_h periods then straight braking
+    (:func:`failsafe_backup`) passes :func:`.safety.check_plan` with radii r_k + e_k
+    (:func:`tube_radius_m`); if it does not, the same with the candidate's first input stripped of its
+    acceleration along the velocity (a hold that would pass v_max), then that scaled by 1/2 and 1/4 (a smaller input,
+    a smaller tube). The fallback chain: the previous
+    command again (no switch at all: the smallest tube), an input that brings the drone to rest by
+    the end of the hold, and straight braking (applied even unverified, reported so).
+
+    :meth:`configure` sets the contract; :meth:`set_context` what the coordinator knows of this tick (the
+    inputs in force, the error bounds of its predicted states; by default the last certified command and no
+    error: the headless engine, whose states are exact and whose commands all take effect).
+    """
+
+    def __init__(self, problem, settings, pairs):
+        super().__init__(problem, settings, pairs)
+        self.contract = SetpointContract()
+        self.state_error: tuple[np.ndarray, np.ndarray] | None = None
+        self.previous: np.ndarray = np.zeros((problem.n, 3))   # the input in force before this tick's [m/s^2]
+        self.tube_m: np.ndarray = np.zeros(problem.n)           # e_k of the last certificate [m]
+
+    def configure(self, contract: SetpointContract) -> None:
+        """Use ``contract`` from now on."""
+        self.contract = contract
+
+    def set_context(self, in_force: np.ndarray, position_error_m: np.ndarray, velocity_error_mps: np.ndarray) -> None:
+        """What the coordinator knows before a solve (taken by the next solve only): the input (N, 3) [m/s^2]
+        each drone holds until this tick's command takes effect (what was really sent: a withheld tick
+        sent nothing), and bounds (N,) on the errors of the predicted states [m], [m/s].
+        """
+        self.previous = np.asarray(in_force, float).reshape(-1, 3).copy()
+        self.state_error = (np.asarray(position_error_m, float), np.asarray(velocity_error_mps, float))
+
+    def reset(self) -> None:
+        """Forget the backup, the input in force and the state error."""
+        super().reset()
+        self.previous = np.zeros((self.problem.n, 3))
+        self.state_error = None
+
+    def planning_tube_m(self) -> float:
+        """The tube [m] of a cruise at v_max with no input (no state error): the room a plan should leave."""
+        p = self.problem
+        u = np.zeros((1, 3))
+        return float(tube_radius_m(u, u, np.array([p.v_max]), self.contract, p.dt, p.v_max, p.u_max)[0])
+
+    def _certificate(self, first_inputs: np.ndarray, tick):
+        """(backup, tube, check) of holding ``first_inputs`` (N, 3) then braking, from the tick's states.
+
+        The check is :func:`.safety.check_plan` of the backup with the true radii (its trajectory and
+        minima, what is reported), ``ok`` only when the growing tube holds too: the steps before the
+        failsafe can start with radii r_k + e_k(h dt) (:func:`early_tube_m`), the rest with r_k + e_k.
+        """
+        p = self.problem
+        u0 = tick.freeze(np.asarray(first_inputs, float)[:, None, :])[:, 0]
+        n_hold = hold_steps(self.contract, p.dt)
+        backup = tick.freeze(failsafe_backup(tick.states, u0, n_hold, self.brake.max_steps, p.u_max, p.dt))
+        onset = np.linalg.norm(tick.states[:, 3:] + n_hold * p.dt * u0, axis=1)
+        tube = tube_radius_m(u0, self.previous, onset, self.contract, p.dt, p.v_max, p.u_max, self.state_error)
+        early = early_tube_m(u0, self.previous, self.contract, p.dt, self.state_error)
+        tube[tick.frozen] = 0.0
+        early[tick.frozen] = 0.0
+        base = check_plan(tick.states, backup, p.radii, p.domain, p.v_max, p.u_max, p.dt, need=tick.relaxed_need)
+        traj = base.trajectory
+        ok = base.ok
+        n_early = early.shape[1]
+        stages = [(h, h + 1, early[:, h]) for h in range(n_early)] + [(n_early, backup.shape[1], tube)]
+        for start, end, e in stages:
+            if not ok:
+                break
+            need = None if tick.relaxed_need is None else tick.relaxed_need + self._pair_sum(e)
+            domain = p.domain if start >= n_early else _UNBOUNDED      # the early airspace: below, exactly
+            ok = check_plan(traj[:, start], backup[:, start:end], p.radii + e, domain, p.v_max, p.u_max, p.dt,
+                            need=need).ok
+        if ok and n_early:
+            ok = self._early_airspace(tick.states, u0, n_early) >= -SEPARATION_TOL_M
+        return backup, tube, dataclasses.replace(base, ok=ok)
+
+    def _early_airspace(self, x: np.ndarray, u0: np.ndarray, n_early: int) -> float:
+        """Least clearance margin [m] over the steps before the failsafe can start, over every switch time.
+
+        Until the failsafe, only the switch from the previous input u_p to u_0, at t_e + eps with
+        |eps| <= delta, moves the drone off its grid motion: its position at t is p_lo(t) + (u_0 - u_p) phi(eps)
+        with phi monotone in eps, a point of the segment between the two extreme switches' positions; the
+        clearance of a convex airspace is concave, so its least value over the segment is at an end. Both
+        ends are checked exactly in continuous time (the early switch: u_0 from t_e - delta; the late one:
+        u_p until t_e + delta), with radii r_k + dP0 + dV0 t (the state error, isotropic).
+        """
+        p = self.problem
+        delta = self.contract.switch_offset_max_s()
+        up = self.previous
+        dp0, dv0 = (np.zeros(p.n), np.zeros(p.n)) if self.state_error is None else self.state_error
+        r = p.radii + dp0 + dv0 * (n_early * p.dt + delta)
+        hold = np.repeat(u0[:, None, :], n_early, axis=1)
+        soon = x.copy()                                    # switched delta early: u_0 over [t_e - delta, t_e]
+        soon[:, :3] += 0.5 * (u0 - up) * delta * delta
+        soon[:, 3:] += (u0 - up) * delta
+        late = x.copy()                                    # switched delta late: u_p over [t_e, t_e + delta]
+        first = p.domain.clearance_over_step(x[:, :3], x[:, 3:], up, delta)
+        late[:, :3] += x[:, 3:] * delta + 0.5 * up * delta * delta
+        late[:, 3:] += up * delta
+        worst = float((first - r).min())
+        for start in (soon, late):
+            traj = rollout(start, hold, p.dt)
+            clear = p.domain.clearance_over_step(traj[:, :-1, :3], traj[:, :-1, 3:], hold, p.dt) - r[:, None]
+            worst = min(worst, float(clear.min()))
+        return worst
+
+    def _pair_sum(self, tube: np.ndarray) -> np.ndarray:
+        i, j = self.pairs.index[:, 0], self.pairs.index[:, 1]
+        return tube[i] + tube[j]
+
+    def _done(self, backup, tube) -> np.ndarray:
+        self.tube_m = tube
+        self.previous = backup[:, 0].copy()
+        self.state_error = None
+        return backup
+
+    def certify(self, inputs: np.ndarray, chk, tick) -> np.ndarray | None:
+        """The failsafe certificate of the candidate's first input (or of it without acceleration along the
+        velocity), or None.
+        """
+        u0 = inputs[:, 0]
+        v = tick.states[:, 3:]
+        speed = np.linalg.norm(v, axis=1, keepdims=True)
+        along = np.sum(u0 * v, axis=1, keepdims=True) / np.maximum(speed, 1e-12) ** 2
+        gentle = u0 - np.maximum(along, 0.0) * v
+        for first in (u0, gentle, 0.5 * gentle, 0.25 * gentle):
+            backup, tube, check = self._certificate(first, tick)
+            if check.ok:
+                tick.counters['certified_setpoint'] += 1
+                return self._done(backup, tube)
+        return None
+
+    def accept(self, backup: np.ndarray) -> None:
+        """A nominal plan was applied with this certificate."""
+        self.backup = backup
+
+    def fallback(self, tick, raw_status: str):
+        """The previous command again, a stop within the hold, straight braking (class docstring)."""
+        p = self.problem
+        failed = 'infeasible' if 'Infeasible' in raw_status else 'solver_error'
+        v = tick.states[:, 3:]
+        n_hold = hold_steps(self.contract, p.dt)
+        speed = np.linalg.norm(v, axis=1, keepdims=True)
+        stop = -v / (n_hold * p.dt) * np.minimum(1.0, p.u_max * n_hold * p.dt / np.maximum(speed, 1e-300))
+        last = None
+        for kind, first in (('shifted_plan', self.previous), ('brake_plan', stop)):
+            backup, tube, chk = self._certificate(first, tick)
+            last = (backup, tube, chk)
+            if chk.ok:
+                self.backup = self._done(backup, tube)
+                return (backup, chk, kind), 'fallback'
+        backup, tube, _ = last
+        chk = tick.check(tick.states, backup)
+        self.backup = None
+        self._done(backup, tube)
+        return (backup, chk, 'brake'), failed
+
+    def sequence_to_rest(self, tick, applied: np.ndarray) -> np.ndarray:
+        """The certificate itself: what a setpoint drone does without newer commands."""
+        return (self.backup if self.backup is not None else applied).copy()
