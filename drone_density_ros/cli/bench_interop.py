@@ -158,7 +158,7 @@ class Listener:
         from std_msgs.msg import String
 
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=[], context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('bench_interop_listener', context=self.context,
                                       parameter_overrides=[Parameter('use_sim_time', value=False)])
         history = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,

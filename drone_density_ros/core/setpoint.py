@@ -68,7 +68,7 @@ from .safety import SEPARATION_TOL_M, check_plan
 from .safety_filter import SafetyFilter
 
 __all__ = ['SetpointContract', 'hold_steps', 'failsafe_backup', 'switch_bounds', 'tube_radius_m', 'early_tube_m',
-           'SetpointFilter']
+           'SetpointFilter', 'setpoint_settings', 'schedule_errors']
 
 
 @dataclass(frozen=True)
@@ -346,3 +346,51 @@ class SetpointFilter(SafetyFilter):
     def sequence_to_rest(self, tick, applied: np.ndarray) -> np.ndarray:
         """The certificate itself: what a setpoint drone does without newer commands."""
         return (self.backup if self.backup is not None else applied).copy()
+
+
+def setpoint_settings(scenario, contract: SetpointContract) -> dict:
+    """MPC settings (for :func:`.controller.make_controller`) that drive setpoint drones: the ``setpoint`` filter,
+    and the planning margins grown by the tube of a cruise at v_max (:meth:`SetpointFilter.planning_tube_m`,
+    twice for a pair), so that plans leave the room their certificates need.
+    """
+    from .problem import resolve_margins
+
+    sep, air = resolve_margins(scenario.radii, scenario.v_max, scenario.u_max, scenario.dt, scenario.mpc)
+    z = np.zeros((1, 3))
+    room = float(tube_radius_m(z, z, np.array([scenario.v_max]), contract, scenario.dt, scenario.v_max,
+                               scenario.u_max)[0])
+    return {'safety_filter': 'setpoint', 'separation_margin_m': sep + 2.0 * room, 'airspace_margin_m': air + room}
+
+
+def schedule_errors(schedule: list, odom_ns: int, effective_ns: int, dt_ns: int, delta_ns: int,
+                    u_max: float) -> tuple[np.ndarray | None, float, float]:
+    """What a setpoint drone's prediction does not know, from the commands sent to it.
+
+    ``schedule`` is the drone's sent commands ((t_effective [ns], inputs (K, 3), step [ns]), sorted, as
+    :func:`.prediction.command_in_force` reads them), its odometry is stamped ``odom_ns`` and the state is
+    predicted to ``effective_ns``. Every change of the scheduled input at a grid time g with
+    ``odom_ns - delta_ns < g < effective_ns`` may have happened up to ``delta_ns`` earlier or later than the
+    prediction placed it (a command's own steps too: they run on the drone's timer from its receipt), so it
+    adds |du| delta to the velocity bound and |du| delta (t_e - g + delta / 2) to the position bound
+    (:func:`switch_bounds`); a change to or from braking (no input in force) counts |u| + u_max.
+
+    Returns (the input in force just before ``effective_ns`` or None when the drone would be braking,
+    dP0 [m], dV0 [m/s]).
+    """
+    from .prediction import command_in_force
+
+    delta = delta_ns * 1e-9
+    dp = dv = 0.0
+    g = ((odom_ns - delta_ns) // dt_ns + 1) * dt_ns
+    while g < effective_ns:
+        before, after = command_in_force(schedule, g - 1), command_in_force(schedule, g)
+        if before is None and after is None:
+            jump = 0.0
+        elif before is None or after is None:
+            jump = float(np.linalg.norm(after if before is None else before)) + u_max
+        else:
+            jump = float(np.linalg.norm(np.asarray(after) - np.asarray(before)))
+        dv += jump * delta
+        dp += jump * delta * ((effective_ns - g) * 1e-9 + 0.5 * delta)
+        g += dt_ns
+    return command_in_force(schedule, effective_ns - 1), dp, dv

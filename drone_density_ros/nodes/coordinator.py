@@ -44,7 +44,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.metrics import stale_drones
 from ..core.controller import FALLBACKS, make_controller
 from ..core.goals import GoalsInForce
-from ..core.prediction import NS_PER_S, propagate
+from ..core.prediction import NS_PER_S, braking_inputs, propagate
+from ..core.setpoint import SetpointContract, schedule_errors, setpoint_settings
 from ..core.timing import ClockEstimate, CommandTiming, Tick, ns_to_s, s_to_ns, whole_periods
 from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate,
                      GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
@@ -66,6 +67,16 @@ PARAMS = SWARM_PARAMS + [
           'the state predicted for then (-1 = two control periods: one to solve, one to deliver)', -1.0, 10.0),
     Param('max_command_lead_s', -1.0, 'real time: when drones report commands that reached them late, the lead grows by '
           'one period up to this [s] (-1 = five control periods)', -1.0, 10.0),
+    Param('drone_contract', 'plan', "what the drones do with commands (README, Connect your own drones): 'plan' (apply "
+          "each at its stamp, follow cmd_plan, brake when none is in force: drone_sim) or 'setpoint' (apply the latest "
+          'cmd_accel on receipt, late by up to latency_max_s, brake to rest after failsafe_timeout_s without one: '
+          'autopilots; real time only; core/setpoint.py)', choices=('plan', 'setpoint')),
+    Param('latency_max_s', 0.05, "setpoint drones: longest delay from a command's publication to its application [s]",
+          0.0, 1.0),
+    Param('failsafe_timeout_s', 0.3, 'setpoint drones: they brake to rest after this long without a command [s]',
+          1e-3, 10.0),
+    Param('publish_jitter_s', 0.01, 'setpoint drones: a tick published later than this after its publication time '
+          '(its effective time less latency_max_s / 2) is withheld [s]', 0.0, 1.0),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
@@ -81,6 +92,17 @@ class Coordinator(GraphNode):
         self.n, self.dt = sc.n, sc.dt
         self.lockstep = bool(p['lockstep'])
         self.stale_timeout_ns = s_to_ns(p['stale_timeout_s'])
+        self.contract = None                          # setpoint drones: their contract (core/setpoint.py)
+        if p['drone_contract'] == 'setpoint':
+            if self.lockstep:
+                raise ParameterError("parameter 'drone_contract' = setpoint: real time only (lock-step drones step on "
+                                     'the command for their time)')
+            try:
+                self.contract = SetpointContract(p['latency_max_s'], p['failsafe_timeout_s'], p['publish_jitter_s'])
+            except ValueError as exc:
+                raise ParameterError(f'parameter {exc}') from None
+            if p['command_lead_s'] < 0:
+                p['command_lead_s'] = self.dt              # one period: published L / 2 before it, due before the next tick
         if p['command_lead_s'] >= 0 and whole_periods(p['command_lead_s'], self.dt) is None:
             raise ParameterError(f"parameter 'command_lead_s' = {p['command_lead_s']:g}: must be a whole number of control "
                                  f"periods ({self.dt:g} s): the drones take commands stamped on the control grid only")
@@ -92,7 +114,13 @@ class Coordinator(GraphNode):
         self.dt_ns = self.timing.dt_ns                        # the control grid [ns]
         self.sent: list[list] = [[] for _ in range(sc.n)]   # (t_effective [ns], inputs (K, 3), dt [ns]) per drone
         self.late_ticks = 0
-        self.controller = make_controller(sc)
+        if self.contract is None:
+            self.controller = make_controller(sc)
+        else:
+            self.controller = make_controller(sc, **setpoint_settings(sc, self.contract))
+            self.controller.safety_filter.configure(self.contract)
+            self.delta_ns = s_to_ns(self.contract.switch_offset_max_s())
+        self.pending = None                                # setpoint: the one-shot timer of a tick's publication
         self.goals_in_force = GoalsInForce.for_scenario(sc)   # the goals the MPC steers to: checked as the monitor does
         self.goals = self.goals_in_force.goals                 # (N, 3) [m; world], changed in place
         self.states = [None] * self.n              # latest (stamp [ns], state) per drone
@@ -242,7 +270,7 @@ class Coordinator(GraphNode):
 
     # -- the tick ------------------------------------------------------------------------------------
     def _control(self, tick: Tick) -> None:
-        t, t_eff = tick.t_s, tick.effective_s                 # [s]: for the logs
+        t = tick.t_s                                          # [s]: for the logs
         t_ns, eff_ns = tick.stamp_ns, tick.effective_ns
         stamps = np.array([s[0] for s in self.states], dtype=np.int64)
         newest = int(stamps.max())
@@ -272,13 +300,45 @@ class Coordinator(GraphNode):
         deadline = None
         if self.timing.lead_ns > 0:
             deadline = self.timing.solve_deadline(tick, self.ros_now_ns(), time.perf_counter(), self.clock_estimate.rate)
+        if self.contract is not None:
+            self._setpoint_context(x, eff_ns)
         try:
             res = self.controller.solve(x, self.goals, frozen=stale, deadline_s=deadline)
         except ValueError as exc:
             self.get_logger().error(f'tick at t = {t:.2f} s skipped: {exc}', throttle_duration_sec=1.0)
             return
         now_ns = self.ros_now_ns()
-        late = self.timing.withheld(tick, now_ns, self.clock_estimate.rate)
+        if self.contract is None:
+            self._send(tick, res, stale, self.timing.withheld(tick, now_ns, self.clock_estimate.rate), now_ns)
+            return
+        # Setpoint drones apply a command on receipt: publish it L / 2 before it is due (core/setpoint.py), not sooner.
+        at_ns = eff_ns - s_to_ns(self.contract.publish_lead_s())
+        if now_ns >= at_ns:
+            self._send(tick, res, stale, now_ns > at_ns + s_to_ns(self.contract.publish_jitter_s), now_ns)
+            return
+
+        def due():
+            self.pending.cancel()
+            self.destroy_timer(self.pending)
+            self.pending = None
+            t = self.ros_now_ns()
+            self._send(tick, res, stale, t > at_ns + s_to_ns(self.contract.publish_jitter_s), t)
+        self.pending = self.create_timer((at_ns - now_ns) * 1e-9, due)
+
+    def _setpoint_context(self, x: np.ndarray, eff_ns: int) -> None:
+        """Setpoint drones: tell the safety filter the input each drone holds until t_e and the error bounds of the
+        predicted states (:func:`..core.setpoint.schedule_errors`, from the commands sent and the odometry stamps).
+        """
+        u = self.scenario.u_max
+        in_force, dp, dv = np.zeros((self.n, 3)), np.zeros(self.n), np.zeros(self.n)
+        for i, (stamp, _) in enumerate(self.states):
+            held, dp[i], dv[i] = schedule_errors(self.sent[i], stamp, eff_ns, self.dt_ns, self.delta_ns, u)
+            in_force[i] = held if held is not None else braking_inputs(x[i, 3:], u, self.dt)[0]
+        self.controller.safety_filter.set_context(in_force, dp, dv)
+
+    def _send(self, tick: Tick, res, stale, late: bool, now_ns: int) -> None:
+        """Publish a tick's commands (or withhold them all when ``late``), its plans and its statistics."""
+        t, t_eff, t_ns, eff_ns = tick.t_s, tick.effective_s, tick.stamp_ns, tick.effective_ns
         if late:
             # Too late to reach every drone before it takes effect: publish nothing, so that all drones carry on
             # along the previous certified plan together (a plan some drones got and others not is no plan).
