@@ -200,7 +200,8 @@ def interop_run(tmp_path_factory):
     scenario = CONFIG / 'paper_cube5_n4.yaml'
     fleet_path, _ = fleet_json(scenario, out)
     return run_once(scenario, fleet_path, 0, out, domain=int(env['ROS_DOMAIN_ID']), delay_min=0.0, delay_max=0.05,
-                    time_limit_s=40.0, startup_timeout_s=60.0, after_arrival_s=1.0)
+                    time_limit_s=40.0, startup_timeout_s=60.0, after_arrival_s=1.0,
+                    coordinator_params=['-p', 'drone_contract:=setpoint'])
 
 
 def _describe(r):
@@ -226,8 +227,10 @@ def test_setpoint_drones_with_the_standalone_coordinator_run_and_stay_finite(int
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason='issue 15: setpoint contract in progress')
 def test_setpoint_drones_with_the_standalone_coordinator_keep_separation_and_arrive(interop_run):
+    """With ``drone_contract:=setpoint`` (core/setpoint.py), delays uniform in [0, 50] ms: separated at every 1 ms
+    physics step of the independent simulator, and arrived. (With the plan contract the same run overlapped by
+    0.37 m and never arrived.)"""
     r = interop_run
     assert r['report'] is not None, _describe(r)
     assert r['min_margin_m'] >= -1e-6, f"min margin {r['min_margin_m']:.6f} m: " + _describe(r)

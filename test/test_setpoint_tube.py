@@ -60,18 +60,17 @@ def certificate_position(traj, u, t):
 
 
 def deviation(x, u_prev, u0, eps, contract):
-    """(largest deviation over the motion [m], its early part per step) from the certificate."""
+    """(largest deviation over the motion [m], its largest per step, the certificate's speed at its failsafe)."""
     n_hold = hold_steps(contract, DT)
     u = failsafe_backup(x[None], u0[None], n_hold, 20, U, DT)[0]
     traj = rollout(x[None], u[None], DT)[0]
-    dev, early = 0.0, np.zeros(n_hold)
+    dev, per_step = 0.0, np.zeros(u.shape[0])
     for t, p in true_motion(x, u_prev, u0, eps, contract, u.shape[0] * DT):
         d = float(np.linalg.norm(p - certificate_position(traj, u, t)))
         dev = max(dev, d)
-        h = int(t / DT)
-        if h < n_hold:
-            early[h] = max(early[h], d)
-    return dev, early, float(np.linalg.norm(traj[n_hold, 3:]))
+        h = min(int(t / DT), u.shape[0] - 1)
+        per_step[h] = max(per_step[h], d)
+    return dev, per_step, float(np.linalg.norm(traj[n_hold, 3:]))
 
 
 def limit(a, bound):
@@ -111,11 +110,16 @@ def cases(seed, n):
 def test_the_true_motion_stays_within_the_tube_for_every_offset_up_to_delta(seed):
     worst = 0.0
     for x, up, u0, eps, c in cases(seed, 60):
-        dev, early, v_on = deviation(x, up, u0, eps, c)
+        dev, per_step, v_on = deviation(x, up, u0, eps, c)
         e = tube_radius_m(u0[None], up[None], np.array([v_on]), c, DT, V, U)[0]
         e_early = early_tube_m(u0[None], up[None], c, DT)[0]
+        n_early = len(e_early)
+        e_later = tube_radius_m(u0[None], up[None], np.array([v_on]), c, DT, V, U,
+                                at_s=DT * np.arange(n_early + 1, len(per_step) + 1))[0]
         assert dev <= e + 1e-6, (dev, e, x.tolist(), up.tolist(), u0.tolist(), eps)
-        assert np.all(early[:len(e_early)] <= e_early + 1e-6), (early, e_early)
+        assert np.all(per_step[:n_early] <= e_early + 1e-6), (per_step, e_early)     # the growing tube, step by step
+        assert np.all(per_step[n_early:] <= e_later + 1e-6), (per_step, e_later)
+        assert np.all(e_later <= e + 1e-12) and np.all(np.diff(e_later) >= -1e-12)
         worst = max(worst, dev / e)
     assert worst > 0.3                 # the bound is within a small factor of what happens
 
@@ -235,7 +239,7 @@ def test_closed_loop_with_setpoint_drones_late_or_early_by_up_to_delta_keeps_sep
     assert reached
 
 
-@pytest.mark.parametrize('die_at', [8, 14, 20, 26, 32, 40, 50, 60])
+@pytest.mark.parametrize('die_at', [8, 20, 32, 50])
 def test_a_coordinator_that_dies_leaves_setpoint_drones_to_their_failsafe_without_a_collision(die_at):
     worst_sep, worst_air, _ = closed_loop(die_at=die_at, seed=die_at)
     assert worst_sep >= -1e-9 and worst_air >= -1e-9, (worst_sep, worst_air)

@@ -128,10 +128,11 @@ def switch_bounds(du: np.ndarray, delta_s: np.ndarray, since_s: np.ndarray) -> t
 
 def tube_radius_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, onset_speed_mps: np.ndarray,
                   contract: SetpointContract, dt: float, v_max: float, u_max: float,
-                  state_error: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+                  state_error: tuple[np.ndarray, np.ndarray] | None = None, at_s: np.ndarray | None = None) -> np.ndarray:
     """e_k [m] per drone (module docstring): how far a setpoint drone's true motion can be from the certificate
     built on ``first_inputs`` (N, 3), the previous input in force being ``previous_inputs`` (N, 3) [m/s^2] and
-    the certificate's speed when its failsafe starts ``onset_speed_mps`` (N,).
+    the certificate's speed when its failsafe starts ``onset_speed_mps`` (N,); with ``at_s`` (M,) [s after
+    t_e, each at or after the failsafe's earliest start] the bound at those times, (N, M), growing to e_k.
 
     ``state_error`` (dP0 [m], dV0 [m/s]) per drone bounds the prediction error of the state at the
     effective time (the earlier switches since the odometry stamp, :func:`switch_bounds` at t_e); it
@@ -155,7 +156,14 @@ def tube_radius_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, onset_s
     dp, dv = switch_bounds(np.stack([own, onset], axis=1), np.array([delta, delta_f]), np.array([t1, delta_f]))
     dp, dv = dp + dp0 + dv0 * t1, dv + dv0
     lipschitz = np.minimum(v_max, v_on + dv) / u_max
-    return dp + lipschitz * dv + np.where(braking, u_max * dt * dt / 8.0, 0.0)
+    grid = np.where(braking, u_max * dt * dt / 8.0, 0.0)
+    if at_s is None:
+        return dp + lipschitz * dv + grid
+    # From the failsafe's earliest start t_b = n_h dt - delta_f on, the deviation at t is at most
+    # dP(t_1) + min(t - t_b, Lipschitz) dV: the position error when both motions brake (at most dP(t_1), by t_1 at
+    # the latest) plus the braking flow's velocity sensitivity min(tau, |v| / u_max) after tau of braking.
+    since = np.maximum(np.asarray(at_s, float) - (n_hold * dt - delta_f), 0.0)
+    return dp[:, None] + np.minimum(since[None, :], lipschitz[:, None]) * dv[:, None] + grid[:, None]
 
 
 def early_tube_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, contract: SetpointContract, dt: float,
@@ -250,7 +258,14 @@ class SetpointFilter(SafetyFilter):
         traj = base.trajectory
         ok = base.ok
         n_early = early.shape[1]
-        stages = [(h, h + 1, early[:, h]) for h in range(n_early)] + [(n_early, backup.shape[1], tube)]
+        k = backup.shape[1]
+        # after the early steps: the bound at each step's end (it grows), one check once it has reached e_k
+        later = tube_radius_m(u0, self.previous, onset, self.contract, p.dt, p.v_max, p.u_max, self.state_error,
+                              at_s=p.dt * np.arange(n_early + 1, k + 1))
+        later[tick.frozen] = 0.0
+        full = next((h for h in range(later.shape[1]) if np.all(later[:, h] >= tube - 1e-12)), later.shape[1] - 1)
+        stages = ([(h, h + 1, early[:, h]) for h in range(n_early)]
+                  + [(n_early + h, n_early + h + 1, later[:, h]) for h in range(full)] + [(n_early + full, k, tube)])
         for start, end, e in stages:
             if not ok:
                 break
@@ -330,8 +345,9 @@ class SetpointFilter(SafetyFilter):
         n_hold = hold_steps(self.contract, p.dt)
         speed = np.linalg.norm(v, axis=1, keepdims=True)
         stop = -v / (n_hold * p.dt) * np.minimum(1.0, p.u_max * n_hold * p.dt / np.maximum(speed, 1e-300))
+        candidates = [('shifted_plan', self.previous), ('brake_plan', stop)]
         last = None
-        for kind, first in (('shifted_plan', self.previous), ('brake_plan', stop)):
+        for kind, first in candidates:
             backup, tube, chk = self._certificate(first, tick)
             last = (backup, tube, chk)
             if chk.ok:
