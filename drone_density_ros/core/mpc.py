@@ -193,6 +193,11 @@ class JointMPC:
             if backup is None:
                 raw_status += ', safety filter: no verified stop from the next state'
                 continue
+            if not np.array_equal(backup[:, 0], inputs[:, 0]):
+                # the filter certified another first input (the setpoint filter's smaller variants): what is applied
+                # is what was certified, so the certificate is the plan
+                inputs = backup
+                chk = tick.check(x, inputs)
             self.safety_filter.accept(backup)
             accepted, status = (inputs, chk, None), ('solved' if exact_ok else 'solved_inexact')
             break

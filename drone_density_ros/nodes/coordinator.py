@@ -158,7 +158,10 @@ class Coordinator(GraphNode):
             if self.use_sim_time:
                 self.create_subscription(Clock, '/clock', self.on_clock_seen, CLOCK_SUB)
             self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 100)
-            self.create_timer(self.dt, self.on_timer)
+            if self.contract is None:
+                self.create_timer(self.dt, self.on_timer)
+            else:
+                self._align_timer()
         warn_without_clock(self, self.diag_pub, 'coordinator/clock')
         self.get_logger().info(f'{self.n} drones, {sc.domain.kind}, H = {sc.mpc.horizon}, solver {sc.mpc.solver}, '
                                f'{"lock-step" if self.lockstep else f"every {self.dt:g} s"}')
@@ -313,6 +316,13 @@ class Coordinator(GraphNode):
             return
         # Setpoint drones apply a command on receipt: publish it L / 2 before it is due (core/setpoint.py), not sooner.
         at_ns = eff_ns - s_to_ns(self.contract.publish_lead_s())
+        if not res.verified:
+            # No certified command: send none, so that every drone keeps flying its last certificate (the command it
+            # holds, then its failsafe), which was certified together with the others'.
+            self.get_logger().error(f'tick at t = {tick.t_s:.2f} s: no certified command ({res.message}); none sent, the '
+                                    'drones fly their last certificates', throttle_duration_sec=1.0)
+            self._send(tick, res, stale, True, now_ns, quiet=True)
+            return
         if now_ns >= at_ns:
             self._send(tick, res, stale, now_ns > at_ns + s_to_ns(self.contract.publish_jitter_s), now_ns)
             return
@@ -325,6 +335,20 @@ class Coordinator(GraphNode):
             self._send(tick, res, stale, t > at_ns + s_to_ns(self.contract.publish_jitter_s), t)
         self.pending = self.create_timer((at_ns - now_ns) * 1e-9, due)
 
+    def _align_timer(self) -> None:
+        """Setpoint drones: start the control timer 2 ms after a point of the control grid, so that each tick runs
+        right after its stamp k dt and its publication, L / 2 before k dt + lead, is still ahead (a timer started at
+        any phase could run a tick up to a period after its stamp, past that time).
+        """
+        wait_ns = self.dt_ns - self.ros_now_ns() % self.dt_ns + 2_000_000
+
+        def start():
+            once.cancel()
+            self.destroy_timer(once)
+            self.create_timer(self.dt, self.on_timer)
+            self.on_timer()
+        once = self.create_timer(wait_ns * 1e-9, start)
+
     def _setpoint_context(self, x: np.ndarray, eff_ns: int) -> None:
         """Setpoint drones: tell the safety filter the input each drone holds until t_e and the error bounds of the
         predicted states (:func:`..core.setpoint.schedule_errors`, from the commands sent and the odometry stamps).
@@ -336,10 +360,12 @@ class Coordinator(GraphNode):
             in_force[i] = held if held is not None else braking_inputs(x[i, 3:], u, self.dt)[0]
         self.controller.safety_filter.set_context(in_force, dp, dv)
 
-    def _send(self, tick: Tick, res, stale, late: bool, now_ns: int) -> None:
-        """Publish a tick's commands (or withhold them all when ``late``), its plans and its statistics."""
+    def _send(self, tick: Tick, res, stale, late: bool, now_ns: int, quiet: bool = False) -> None:
+        """Publish a tick's commands (or withhold them all when ``late``), its plans and its statistics; ``quiet``:
+        the caller said why it withholds.
+        """
         t, t_eff, t_ns, eff_ns = tick.t_s, tick.effective_s, tick.stamp_ns, tick.effective_ns
-        if late:
+        if late and not quiet:
             # Too late to reach every drone before it takes effect: publish nothing, so that all drones carry on
             # along the previous certified plan together (a plan some drones got and others not is no plan).
             self.late_ticks += 1
