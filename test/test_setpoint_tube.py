@@ -243,3 +243,36 @@ def test_closed_loop_with_setpoint_drones_late_or_early_by_up_to_delta_keeps_sep
 def test_a_coordinator_that_dies_leaves_setpoint_drones_to_their_failsafe_without_a_collision(die_at):
     worst_sep, worst_air, _ = closed_loop(die_at=die_at, seed=die_at)
     assert worst_sep >= -1e-9 and worst_air >= -1e-9, (worst_sep, worst_air)
+
+
+@pytest.mark.parametrize('delay', [0.0, 0.013, 0.049, 0.08])
+def test_the_delay_estimator_measures_the_true_delay_from_odometry(delay):
+    """Commands every 0.1 s, applied ``delay`` after publication by an independent double integrator; odometry at
+    20 Hz off the command grid: every measured delay is the true one (to 1e-6 s), and most switches are measured."""
+    from drone_density_ros.core.setpoint import DelayEstimator
+
+    rng = np.random.default_rng(int(delay * 1000))
+    est = DelayEstimator(V)
+    p, v = np.zeros(3), np.zeros(3)
+    u_now, pending = np.zeros(3), []
+    measured = []
+    t = 0
+    step = 1_000_000                                   # 1 ms [ns]
+    for k in range(4000):
+        t = k * step
+        if k % 100 == 75:                              # a command published at t_k + 75 ms
+            u_new = limit(rng.normal(size=3) * U, U)
+            if np.linalg.norm(v + 0.3 * u_new) > 0.9 * V:
+                u_new = -0.5 * v / max(np.linalg.norm(v), 1e-9) * U
+            est.publish(t, pending[-1][1] if pending else u_now, u_new)
+            pending.append((t + round(delay * 1e9), u_new))
+        while pending and pending[0][0] <= t:
+            u_now = pending.pop(0)[1]
+        if k % 50 == 17:                               # odometry at 20 Hz, 17 ms off the grid
+            d = est.odometry(t, v)
+            if d is not None:
+                measured.append(d)
+        p, v = fleet_step(p, v, u_now, step * 1e-9)
+    assert len(measured) >= 25, len(measured)
+    assert np.allclose(measured, delay, atol=1e-6), (min(measured), max(measured))
+    assert est.max_s == pytest.approx(delay, abs=1e-6)

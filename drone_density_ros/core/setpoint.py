@@ -68,7 +68,7 @@ from .safety import SEPARATION_TOL_M, check_plan
 from .safety_filter import SafetyFilter
 
 __all__ = ['SetpointContract', 'hold_steps', 'failsafe_backup', 'switch_bounds', 'tube_radius_m', 'early_tube_m',
-           'SetpointFilter', 'setpoint_settings', 'schedule_errors']
+           'SetpointFilter', 'setpoint_settings', 'schedule_errors', 'DelayEstimator']
 
 
 @dataclass(frozen=True)
@@ -410,3 +410,64 @@ def schedule_errors(schedule: list, odom_ns: int, effective_ns: int, dt_ns: int,
         dp += jump * delta * ((effective_ns - g) * 1e-9 + 0.5 * delta)
         g += dt_ns
     return command_in_force(schedule, effective_ns - 1), dp, dv
+
+
+class DelayEstimator:
+    """The delays a setpoint drone really has, measured from its odometry (what ``latency_max_s`` assumes).
+
+    A command published at t_p with input u_new, replacing u_old, takes effect at some s; between two
+    odometry samples (t_1, v_1), (t_2, v_2) around it with no other change, the double integrator gives
+    v_2 - v_1 = u_old (s - t_1) + u_new (t_2 - s), so s = t_1 + (v_2 - v_1 - u_new (t_2 - t_1)) . d / |d|^2
+    with d = u_old - u_new (least squares over the three axes). Measured only where |d| >= ``min_jump``
+    [m/s^2] (a small jump says little about s) and where the samples' speeds stay below the speed limit
+    (no clamp). The delay is s - t_p [s]; :attr:`max_s` is the largest measured, :attr:`count` how many.
+    An estimate, not a bound: it tells a user whose drones are slower than declared, it certifies nothing.
+    """
+
+    def __init__(self, v_max: float, min_jump: float = 0.5, history: int = 8):
+        self.v_max, self.min_jump, self.history = float(v_max), float(min_jump), int(history)
+        self.published: list[tuple[int, np.ndarray, np.ndarray]] = []   # (t_p [ns], u_old, u_new), newest last
+        self.last: tuple[int, np.ndarray] | None = None                 # the previous odometry (t [ns], v)
+        self.max_s = 0.0
+        self.count = 0
+
+    def publish(self, t_ns: int, u_old: np.ndarray | None, u_new: np.ndarray) -> None:
+        """A command with input ``u_new`` (replacing ``u_old``; None: unknown, e.g. braking, then nothing pending is
+        measured) [m/s^2] published at ROS time ``t_ns``.
+        """
+        if u_old is None:
+            self.published = []
+            return
+        self.published = (self.published + [(int(t_ns), np.asarray(u_old, float), np.asarray(u_new, float))])[
+            -self.history:]
+
+    def odometry(self, t_ns: int, velocity: np.ndarray) -> float | None:
+        """Take an odometry sample; returns the delay [s] it measured, or None."""
+        v = np.asarray(velocity, float)
+        prev, self.last = self.last, (int(t_ns), v)
+        if prev is None or t_ns <= prev[0]:
+            return None
+        t1, v1 = prev
+        pending = [c for c in self.published if c[0] < t_ns]                 # published before this sample
+        if len(pending) != 1:            # more than one may have switched in between: no measure, keep the newest
+            self.published = self.published[max(len(pending) - 1, 0):]
+            return None
+        if max(np.linalg.norm(v1), np.linalg.norm(v)) >= 0.999 * self.v_max:
+            return None
+        inside = pending
+        t_p, u_old, u_new = inside[0]
+        d = u_old - u_new
+        jump = float(np.linalg.norm(d))
+        if jump < self.min_jump:
+            return None
+        span = (t_ns - t1) * 1e-9
+        s = t1 * 1e-9 + float(np.dot(v - v1 - u_new * span, d)) / (jump * jump)
+        if s > t_ns * 1e-9 - 1e-6:
+            return None                                                        # not switched yet: wait
+        self.published = [c for c in self.published if c[0] > t_p]
+        if s < t1 * 1e-9 + 1e-6:
+            return None                                                        # switched before t_1: not measured
+        delay = s - t_p * 1e-9
+        self.max_s = max(self.max_s, delay)
+        self.count += 1
+        return delay

@@ -44,8 +44,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.metrics import stale_drones
 from ..core.controller import FALLBACKS, make_controller
 from ..core.goals import GoalsInForce
-from ..core.prediction import NS_PER_S, braking_inputs, propagate
-from ..core.setpoint import SetpointContract, schedule_errors, setpoint_settings
+from ..core.prediction import NS_PER_S, braking_inputs, command_in_force, propagate
+from ..core.setpoint import DelayEstimator, SetpointContract, schedule_errors, setpoint_settings
 from ..core.timing import ClockEstimate, CommandTiming, Tick, ns_to_s, s_to_ns, whole_periods
 from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate,
                      GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
@@ -120,6 +120,8 @@ class Coordinator(GraphNode):
             self.controller = make_controller(sc, **setpoint_settings(sc, self.contract))
             self.controller.safety_filter.configure(self.contract)
             self.delta_ns = s_to_ns(self.contract.switch_offset_max_s())
+            self.delays = [DelayEstimator(sc.v_max) for _ in range(sc.n)]   # measured from the odometry
+            self.delay_warned = 0.0
         self.pending = None                                # setpoint: the one-shot timer of a tick's publication
         self.goals_in_force = GoalsInForce.for_scenario(sc)   # the goals the MPC steers to: checked as the monitor does
         self.goals = self.goals_in_force.goals                 # (N, 3) [m; world], changed in place
@@ -202,6 +204,33 @@ class Coordinator(GraphNode):
         self.states[i] = (t, x)
         if self.lockstep:
             self._maybe_lockstep_tick()
+        elif self.contract is not None:
+            self._measure_delay(i, t, x)
+
+    def _measure_delay(self, i: int, t: int, x: np.ndarray) -> None:
+        """Setpoint drones: the delay of drone i's last command, from its odometry (:class:`..core.setpoint.
+        DelayEstimator`); one above ``latency_max_s`` (plus 2 ms) is outside what is certified: ERROR, log and
+        /diagnostics.
+        """
+        delay = self.delays[i].odometry(t, x[3:])
+        limit = self.contract.latency_max_s + 0.002
+        if delay is None or delay <= limit:
+            return
+        worst = max(d.max_s for d in self.delays)
+        self.get_logger().error(f'drone {i}: a command took effect {delay * 1e3:.1f} ms after it was published, more '
+                                f'than latency_max_s = {self.contract.latency_max_s * 1e3:.0f} ms: separation is not '
+                                f'certified for it (largest measured {worst * 1e3:.1f} ms)', throttle_duration_sec=2.0)
+        if time.monotonic() - self.delay_warned >= 1.0:
+            self.delay_warned = time.monotonic()
+            st = DiagnosticStatus(name='coordinator/latency', hardware_id='joint_mpc', level=DiagnosticStatus.ERROR,
+                                  message=f'measured command delay {delay * 1e3:.1f} ms > latency_max_s '
+                                          f'{self.contract.latency_max_s * 1e3:.0f} ms',
+                                  values=[KeyValue(key='drone', value=str(i)),
+                                          KeyValue(key='delay_ms', value=f'{delay * 1e3:.1f}'),
+                                          KeyValue(key='largest_ms', value=f'{worst * 1e3:.1f}')])
+            arr = DiagnosticArray(status=[st])
+            arr.header.stamp = ns_to_stamp(t)
+            self.diag_pub.publish(arr)
 
     def on_goal(self, i: int, g: np.ndarray, frame: str) -> None:
         """A goal [m] for drone i, taken when :class:`..core.goals.GoalsInForce` accepts it (else logged and
@@ -384,6 +413,9 @@ class Coordinator(GraphNode):
                 self.sent[i] = ([c for c in self.sent[i] if c[0] + len(c[1]) * c[2] > t_ns - 2 * NS_PER_S]
                                 + [(eff_ns, backup.copy(), self.dt_ns)])
                 self.cmd_plan_pubs[i].publish(input_plan_msg(eff_ns, backup, self.dt_ns, base_frame(i)))
+                if self.contract is not None:
+                    before = command_in_force(self.sent[i][:-1], eff_ns - 1)
+                    self.delays[i].publish(now_ns, before, res.u0[i])
             m = AccelStamped()
             m.header.stamp = stamp
             m.header.frame_id = WORLD_FRAME
@@ -428,6 +460,8 @@ class Coordinator(GraphNode):
                  'infeasible_streak': self.controller.infeasible_streak, 'late_ticks': self.late_ticks, 'published': published,
                  'deadline_skips': int(self.controller.counters['deadline']),
                  'stale': [int(i) for i in np.flatnonzero(stale)],
+                 'measured_delay_max_ms': (max(d.max_s for d in self.delays) * 1e3 if self.contract is not None
+                                           else None),
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))
         if heard(self.status_pub):
