@@ -10,6 +10,8 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_prefix
 
+from drone_density_ros.nodes.background import BackgroundNode
+
 _counter = itertools.count()
 
 
@@ -71,28 +73,12 @@ class Proc:
         return self.p.returncode
 
 
-class Probe:
+class Probe(BackgroundNode):
     """An rclpy node in the test process, spun in a background thread, collecting messages."""
 
     def __init__(self, name='probe', use_sim_time=False):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.parameter import Parameter
-
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, context=self.context,
-                                      parameter_overrides=[Parameter('use_sim_time', value=use_sim_time)])
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(name, use_sim_time)
         self.msgs = {}
-        self._stop = False
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while not self._stop and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
 
     def collect(self, msg_type, topic, qos=10):
         self.msgs[topic] = []
@@ -106,9 +92,3 @@ class Probe:
             time.sleep(0.05)
         return cond()
 
-    def close(self):
-        import rclpy
-        self._stop = True
-        self._thread.join(timeout=2.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)

@@ -38,6 +38,7 @@ from collections import Counter
 from pathlib import Path
 
 from ..core.config_checks import ConfigError
+from ..nodes.background import BackgroundNode
 from .common import EXIT_STATUS_HELP, OneLineParser, cli_main, dump_json
 
 REPO = Path(__file__).resolve().parents[2]
@@ -149,18 +150,10 @@ class Listener:
             'deadline_skips', 'infeasible_streak', 'stale', 'command_lead_s')
 
     def __init__(self, domain: int):
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.parameter import Parameter
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import String
 
-        self.context = rclpy.Context()
-        rclpy.init(args=[], context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node('bench_interop_listener', context=self.context,
-                                      parameter_overrides=[Parameter('use_sim_time', value=False)])
         history = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -169,17 +162,10 @@ class Listener:
         self.bad_stats = 0
         self.alerts: list[dict] = []
         self.lock = threading.Lock()
+        self.spinner = BackgroundNode('bench_interop_listener', domain_id=domain)
+        self.node = self.spinner.node
         self.node.create_subscription(String, '/coordinator/stats', self._on_stats, history)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, deep)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = False
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        while not self._stop and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.05)
 
     def _on_stats(self, msg) -> None:
         try:
@@ -200,11 +186,7 @@ class Listener:
 
     def close(self) -> None:
         """Stop spinning, destroy the node, shut the context down."""
-        import rclpy
-        self._stop = True
-        self._thread.join(timeout=2.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self.spinner.close()
 
 
 def _stop(proc: subprocess.Popen) -> int:
