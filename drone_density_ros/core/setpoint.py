@@ -62,13 +62,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .prediction import braking_plan, rollout
 from .domain import Box
+from .prediction import braking_plan, command_in_force, rollout
+from .problem import resolve_margins
 from .safety import SEPARATION_TOL_M, check_plan
 from .safety_filter import SafetyFilter
 
 __all__ = ['SetpointContract', 'hold_steps', 'failsafe_backup', 'switch_bounds', 'tube_radius_m', 'early_tube_m',
-           'SetpointFilter', 'setpoint_settings', 'schedule_errors', 'DelayEstimator']
+           'cruise_tube_m', 'SetpointFilter', 'setpoint_settings', 'schedule_errors', 'DelayEstimator']
 
 
 @dataclass(frozen=True)
@@ -126,6 +127,31 @@ def switch_bounds(du: np.ndarray, delta_s: np.ndarray, since_s: np.ndarray) -> t
     return dp, dv
 
 
+def _offsets(contract: SetpointContract, dt: float) -> tuple[int, float, float]:
+    """(n_h, delta [s], delta_f [s]): the hold, the switch offset bound, and the failsafe start's offset bound
+    delta + |T - n_h dt|.
+    """
+    n_hold = hold_steps(contract, dt)
+    delta = contract.switch_offset_max_s()
+    return n_hold, delta, delta + abs(contract.failsafe_timeout_s - n_hold * dt)
+
+
+def _switch(first_inputs, previous_inputs, state_error):
+    """(u_0 (N, 3), |u_0 - u_p| (N,), dP0 (N,), dV0 (N,)) of a tube's arguments (no state error: zeros)."""
+    u0 = np.asarray(first_inputs, float).reshape(-1, 3)
+    own = np.linalg.norm(u0 - np.asarray(previous_inputs, float).reshape(-1, 3), axis=1)
+    if state_error is None:
+        return u0, own, np.zeros(len(u0)), np.zeros(len(u0))
+    dp0, dv0 = (np.asarray(a, float).reshape(-1) for a in state_error)
+    return u0, own, dp0, dv0
+
+
+def cruise_tube_m(contract: SetpointContract, dt: float, v_max: float, u_max: float) -> float:
+    """The tube [m] of a cruise at v_max with no input and no state error: the room a plan should leave."""
+    z = np.zeros((1, 3))
+    return float(tube_radius_m(z, z, np.array([v_max]), contract, dt, v_max, u_max)[0])
+
+
 def tube_radius_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, onset_speed_mps: np.ndarray,
                   contract: SetpointContract, dt: float, v_max: float, u_max: float,
                   state_error: tuple[np.ndarray, np.ndarray] | None = None, at_s: np.ndarray | None = None) -> np.ndarray:
@@ -140,16 +166,10 @@ def tube_radius_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, onset_s
     motion can be braking (certificate moving, or a velocity error), else by |u_0|; the braking flow's
     Lipschitz constant is the largest speed it brakes from over u_max, min(v_max, |v_on| + dV) / u_max.
     """
-    u0 = np.asarray(first_inputs, float).reshape(-1, 3)
-    up = np.asarray(previous_inputs, float).reshape(-1, 3)
+    u0, own, dp0, dv0 = _switch(first_inputs, previous_inputs, state_error)
     v_on = np.asarray(onset_speed_mps, float).reshape(-1)
-    n_hold = hold_steps(contract, dt)
-    delta = contract.switch_offset_max_s()
-    delta_f = delta + abs(contract.failsafe_timeout_s - n_hold * dt)
+    n_hold, delta, delta_f = _offsets(contract, dt)
     t1 = n_hold * dt + delta_f                              # [s] after t_e
-    dp0, dv0 = (np.zeros(len(u0)), np.zeros(len(u0))) if state_error is None else \
-        (np.asarray(a, float).reshape(-1) for a in state_error)
-    own = np.linalg.norm(u0 - up, axis=1)
     dv_on = dv0 + own * delta                               # velocity error when the failsafe may start
     braking = (v_on > 0) | (dv_on > 0)
     onset = np.linalg.norm(u0, axis=1) + np.where(braking, u_max, 0.0)
@@ -174,16 +194,10 @@ def early_tube_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, contract
     over the whole step: it grows with t). A drone still at the wall or beside another at the start of a
     tick needs only this much more room during those steps.
     """
-    u0 = np.asarray(first_inputs, float).reshape(-1, 3)
-    up = np.asarray(previous_inputs, float).reshape(-1, 3)
-    n_hold = hold_steps(contract, dt)
-    delta = contract.switch_offset_max_s()
-    delta_f = delta + abs(contract.failsafe_timeout_s - n_hold * dt)
+    _, own, dp0, dv0 = _switch(first_inputs, previous_inputs, state_error)
+    n_hold, delta, delta_f = _offsets(contract, dt)
     n_early = max(0, math.floor((n_hold * dt - delta_f) / dt + 1e-9))
     t = dt * np.arange(1, n_early + 1)
-    dp0, dv0 = (np.zeros(len(u0)), np.zeros(len(u0))) if state_error is None else \
-        (np.asarray(a, float).reshape(-1) for a in state_error)
-    own = np.linalg.norm(u0 - up, axis=1)
     return own[:, None] * delta * (t[None, :] + 0.5 * delta) + dp0[:, None] + dv0[:, None] * t[None, :]
 
 
@@ -235,8 +249,7 @@ class SetpointFilter(SafetyFilter):
     def planning_tube_m(self) -> float:
         """The tube [m] of a cruise at v_max with no input (no state error): the room a plan should leave."""
         p = self.problem
-        u = np.zeros((1, 3))
-        return float(tube_radius_m(u, u, np.array([p.v_max]), self.contract, p.dt, p.v_max, p.u_max)[0])
+        return cruise_tube_m(self.contract, p.dt, p.v_max, p.u_max)
 
     def _certificate(self, first_inputs: np.ndarray, tick):
         """(backup, tube, check) of holding ``first_inputs`` (N, 3) then braking, from the tick's states.
@@ -366,15 +379,11 @@ class SetpointFilter(SafetyFilter):
 
 def setpoint_settings(scenario, contract: SetpointContract) -> dict:
     """MPC settings (for :func:`.controller.make_controller`) that drive setpoint drones: the ``setpoint`` filter,
-    and the planning margins grown by the tube of a cruise at v_max (:meth:`SetpointFilter.planning_tube_m`,
+    and the planning margins grown by the tube of a cruise at v_max (:func:`cruise_tube_m`,
     twice for a pair), so that plans leave the room their certificates need.
     """
-    from .problem import resolve_margins
-
     sep, air = resolve_margins(scenario.radii, scenario.v_max, scenario.u_max, scenario.dt, scenario.mpc)
-    z = np.zeros((1, 3))
-    room = float(tube_radius_m(z, z, np.array([scenario.v_max]), contract, scenario.dt, scenario.v_max,
-                               scenario.u_max)[0])
+    room = cruise_tube_m(contract, scenario.dt, scenario.v_max, scenario.u_max)
     return {'safety_filter': 'setpoint', 'separation_margin_m': sep + 2.0 * room, 'airspace_margin_m': air + room}
 
 
@@ -393,8 +402,6 @@ def schedule_errors(schedule: list, odom_ns: int, effective_ns: int, dt_ns: int,
     Returns (the input in force just before ``effective_ns`` or None when the drone would be braking,
     dP0 [m], dV0 [m/s]).
     """
-    from .prediction import command_in_force
-
     delta = delta_ns * 1e-9
     dp = dv = 0.0
     g = ((odom_ns - delta_ns) // dt_ns + 1) * dt_ns
@@ -454,8 +461,7 @@ class DelayEstimator:
             return None
         if max(np.linalg.norm(v1), np.linalg.norm(v)) >= 0.999 * self.v_max:
             return None
-        inside = pending
-        t_p, u_old, u_new = inside[0]
+        t_p, u_old, u_new = pending[0]
         d = u_old - u_new
         jump = float(np.linalg.norm(d))
         if jump < self.min_jump:

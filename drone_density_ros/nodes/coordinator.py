@@ -122,7 +122,6 @@ class Coordinator(GraphNode):
             self.delta_ns = s_to_ns(self.contract.switch_offset_max_s())
             self.delays = [DelayEstimator(sc.v_max) for _ in range(sc.n)]   # measured from the odometry
             self.delay_warned = 0.0
-        self.pending = None                                # setpoint: the one-shot timer of a tick's publication
         self.goals_in_force = GoalsInForce.for_scenario(sc)   # the goals the MPC steers to: checked as the monitor does
         self.goals = self.goals_in_force.goals                 # (N, 3) [m; world], changed in place
         self.states = [None] * self.n              # latest (stamp [ns], state) per drone
@@ -352,31 +351,33 @@ class Coordinator(GraphNode):
                                     'drones fly their last certificates', throttle_duration_sec=1.0)
             self._send(tick, res, stale, True, now_ns, quiet=True)
             return
-        if now_ns >= at_ns:
-            self._send(tick, res, stale, now_ns > at_ns + s_to_ns(self.contract.publish_jitter_s), now_ns)
-            return
+        by_ns = at_ns + s_to_ns(self.contract.publish_jitter_s)
 
-        def due():
-            self.pending.cancel()
-            self.destroy_timer(self.pending)
-            self.pending = None
+        def send():
             t = self.ros_now_ns()
-            self._send(tick, res, stale, t > at_ns + s_to_ns(self.contract.publish_jitter_s), t)
-        self.pending = self.create_timer((at_ns - now_ns) * 1e-9, due)
+            self._send(tick, res, stale, t > by_ns, t)
+        if now_ns >= at_ns:
+            send()
+        else:
+            self._once(at_ns - now_ns, send)
+
+    def _once(self, delay_ns: int, callback) -> None:
+        """Call ``callback`` once, ``delay_ns`` [ns of ROS time] from now (a timer that removes itself)."""
+        def fire():
+            timer.cancel()
+            self.destroy_timer(timer)
+            callback()
+        timer = self.create_timer(delay_ns * 1e-9, fire)
 
     def _align_timer(self) -> None:
         """Setpoint drones: start the control timer 2 ms after a point of the control grid, so that each tick runs
         right after its stamp k dt and its publication, L / 2 before k dt + lead, is still ahead (a timer started at
         any phase could run a tick up to a period after its stamp, past that time).
         """
-        wait_ns = self.dt_ns - self.ros_now_ns() % self.dt_ns + 2_000_000
-
         def start():
-            once.cancel()
-            self.destroy_timer(once)
             self.create_timer(self.dt, self.on_timer)
             self.on_timer()
-        once = self.create_timer(wait_ns * 1e-9, start)
+        self._once(self.dt_ns - self.ros_now_ns() % self.dt_ns + 2_000_000, start)
 
     def _setpoint_context(self, x: np.ndarray, eff_ns: int) -> None:
         """Setpoint drones: tell the safety filter the input each drone holds until t_e and the error bounds of the

@@ -362,14 +362,14 @@ class Monitor(GraphNode):
         old = stale_drones(np.array([s[0] for s in states], dtype=np.int64), self.stale_timeout_ns)
         stale = [i for i, s in enumerate(states) if old[i] or (i in self.missing and s[0] < t_ns)]
         out = {'t': t, 't_ns': int(t_ns), 'n_drones': self.n, 'stale': stale}
-        if set(stale) != self.stale:
-            if set(stale) - self.stale:
-                self.get_logger().error(f'drones {sorted(set(stale) - self.stale)}: odometry stale at t = {t:.2f} s '
-                                        f'(older than the newest by more than {self.stale_timeout_ns / 1e9:g} s, or no '
-                                        'longer waited for by the lock-step clock)')
-            if self.stale - set(stale):
-                self.get_logger().info(f'drones {sorted(self.stale - set(stale))}: odometry back at t = {t:.2f} s')
-            self.stale = set(stale)
+        gone, back = set(stale) - self.stale, self.stale - set(stale)
+        if gone:
+            self.get_logger().error(f'drones {sorted(gone)}: odometry stale at t = {t:.2f} s (older than the newest '
+                                    f'by more than {self.stale_timeout_ns / 1e9:g} s, or no longer waited for by the '
+                                    'lock-step clock)')
+        if back:
+            self.get_logger().info(f'drones {sorted(back)}: odometry back at t = {t:.2f} s')
+        self.stale = set(stale)
         if self.n > 1:
             i, j = np.triu_indices(self.n, 1)
             d = np.linalg.norm(p[i] - p[j], axis=1)
