@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from drone_density_ros.core.prediction import rollout
-from drone_density_ros.core.setpoint import (SetpointContract, early_tube_m, failsafe_backup, hold_steps,
-                                             tube_radius_m)
+from drone_density_ros.core.domain import Box
+from drone_density_ros.core.setpoint import (SetpointContract, airspace_margin_over_switch_times, early_tube_m,
+                                             failsafe_backup, hold_steps, tube_radius_m)
 
 V, U, DT = 2.5, 3.0, 0.1
 STEP = 5e-4
@@ -141,6 +142,47 @@ def test_worst_cases_come_close_to_the_bound_and_a_20_percent_smaller_tube_fails
             ratios.append(dev / e)
     assert max(ratios) <= 1.0 + 1e-6
     assert max(ratios) > 0.8, ratios
+
+
+def wall_cases(seed, n):
+    """A drone by the floor of [0, 5]^3 (clearance 0-5 cm): moving along it, toward it, away from it; inputs
+    along the wall, into it, out of it, and the largest jumps."""
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        p = np.concatenate([rng.uniform(1.5, 3.5, 2), [R + rng.uniform(0.0, 0.05)]])
+        along = np.concatenate([rng.normal(size=2), [0.0]])
+        along /= np.linalg.norm(along)
+        v = rng.uniform(0.0, 2.0) * along + [0.0, 0.0, [0.0, -0.3, 0.4][k % 3]]
+        u0 = [U * along, np.array([0, 0, -0.5]), np.array([0, 0, 1.0]), -U * along][k % 4]
+        up = [-U * along, np.zeros(3), U * along, limit(rng.normal(size=3) * U, U)][(k // 4) % 4]
+        for _ in range(20):                   # the held command within v_max
+            if np.linalg.norm(v + 0.3 * u0) <= V:
+                break
+            u0 = 0.5 * u0
+        yield np.concatenate([p, v]), up, u0
+
+
+R = 1.0
+
+
+def test_the_airspace_along_the_true_motion_is_a_lower_bound_for_every_switch_time():
+    """airspace_margin_over_switch_times (the airspace of the setpoint certificate) against the independent
+    simulation: for offsets across [-delta, delta] (the extremes and between the 5 ms samples), the true
+    clearance never goes below the margin it reports; and it is tight (within 2 cm in most cases), so a
+    drone by a wall that moves along it is not refused for an isotropic tube it does not need. (Without
+    the delays modelled, the same cases go up to 18 cm below the margin.)"""
+    c = SetpointContract()
+    delta = c.switch_offset_max_s()
+    box = Box((0.0, 0.0, 0.0), (5.0, 5.0, 5.0))
+    gaps = []
+    for x, up, u0 in wall_cases(0, 12):
+        bound = airspace_margin_over_switch_times(box, x[None], up[None], u0[None], np.array([R]), c, DT, V, U)[0]
+        true = min(float(np.min(np.minimum(q, 5.0 - q))) - R
+                   for eps in np.r_[np.linspace(-delta, delta, 8), 0.0012, -0.0037]
+                   for _, q in true_motion(x, up, u0, eps, c, 2.0))
+        assert true >= bound - 1e-9, (true, bound, x.tolist(), up.tolist(), u0.tolist())
+        gaps.append(true - bound)
+    assert np.mean(np.array(gaps) < 0.02) > 0.5, gaps
 
 
 def test_at_rest_without_a_command_the_tube_is_zero_and_the_contract_is_checked():

@@ -41,17 +41,21 @@ point of the true motion lies within
 of the certificate's motion at the same time: dP bounds it up to t_1 (every term grows with t),
 the Lipschitz step after; u_max dt^2 / 8 is the difference between the grid's last braking
 step (a reduced input over a whole period) and the true stop at full deceleration (largest
-when the speed left is u_max dt / 2). The certificate is checked with radii r_k + e_k
-(:func:`.safety.check_plan`: continuous time, the airspace with r_k + e_k, pairs at
-r_k + r_l + e_k + e_l); true centres within e_k of the checked ones then keep r_k + r_l and
-their balls of r_k the airspace. With the defaults (L = 50 ms, J = 10 ms, delta = 35 ms,
-T = 0.3 s = 3 dt), V = 2.5 m/s, U = 3 m/s^2 and a gentle cruise (|u_0| = 1 m/s^2, the inputs
-changing by 0.5 m/s^2 per period) e is about 0.15 m; a full-power input (|u_0| = U, changed
-by 2 U) about 0.35 m.
+when the speed left is u_max dt / 2). The certificate's pairs are checked at r_k + r_l + e_k + e_l
+(:func:`.safety.check_plan`, continuous time); true centres within e_k of the checked ones then keep
+r_k + r_l. The airspace is checked on the true motion itself, which for one drone is a curve in the
+single offset eps, followed at offsets 5 ms apart with the same bound over the 2.5 ms between them
+(:func:`airspace_margin_over_switch_times`): the isotropic e_k would push a drone that moves along a
+wall into it, so a drone that starts at the wall could not be certified at all.
 
-Where the guarantee ends: a delay above L, a publication later than J (withheld: the drone
-holds the previous certified command, whose certificate holds), a drone that does not brake
-within its failsafe, odometry whose stamp is not the time of its state.
+With the defaults (L = 50 ms, J = 10 ms, delta = 35 ms, T = 0.3 s = 3 dt), V = 2.5 m/s, U = 3 m/s^2
+and a gentle cruise (|u_0| = 1 m/s^2, the inputs changing by 0.5 m/s^2 per period) e is about 0.15
+m; a full-power input (|u_0| = U, changed by 2 U) about 0.35 m.
+
+Where the guarantee ends: a delay above L, a publication later than J (withheld: the drone holds the
+previous certified command, whose certificate holds), a drone that does not brake within its
+failsafe (more than ``failsafe_slop_s`` after T from the last command's receipt), odometry whose
+stamp is not the time of its state.
 """
 
 from __future__ import annotations
@@ -69,6 +73,7 @@ from .safety import SEPARATION_TOL_M, check_plan
 from .safety_filter import SafetyFilter
 
 __all__ = ['SetpointContract', 'hold_steps', 'failsafe_backup', 'switch_bounds', 'tube_radius_m', 'early_tube_m',
+           'airspace_margin_over_switch_times', 'SWITCH_SAMPLE_SPACING_S',
            'cruise_tube_m', 'SetpointFilter', 'setpoint_settings', 'schedule_errors', 'DelayEstimator']
 
 
@@ -82,9 +87,12 @@ class SetpointContract:
     """The drone brakes to rest after this long without a command [s]."""
     publish_jitter_s: float = 0.01
     """The coordinator's own bound on publishing late [s] (a later tick is withheld)."""
+    failsafe_slop_s: float = 0.002
+    """How much later than T after the last command's receipt the failsafe may begin [s] (the drone's loop
+    period: a 500 Hz loop checks its timeout every 2 ms)."""
 
     def __post_init__(self):
-        for name in ('latency_max_s', 'failsafe_timeout_s', 'publish_jitter_s'):
+        for name in ('latency_max_s', 'failsafe_timeout_s', 'publish_jitter_s', 'failsafe_slop_s'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f'{name}: must be a finite number >= 0 [s], got {value!r}')
@@ -166,16 +174,9 @@ def tube_radius_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, onset_s
     motion can be braking (certificate moving, or a velocity error), else by |u_0|; the braking flow's
     Lipschitz constant is the largest speed it brakes from over u_max, min(v_max, |v_on| + dV) / u_max.
     """
-    u0, own, dp0, dv0 = _switch(first_inputs, previous_inputs, state_error)
-    v_on = np.asarray(onset_speed_mps, float).reshape(-1)
     n_hold, delta, delta_f = _offsets(contract, dt)
-    t1 = n_hold * dt + delta_f                              # [s] after t_e
-    dv_on = dv0 + own * delta                               # velocity error when the failsafe may start
-    braking = (v_on > 0) | (dv_on > 0)
-    onset = np.linalg.norm(u0, axis=1) + np.where(braking, u_max, 0.0)
-    dp, dv = switch_bounds(np.stack([own, onset], axis=1), np.array([delta, delta_f]), np.array([t1, delta_f]))
-    dp, dv = dp + dp0 + dv0 * t1, dv + dv0
-    lipschitz = np.minimum(v_max, v_on + dv) / u_max
+    dp, dv, lipschitz, braking = _deviation(first_inputs, previous_inputs, onset_speed_mps, state_error,
+                                            n_hold * dt, delta, delta_f, v_max, u_max)
     grid = np.where(braking, u_max * dt * dt / 8.0, 0.0)
     if at_s is None:
         return dp + lipschitz * dv + grid
@@ -184,6 +185,78 @@ def tube_radius_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, onset_s
     # the latest) plus the braking flow's velocity sensitivity min(tau, |v| / u_max) after tau of braking.
     since = np.maximum(np.asarray(at_s, float) - (n_hold * dt - delta_f), 0.0)
     return dp[:, None] + np.minimum(since[None, :], lipschitz[:, None]) * dv[:, None] + grid[:, None]
+
+
+def _deviation(first_inputs, previous_inputs, onset_speed_mps, state_error, hold_s: float, delta: float,
+               delta_f: float, v_max: float, u_max: float):
+    """(dP [m], dV [m/s] at t_1, the braking flow's Lipschitz constant [s], braking (N,) bool) of two motions whose
+    switch to ``first_inputs`` differs by at most ``delta`` [s] and whose failsafe starts (``hold_s`` after the
+    switch) by at most ``delta_f`` [s] (the derivation of the module docstring; t_1 = hold_s + delta_f).
+    """
+    u0, own, dp0, dv0 = _switch(first_inputs, previous_inputs, state_error)
+    v_on = np.asarray(onset_speed_mps, float).reshape(-1)
+    t1 = hold_s + delta_f                                   # [s] after t_e
+    dv_on = dv0 + own * delta                               # velocity error when the failsafe may start
+    braking = (v_on > 0) | (dv_on > 0)
+    onset = np.linalg.norm(u0, axis=1) + np.where(braking, u_max, 0.0)
+    dp, dv = switch_bounds(np.stack([own, onset], axis=1), np.array([delta, delta_f]), np.array([t1, delta_f]))
+    dp, dv = dp + dp0 + dv0 * t1, dv + dv0
+    return dp, dv, np.minimum(v_max, v_on + dv) / u_max, braking
+
+
+SWITCH_SAMPLE_SPACING_S = 0.005
+"""Spacing [s] of the switch offsets at which :func:`airspace_margin_over_switch_times` follows the true motion."""
+
+
+def airspace_margin_over_switch_times(domain, states: np.ndarray, previous_inputs: np.ndarray,
+                                      first_inputs: np.ndarray, radii: np.ndarray, contract: SetpointContract,
+                                      dt: float, v_max: float, u_max: float,
+                                      state_error: tuple[np.ndarray, np.ndarray] | None = None,
+                                      spacing_s: float = SWITCH_SAMPLE_SPACING_S) -> np.ndarray:
+    """Least clearance margin [m] (N,) of a setpoint drone's true motion, over every switch time, to rest.
+
+    The drone is at ``states`` (N, 6) [m, m/s; world] at t_e holding ``previous_inputs`` (N, 3); the
+    command ``first_inputs`` (N, 3) [m/s^2] takes effect at t_e + eps, |eps| <= delta, and is the last:
+    held for T (the failsafe timeout, which runs from the command's receipt), then full braking u_max
+    along the velocity until exactly at rest. The motion is one curve per eps; it is followed exactly
+    (continuous time: constant acceleration on each piece, :meth:`.domain.Domain.clearance_over_step`)
+    for K offsets eps_j spaced 2 delta / K <= ``spacing_s`` apart (the midpoints of K equal intervals), so
+    every eps is within h = delta / K of one. Between them the bound of the module docstring applies with
+    delta replaced by h (the switch and the failsafe start move with eps; the failsafe may begin up to
+    ``failsafe_slop_s`` later still): that, and the state error, :func:`_deviation` with (h, h + slop), is
+    added to the radii. Unlike the isotropic tube this keeps the
+    direction of the uncertainty: a drone by a wall moving along it is not pushed into it by a delay.
+    Frozen or resting drones with no command change have no uncertainty, and get their plain clearance.
+    """
+    x = np.asarray(states, float).reshape(-1, 6)
+    up = np.asarray(previous_inputs, float).reshape(-1, 3)
+    u0 = np.asarray(first_inputs, float).reshape(-1, 3)
+    hold = contract.failsafe_timeout_s
+    delta = contract.switch_offset_max_s()
+    k = max(1, math.ceil(2.0 * delta / spacing_s - 1e-9))
+    h = delta / k
+    eps_all = -delta + (2.0 * np.arange(k) + 1.0) * h if delta > 0 else np.zeros(1)
+    onset = np.linalg.norm(x[:, 3:] + hold * u0, axis=1)
+    dp, dv, lipschitz, _ = _deviation(u0, up, onset, state_error, hold, h, h + contract.failsafe_slop_s, v_max, u_max)
+    room = np.asarray(radii, float).reshape(-1) + dp + lipschitz * dv
+    worst = np.full(len(x), np.inf)
+    for eps in eps_all:
+        pieces = []
+        p, v = x[:, :3], x[:, 3:]
+        if eps > 0:                                        # u_p until the switch
+            pieces.append((p, v, up, eps))
+            p, v = p + v * eps + 0.5 * up * eps * eps, v + up * eps
+        elif eps < 0:                                      # switched before t_e: start there
+            p, v = p + v * eps + 0.5 * up * eps * eps, v + up * eps
+        pieces.append((p, v, u0, hold))
+        p, v = p + v * hold + 0.5 * u0 * hold * hold, v + u0 * hold
+        speed = np.linalg.norm(v, axis=1, keepdims=True)
+        stop = speed / u_max                               # [s] to rest, straight along v at u_max
+        brake = -u_max * v / np.maximum(speed, 1e-300)
+        pieces.append((p, v * stop, brake * stop * stop, 1.0))      # time scaled to [0, 1]
+        for p0, v0, a, tau in pieces:
+            worst = np.minimum(worst, domain.clearance_over_step(p0, v0, a, tau) - room)
+    return worst
 
 
 def early_tube_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, contract: SetpointContract, dt: float,
@@ -202,7 +275,7 @@ def early_tube_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, contract
 
 
 _UNBOUNDED = Box((-1e9, -1e9, -1e9), (1e9, 1e9, 1e9))
-"""No airspace: the early stages check separation only (their airspace is :meth:`SetpointFilter._early_airspace`)."""
+"""No airspace: the tube's stages check separation only (the airspace: :func:`airspace_margin_over_switch_times`)."""
 
 
 class SetpointFilter(SafetyFilter):
@@ -255,8 +328,10 @@ class SetpointFilter(SafetyFilter):
         """(backup, tube, check) of holding ``first_inputs`` (N, 3) then braking, from the tick's states.
 
         The check is :func:`.safety.check_plan` of the backup with the true radii (its trajectory and
-        minima, what is reported), ``ok`` only when the growing tube holds too: the steps before the
-        failsafe can start with radii r_k + e_k(h dt) (:func:`early_tube_m`), the rest with r_k + e_k.
+        minima, what is reported), ``ok`` only when the growing tube holds too for the separation (the
+        steps before the failsafe can start with radii r_k + e_k(h dt), :func:`early_tube_m`, the rest with
+        the bound at each step's end, growing to r_k + e_k) and the true motion keeps the airspace for
+        every switch time (:func:`airspace_margin_over_switch_times`).
         """
         p = self.problem
         u0 = tick.freeze(np.asarray(first_inputs, float)[:, None, :])[:, 0]
@@ -283,42 +358,14 @@ class SetpointFilter(SafetyFilter):
             if not ok:
                 break
             need = None if tick.relaxed_need is None else tick.relaxed_need + self._pair_sum(e)
-            domain = p.domain if start >= n_early else _UNBOUNDED      # the early airspace: below, exactly
-            ok = check_plan(traj[:, start], backup[:, start:end], p.radii + e, domain, p.v_max, p.u_max, p.dt,
+            ok = check_plan(traj[:, start], backup[:, start:end], p.radii + e, _UNBOUNDED, p.v_max, p.u_max, p.dt,
                             need=need).ok
-        if ok and n_early:
-            ok = self._early_airspace(tick.states, u0, n_early) >= -SEPARATION_TOL_M
+        if ok:
+            clear = airspace_margin_over_switch_times(p.domain, tick.states, self.previous, u0, p.radii, self.contract,
+                                                      p.dt, p.v_max, p.u_max, self.state_error)
+            clear[tick.frozen] = np.inf                    # not commanded: held where they are (the base check)
+            ok = float(clear.min(initial=np.inf)) >= -SEPARATION_TOL_M
         return backup, tube, dataclasses.replace(base, ok=ok)
-
-    def _early_airspace(self, x: np.ndarray, u0: np.ndarray, n_early: int) -> float:
-        """Least clearance margin [m] over the steps before the failsafe can start, over every switch time.
-
-        Until the failsafe, only the switch from the previous input u_p to u_0, at t_e + eps with
-        |eps| <= delta, moves the drone off its grid motion: its position at t is p_lo(t) + (u_0 - u_p) phi(eps)
-        with phi monotone in eps, a point of the segment between the two extreme switches' positions; the
-        clearance of a convex airspace is concave, so its least value over the segment is at an end. Both
-        ends are checked exactly in continuous time (the early switch: u_0 from t_e - delta; the late one:
-        u_p until t_e + delta), with radii r_k + dP0 + dV0 t (the state error, isotropic).
-        """
-        p = self.problem
-        delta = self.contract.switch_offset_max_s()
-        up = self.previous
-        dp0, dv0 = (np.zeros(p.n), np.zeros(p.n)) if self.state_error is None else self.state_error
-        r = p.radii + dp0 + dv0 * (n_early * p.dt + delta)
-        hold = np.repeat(u0[:, None, :], n_early, axis=1)
-        soon = x.copy()                                    # switched delta early: u_0 over [t_e - delta, t_e]
-        soon[:, :3] += 0.5 * (u0 - up) * delta * delta
-        soon[:, 3:] += (u0 - up) * delta
-        late = x.copy()                                    # switched delta late: u_p over [t_e, t_e + delta]
-        first = p.domain.clearance_over_step(x[:, :3], x[:, 3:], up, delta)
-        late[:, :3] += x[:, 3:] * delta + 0.5 * up * delta * delta
-        late[:, 3:] += up * delta
-        worst = float((first - r).min())
-        for start in (soon, late):
-            traj = rollout(start, hold, p.dt)
-            clear = p.domain.clearance_over_step(traj[:, :-1, :3], traj[:, :-1, 3:], hold, p.dt) - r[:, None]
-            worst = min(worst, float(clear.min()))
-        return worst
 
     def _pair_sum(self, tube: np.ndarray) -> np.ndarray:
         i, j = self.pairs.index[:, 0], self.pairs.index[:, 1]
@@ -377,14 +424,27 @@ class SetpointFilter(SafetyFilter):
         return (self.backup if self.backup is not None else applied).copy()
 
 
+PLANNING_ROOM_PAIR = 1.0
+"""Cruise tubes (:func:`cruise_tube_m`) a plan keeps between two drones beyond r_k + r_l and the continuous-time
+margin. The certificates need e_k + e_l (two tubes) for a pair at full speed; planning with two makes the
+antipodal swaps deadlock (headless, the default N = 6 and paper_cube5_faces_n6 sat still for 60 s), with one
+they arrive and the certificate's smaller variants, or the previous command, cover the rest."""
+
+PLANNING_ROOM_AIRSPACE = 0.1
+"""Cruise tubes a plan keeps from the airspace's boundary beyond the continuous-time margin: the airspace is
+certified on the true motion (:func:`airspace_margin_over_switch_times`), which needs little room along a wall;
+a tenth of a tube halved the fallbacks of the default N = 6 against none (15 against 29, headless)."""
+
+
 def setpoint_settings(scenario, contract: SetpointContract) -> dict:
     """MPC settings (for :func:`.controller.make_controller`) that drive setpoint drones: the ``setpoint`` filter,
-    and the planning margins grown by the tube of a cruise at v_max (:func:`cruise_tube_m`,
-    twice for a pair), so that plans leave the room their certificates need.
+    and the planning margins grown by :data:`PLANNING_ROOM_PAIR` and :data:`PLANNING_ROOM_AIRSPACE` cruise tubes
+    (:func:`cruise_tube_m`), so that plans leave room for their certificates.
     """
     sep, air = resolve_margins(scenario.radii, scenario.v_max, scenario.u_max, scenario.dt, scenario.mpc)
     room = cruise_tube_m(contract, scenario.dt, scenario.v_max, scenario.u_max)
-    return {'safety_filter': 'setpoint', 'separation_margin_m': sep + 2.0 * room, 'airspace_margin_m': air + room}
+    return {'safety_filter': 'setpoint', 'separation_margin_m': sep + PLANNING_ROOM_PAIR * room,
+            'airspace_margin_m': air + PLANNING_ROOM_AIRSPACE * room}
 
 
 def schedule_errors(schedule: list, odom_ns: int, effective_ns: int, dt_ns: int, delta_ns: int,
