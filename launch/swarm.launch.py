@@ -29,7 +29,7 @@ def _graph(context):
     path = os.path.abspath(arg('scenario'))
     options = GraphOptions(clock=arg('clock'), rate=float(arg('rate')), odom_rate_hz=float(arg('odom_rate')) or None,
                            solver=arg('solver') or None, record=arg('record').lower() in ('1', 'true', 'yes'),
-                           output_dir=arg('out'))
+                           output_dir=arg('out'), drones=arg('drones'))
     spec = graph_spec(path, load_scenario(path), options)
     return [Node(package=PACKAGE, executable=s.executable, name=s.name, namespace=s.namespace.lstrip('/') or None,
                  parameters=[dict(s.parameters)], remappings=list(s.remappings))
@@ -47,5 +47,7 @@ def generate_launch_description():
         DeclareLaunchArgument('solver', default_value='', description="override the scenario's MPC back-end (fast, exact)"),
         DeclareLaunchArgument('record', default_value='true', description='start the MCAP recorder'),
         DeclareLaunchArgument('out', default_value='runs', description='recorder output folder (the bag is OUT/bag)'),
+        DeclareLaunchArgument('drones', default_value='plan', description='how the drones take commands: plan or '
+                              'setpoint (real time only)'),
         OpaqueFunction(function=_graph),
     ])

@@ -14,15 +14,18 @@ SCENARIO = str(CONFIG / 'paper_cube5_n4.yaml')
 
 
 def old_swarm_specs(sc, clock='lockstep', rate=1.0, odom_rate=None, solver=None, record=False, out='/out'):
-    """What swarm brought up before nodes.graph (swarm.node_specs plus run_swarm's additions), names made relative."""
+    """What swarm brought up before nodes.graph (swarm.node_specs plus run_swarm's additions), names made relative;
+    since the two drone contracts, each drone_sim's contract and the coordinator told it (plan)."""
     lock = clock == 'lockstep'
     physics_dt = sc.dt if (lock or not odom_rate) else 1.0 / odom_rate
     common = {'scenario': SCENARIO, 'use_sim_time': True}
     specs = [{'exe': 'drone_sim', 'name': 'drone_sim', 'ns': f'/drone_{i}',
-              'params': {**common, 'drone_id': i, 'lockstep': lock, 'physics_dt': physics_dt, 'control_dt': sc.dt}}
+              'params': {**common, 'contract': 'plan', 'drone_id': i, 'lockstep': lock, 'physics_dt': physics_dt,
+                         'control_dt': sc.dt}}
              for i in range(sc.n)]
     extra = {'solver': solver} if solver else {}
-    specs.append({'exe': 'coordinator', 'name': 'coordinator', 'ns': '/', 'params': {**common, **extra, 'lockstep': lock}})
+    specs.append({'exe': 'coordinator', 'name': 'coordinator', 'ns': '/',
+                  'params': {**common, **extra, 'lockstep': lock, 'drone_contract': 'plan'}})
     specs.append({'exe': 'monitor', 'name': 'monitor', 'ns': '/',
                   'params': {**common, **extra, 'lockstep': lock, 'history_qos': True}})
     rec = int(record)

@@ -81,7 +81,8 @@ def test_drones_and_coordinator_on_the_wall_clock_reach_the_goals_with_every_sta
     wall = ['-p', 'use_sim_time:=false']
     procs = [Proc([exe('drone_sim'), '--ros-args', '-r', f'__ns:=/drone_{i}', '-p', f'drone_id:={i}', '-p', f'scenario:={path}',
                    *wall], env) for i in range(sc.n)]
-    procs.append(Proc([exe('coordinator'), '--ros-args', '-p', f'scenario:={path}', *wall], env))
+    procs.append(Proc([exe('coordinator'), '--ros-args', '-p', f'scenario:={path}', '-p', 'drone_contract:=plan', *wall],
+                      env))                                     # drone_sim follows plans: it says so
     probe = Probe('wall_clock_probe')
     for i in range(sc.n):
         probe.collect(Odometry, f'/drone_{i}/odom', RELIABLE)

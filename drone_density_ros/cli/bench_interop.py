@@ -147,7 +147,7 @@ class Listener:
     """The benchmark's rclpy node in the run's domain: ``/coordinator/stats`` and coordinator ``/diagnostics``."""
 
     KEEP = ('tick', 't', 'status', 'fallback', 'verified', 'published', 'late_ticks', 'solve_time_ms', 'fallbacks_total',
-            'deadline_skips', 'infeasible_streak', 'stale', 'command_lead_s')
+            'deadline_skips', 'infeasible_streak', 'stale', 'command_lead_s', 'overloaded')
 
     def __init__(self, domain: int):
         from diagnostic_msgs.msg import DiagnosticArray
@@ -293,7 +293,8 @@ def run_once(scenario: Path, fleet: Path, index: int, out: Path, *, domain: int,
                   'late_ticks': max((s.get('late_ticks') or 0 for s in stats), default=0),
                   'status': dict(Counter(str(s.get('status')) for s in stats)),
                   'solve_ms_max': max((s.get('solve_time_ms') or 0.0 for s in stats), default=None),
-                  'command_lead_s': stats[-1].get('command_lead_s') if stats else None},
+                  'command_lead_s': stats[-1].get('command_lead_s') if stats else None,
+                  'overloaded': sum(1 for s in stats if s.get('overloaded'))},
         'diagnostics_alerts': {'count': len(alerts), 'by': dict(Counter(f"{a['name']} {a['level']}" for a in alerts)),
                                'first': alerts[:5]},
         'log_alerts': {'count': len(alerts_log), 'first': alerts_log[:10]},
@@ -316,7 +317,7 @@ def run_line(r: dict) -> str:
             f"min margin {margin}, ticks published {t['published']}/{t['total']}, {t['withheld']} withheld, "
             f"{t['unverified']} unverified, {t['fallback']} fallbacks; coordinator warnings {r['log_alerts']['count']} "
             f"(log) {r['diagnostics_alerts']['count']} (diagnostics); drone failsafes {tot.get('failsafe_activations', 'n/a')}, "
-            f"accel clamps {tot.get('accel_clamps', 'n/a')}; stop: {r['stop']}")
+            f"accel clamps {tot.get('accel_clamps', 'n/a')}; said overloaded in {t['overloaded']} ticks; stop: {r['stop']}")
 
 
 def summarise(runs: list[dict]) -> dict:
@@ -330,7 +331,8 @@ def summarise(runs: list[dict]) -> dict:
             'arrival_s_median': arrivals[len(arrivals) // 2] if arrivals else None,
             'log_alerts': sum(r['log_alerts']['count'] for r in runs),
             'diagnostics_alerts': sum(r['diagnostics_alerts']['count'] for r in runs),
-            'withheld_ticks': sum(r['ticks']['withheld'] for r in runs)}
+            'withheld_ticks': sum(r['ticks']['withheld'] for r in runs),
+            'runs_overloaded': sum(1 for r in runs if r['ticks']['overloaded'])}
 
 
 def _load() -> str:
@@ -394,7 +396,7 @@ def main(argv) -> int:
               + f", {s['violations']} runs with margin < {VIOLATION_M:g} m, median arrival "
               + ('n/a' if arrival is None else f'{arrival:.2f} s')
               + f", {s['withheld_ticks']} ticks withheld, coordinator warnings {s['log_alerts']} (log) "
-                f"{s['diagnostics_alerts']} (diagnostics)"
+                f"{s['diagnostics_alerts']} (diagnostics), said overloaded in {s['runs_overloaded']} runs"
               + (f", {s['no_report']} runs without a report" if s['no_report'] else ''), flush=True)
     load = _load()
     print(f'interop: {load}', flush=True)

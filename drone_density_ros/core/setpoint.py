@@ -74,7 +74,7 @@ from .safety_filter import SafetyFilter
 
 __all__ = ['SetpointContract', 'hold_steps', 'failsafe_backup', 'switch_bounds', 'tube_radius_m', 'early_tube_m',
            'airspace_margin_over_switch_times', 'SWITCH_SAMPLE_SPACING_S',
-           'cruise_tube_m', 'SetpointFilter', 'setpoint_settings', 'schedule_errors', 'DelayEstimator']
+           'cruise_tube_m', 'SetpointFilter', 'setpoint_settings', 'schedule_errors', 'DelayEstimator', 'SetpointReceiver']
 
 
 @dataclass(frozen=True)
@@ -235,28 +235,22 @@ def airspace_margin_over_switch_times(domain, states: np.ndarray, previous_input
     delta = contract.switch_offset_max_s()
     k = max(1, math.ceil(2.0 * delta / spacing_s - 1e-9))
     h = delta / k
-    eps_all = -delta + (2.0 * np.arange(k) + 1.0) * h if delta > 0 else np.zeros(1)
+    eps = (-delta + (2.0 * np.arange(k) + 1.0) * h if delta > 0 else np.zeros(1))[:, None, None]   # (K, 1, 1) [s]
     onset = np.linalg.norm(x[:, 3:] + hold * u0, axis=1)
     dp, dv, lipschitz, _ = _deviation(u0, up, onset, state_error, hold, h, h + contract.failsafe_slop_s, v_max, u_max)
     room = np.asarray(radii, float).reshape(-1) + dp + lipschitz * dv
-    worst = np.full(len(x), np.inf)
-    for eps in eps_all:
-        pieces = []
-        p, v = x[:, :3], x[:, 3:]
-        if eps > 0:                                        # u_p until the switch
-            pieces.append((p, v, up, eps))
-            p, v = p + v * eps + 0.5 * up * eps * eps, v + up * eps
-        elif eps < 0:                                      # switched before t_e: start there
-            p, v = p + v * eps + 0.5 * up * eps * eps, v + up * eps
-        pieces.append((p, v, u0, hold))
-        p, v = p + v * hold + 0.5 * u0 * hold * hold, v + u0 * hold
-        speed = np.linalg.norm(v, axis=1, keepdims=True)
-        stop = speed / u_max                               # [s] to rest, straight along v at u_max
-        brake = -u_max * v / np.maximum(speed, 1e-300)
-        pieces.append((p, v * stop, brake * stop * stop, 1.0))      # time scaled to [0, 1]
-        for p0, v0, a, tau in pieces:
-            worst = np.minimum(worst, domain.clearance_over_step(p0, v0, a, tau) - room)
-    return worst
+    # every piece as p0 + v0 s + a s^2 / 2 over s in [0, 1] (time scaled by its duration), all offsets at once
+    late = np.maximum(eps, 0.0)                          # u_p until a late switch
+    p, v = x[:, :3], x[:, 3:]
+    first = domain.clearance_over_step(np.broadcast_to(p, (len(eps),) + p.shape), v * late, up * late * late, 1.0)
+    p = p + v * eps + 0.5 * up * eps * eps               # the state at the switch, t_e + eps (before t_e if early)
+    v = v + up * eps
+    held = domain.clearance_over_step(p, v, np.broadcast_to(u0, p.shape), hold)
+    p, v = p + v * hold + 0.5 * u0 * hold * hold, v + u0 * hold
+    speed = np.linalg.norm(v, axis=-1, keepdims=True)
+    stop = speed / u_max                                 # [s] to rest, straight along v at u_max
+    brake = domain.clearance_over_step(p, v * stop, -u_max * v / np.maximum(speed, 1e-300) * stop * stop, 1.0)
+    return (np.minimum(np.minimum(first, held), brake) - room).min(axis=0)
 
 
 def early_tube_m(first_inputs: np.ndarray, previous_inputs: np.ndarray, contract: SetpointContract, dt: float,
@@ -424,11 +418,12 @@ class SetpointFilter(SafetyFilter):
         return (self.backup if self.backup is not None else applied).copy()
 
 
-PLANNING_ROOM_PAIR = 1.0
+PLANNING_ROOM_PAIR = 2.0
 """Cruise tubes (:func:`cruise_tube_m`) a plan keeps between two drones beyond r_k + r_l and the continuous-time
-margin. The certificates need e_k + e_l (two tubes) for a pair at full speed; planning with two makes the
-antipodal swaps deadlock (headless, the default N = 6 and paper_cube5_faces_n6 sat still for 60 s), with one
-they arrive and the certificate's smaller variants, or the previous command, cover the rest."""
+margin: e_k + e_l, what the certificates of a pair at full speed need. Measured over DDS (bench_graph --only
+interop, delays in [0, 50] ms): paper_cube5_n4 arrives in 10 of 10 runs with two (median 17.5 s) and with one
+(median about 30 s, more fallbacks); the default N = 6 swap arrives in 0 of 3 runs with two and 1 of 6 with one
+(60 s each, all separated): the short horizon jams there under either (issue 17's coordination is the cure)."""
 
 PLANNING_ROOM_AIRSPACE = 0.1
 """Cruise tubes a plan keeps from the airspace's boundary beyond the continuous-time margin: the airspace is
@@ -537,3 +532,37 @@ class DelayEstimator:
         self.max_s = max(self.max_s, delay)
         self.count += 1
         return delay
+
+
+class SetpointReceiver:
+    """What a setpoint drone does with its commands (the contract of the module docstring), for simulators.
+
+    :meth:`receive` takes a command when it is applied (its receipt plus any delay) [ns]; :meth:`input_at`
+    says what the drone does at a time: the latest applied input, held until ``failsafe_timeout_ns`` after
+    it was applied, then None (the failsafe: full braking along the velocity until rest). Before its first
+    command the drone is in its failsafe too (at rest it stays there). Times are integer nanoseconds.
+    """
+
+    def __init__(self, failsafe_timeout_ns: int):
+        self.failsafe_timeout_ns = int(failsafe_timeout_ns)
+        self.pending: list[tuple[int, np.ndarray]] = []     # (applied at [ns], input), in order of application
+        self.held: np.ndarray | None = None
+        self.since_ns: int | None = None                    # when the held input was applied [ns]
+        self.failsafes = 0
+
+    def receive(self, apply_ns: int, inputs: np.ndarray) -> None:
+        """A command (3,) [m/s^2] that takes effect at ``apply_ns`` [ns] (its receipt, plus the drone's delay)."""
+        self.pending.append((int(apply_ns), np.asarray(inputs, float).reshape(3).copy()))
+        self.pending.sort(key=lambda c: c[0])
+
+    def input_at(self, t_ns: int) -> np.ndarray | None:
+        """The input [m/s^2] the drone holds at ``t_ns`` [ns], or None when it brakes (failsafe, or never commanded)."""
+        while self.pending and self.pending[0][0] <= t_ns:
+            self.since_ns, self.held = self.pending.pop(0)
+        if self.held is None:
+            return None
+        if t_ns - self.since_ns >= self.failsafe_timeout_ns:
+            self.held = None
+            self.failsafes += 1
+            return None
+        return self.held

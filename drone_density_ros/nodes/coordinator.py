@@ -44,6 +44,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..core.metrics import stale_drones
 from ..core.controller import FALLBACKS, make_controller
 from ..core.goals import GoalsInForce
+from ..core.load import LoadMonitor
 from ..core.prediction import NS_PER_S, braking_inputs, command_in_force, propagate
 from ..core.setpoint import DelayEstimator, SetpointContract, schedule_errors, setpoint_settings
 from ..core.timing import ClockEstimate, CommandTiming, Tick, ns_to_s, s_to_ns, whole_periods
@@ -67,10 +68,12 @@ PARAMS = SWARM_PARAMS + [
           'the state predicted for then (-1 = two control periods: one to solve, one to deliver)', -1.0, 10.0),
     Param('max_command_lead_s', -1.0, 'real time: when drones report commands that reached them late, the lead grows by '
           'one period up to this [s] (-1 = five control periods)', -1.0, 10.0),
-    Param('drone_contract', 'plan', "what the drones do with commands (README, Connect your own drones): 'plan' (apply "
+    Param('drone_contract', 'auto', "what the drones do with commands (README, Connect your own drones): 'plan' (apply "
           "each at its stamp, follow cmd_plan, brake when none is in force: drone_sim) or 'setpoint' (apply the latest "
           'cmd_accel on receipt, late by up to latency_max_s, brake to rest after failsafe_timeout_s without one: '
-          'autopilots; real time only; core/setpoint.py)', choices=('plan', 'setpoint')),
+          "autopilots; real time only; core/setpoint.py; plan-following drones are safe under it too); 'auto' "
+          '(default): setpoint in real time, plan in lock-step (lock-step drones step on the command for their time)',
+          choices=('auto', 'plan', 'setpoint')),
     Param('latency_max_s', 0.05, "setpoint drones: longest delay from a command's publication to its application [s]",
           0.0, 1.0),
     Param('failsafe_timeout_s', 0.3, 'setpoint drones: they brake to rest after this long without a command [s]',
@@ -93,6 +96,8 @@ class Coordinator(GraphNode):
         self.lockstep = bool(p['lockstep'])
         self.stale_timeout_ns = s_to_ns(p['stale_timeout_s'])
         self.contract = None                          # setpoint drones: their contract (core/setpoint.py)
+        if p['drone_contract'] == 'auto':
+            p['drone_contract'] = 'plan' if self.lockstep else 'setpoint'
         if p['drone_contract'] == 'setpoint':
             if self.lockstep:
                 raise ParameterError("parameter 'drone_contract' = setpoint: real time only (lock-step drones step on "
@@ -114,6 +119,8 @@ class Coordinator(GraphNode):
         self.dt_ns = self.timing.dt_ns                        # the control grid [ns]
         self.sent: list[list] = [[] for _ in range(sc.n)]   # (t_effective [ns], inputs (K, 3), dt [ns]) per drone
         self.late_ticks = 0
+        self.load = None if self.lockstep else LoadMonitor(self.dt)   # real time: is this node keeping up? (core/load.py)
+        self.deadlines_seen = 0
         if self.contract is None:
             self.controller = make_controller(sc)
         else:
@@ -430,6 +437,23 @@ class Coordinator(GraphNode):
         self._publish_plans(res, eff_ns)
         self._publish_stats(res, tick, stale, published=not late)
 
+    def _record_load(self, res, tick: Tick, published: bool) -> bool:
+        """Real time: count the tick in the load verdict (core/load.py: skipped, withheld, cut short by its deadline)
+        and say so when it changes (ERROR: overloaded, INFO: keeping up again); whether overloaded now.
+        """
+        if self.load is None:
+            return False
+        deadlines = int(self.controller.counters['deadline'])
+        change = self.load.record(tick.index, withheld=not published and res.verified,
+                                  cut_short=deadlines > self.deadlines_seen, solve_s=res.solve_time_s)
+        self.deadlines_seen = deadlines
+        if change == 'overloaded':
+            self.get_logger().error(f'overloaded: {self.load.message()}; the drones fly certified plans, but late ones '
+                                    '(give this node a core of its own, or lower the rate)')
+        elif change == 'recovered':
+            self.get_logger().info(f'keeping up again: {self.load.message()}')
+        return self.load.overloaded
+
     def _publish_plans(self, res, t_ns: int) -> None:
         for i in range(self.n):
             if not heard(self.plan_pubs[i]):
@@ -463,6 +487,7 @@ class Coordinator(GraphNode):
                  'stale': [int(i) for i in np.flatnonzero(stale)],
                  'measured_delay_max_ms': (max(d.max_s for d in self.delays) * 1e3 if self.contract is not None
                                            else None),
+                 'overloaded': self._record_load(res, tick, published),
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))
         if heard(self.status_pub):
@@ -471,16 +496,18 @@ class Coordinator(GraphNode):
             self.time_pub.publish(Float64(data=float(res.solve_time_s * 1000.0)))
         if stats['stale'] or not res.verified:
             level = DiagnosticStatus.ERROR
-        elif res.fallback:
+        elif res.fallback or stats['overloaded']:
             level = DiagnosticStatus.WARN
         else:
             level = DiagnosticStatus.OK
-        if not self.diag_rate.due(t, (level, tuple(stats['stale']))):
+        if not self.diag_rate.due(t, (level, tuple(stats['stale']), stats['overloaded'])):
             return
         st = DiagnosticStatus(name='coordinator', hardware_id='joint_mpc', level=level)
-        st.message = (f'stale drones {stats["stale"]}' if stats['stale'] else res.message)
+        st.message = (f'stale drones {stats["stale"]}' if stats['stale'] else
+                      f'overloaded: {self.load.message()}' if stats['overloaded'] else res.message)
         st.values = [KeyValue(key=k, value=str(stats[k])) for k in
-                     ('tick', 'status', 'fallback', 'solve_time_ms', 'fallbacks_total', 'infeasible_streak', 'stale')]
+                     ('tick', 'status', 'fallback', 'solve_time_ms', 'fallbacks_total', 'infeasible_streak', 'stale',
+                      'overloaded')]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = ns_to_stamp(tick.stamp_ns)
         self.diag_pub.publish(arr)

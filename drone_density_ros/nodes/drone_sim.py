@@ -17,6 +17,12 @@ input), brakes straight to rest. A drone that gets no newer
 command thus carries on along the last certified plan, like every other drone of the
 swarm, which keeps them separated while the coordinator is late.
 
+That is the *plan-following* contract (``contract: plan``, the default). With ``contract: setpoint``
+the drone behaves as autopilots do (:class:`..core.setpoint.SetpointReceiver`): it takes ``cmd_accel``
+only, applies the latest on receipt (after a delay drawn in [0, ``apply_delay_max_s``]), holds it,
+and brakes to rest ``failsafe_timeout_s`` after the last one took effect; the stamp only orders the
+commands. The coordinator drives either (``drone_contract``), so the graph tests both.
+
 Two stepping modes:
 
 * real time (``lockstep: false``): a ROS-time timer integrates every ``physics_dt`` with the
@@ -46,6 +52,7 @@ from ..core.commands import CommandGate
 from ..core.dynamics import DoubleIntegrator
 from ..core.prediction import NS_PER_S, brake_straight, command_in_force
 from ..core.scenario import load_scenario
+from ..core.setpoint import SetpointReceiver
 from ..core.timing import ns_to_s, s_to_ns
 from ..io.odom_cdr import OdomEncoder
 from .common import (CLOCK_SUB, CMD_ACCEL, CMD_PLAN, HISTORY_PUB, ODOM, RELIABLE, WORLD_FRAME, GraphNode, Param,
@@ -68,6 +75,14 @@ PARAMS = [
     Param('max_command_ahead_s', 1.0, 'real time: a command stamped further ahead of the drone\'s time than this [s] '
           'is foreign (the coordinator\'s take effect at most its max_command_lead_s after the tick)', 1e-3, 1e6),
     Param('lockstep', False, 'step on each command (for sim_clock lock-step) instead of on a timer'),
+    Param('contract', 'plan', "how the drone takes commands (README, Connect your own drones): 'plan' (each at its "
+          "stamp, follows cmd_plan, brakes when none is in force) or 'setpoint' (the latest cmd_accel on receipt, "
+          'after a delay drawn in [0, apply_delay_max_s], held until failsafe_timeout_s after it, then braking to '
+          'rest: what autopilots do; real time only)', choices=('plan', 'setpoint')),
+    Param('failsafe_timeout_s', 0.3, 'setpoint: brake to rest this long after the last command took effect [s]',
+          1e-3, 10.0),
+    Param('apply_delay_max_s', 0.0, 'setpoint: each command takes effect after a delay drawn uniformly in [0, this] '
+          '[s] from its receipt (seeded by drone_id)', 0.0, 1.0),
     Param('publish_tf', True, 'publish TF world -> drone_<i>/base_link'),
 ]
 
@@ -99,6 +114,14 @@ class DroneSim(GraphNode):
                                  'ns): commands take effect on the control grid, which must lie on the physics grid')
         self.cmd_timeout_ns = s_to_ns(p['cmd_timeout_s'])
         self.lockstep = bool(p['lockstep'])
+        self.setpoint = None                          # contract 'setpoint': what it does with commands (core/setpoint.py)
+        if p['contract'] == 'setpoint':
+            if self.lockstep:
+                raise ParameterError("parameter 'contract' = setpoint: real time only (lock-step drones step on the "
+                                     'command for their time)')
+            self.setpoint = SetpointReceiver(s_to_ns(p['failsafe_timeout_s']))
+            self.delay_max_ns = s_to_ns(p['apply_delay_max_s'])
+            self.rng = np.random.default_rng(self.i)
         self.publish_tf = bool(p['publish_tf'])
         self.state = np.concatenate([start, np.zeros(3)])
         self.t_state: int | None = None              # ROS time of self.state [ns]
@@ -115,7 +138,8 @@ class DroneSim(GraphNode):
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(AccelStamped, CMD_ACCEL, self.on_cmd, RELIABLE)
-        self.create_subscription(MultiDOFJointTrajectory, CMD_PLAN, self.on_plan, RELIABLE)
+        if self.setpoint is None:                     # a setpoint drone takes cmd_accel only, as autopilots do
+            self.create_subscription(MultiDOFJointTrajectory, CMD_PLAN, self.on_plan, RELIABLE)
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
         else:
@@ -199,6 +223,10 @@ class DroneSim(GraphNode):
                 self._integrate(u, self.control_ns)
                 self._publish(self.t_state + self.control_ns)
             return
+        if self.setpoint is not None:                 # on receipt, after its delay; the stamp only orders commands
+            delay = int(self.rng.integers(0, self.delay_max_ns + 1)) if self.delay_max_ns else 0
+            self.setpoint.receive(self.now_ns() + delay, u)
+            return
         self._schedule(t_cmd, u[None, :], self.cmd_timeout_ns)
 
     def on_plan(self, msg: MultiDOFJointTrajectory) -> None:
@@ -264,7 +292,7 @@ class DroneSim(GraphNode):
             self.t_state = self._on_physics_grid(now)
             self.gate.reset()
         while self.t_state + self.physics_ns <= now:
-            u = self.active_command(self.t_state)
+            u = self.active_command(self.t_state) if self.setpoint is None else self.setpoint.input_at(self.t_state)
             if u is None:
                 if self.queue and np.linalg.norm(self.state[3:]) > 1e-6:   # a plan that ended at rest is no timeout
                     self.counts['braking_timeouts'] += 1
@@ -282,6 +310,9 @@ class DroneSim(GraphNode):
         st.level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
         st.message = 'commands rejected or foreign, or limits clamped' if bad else 'ok'
         st.values = [KeyValue(key=k, value=str(v)) for k, v in self.counts.items()]
+        st.values.append(KeyValue(key='contract', value='plan' if self.setpoint is None else 'setpoint'))
+        if self.setpoint is not None:
+            st.values.append(KeyValue(key='failsafe_activations', value=str(self.setpoint.failsafes)))
         if self.last_foreign:
             st.values.append(KeyValue(key='last_foreign', value=self.last_foreign))
         st.values.append(KeyValue(key='speed_mps', value=f'{np.linalg.norm(self.state[3:]):.4f}'))

@@ -19,7 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ['PACKAGE', 'START_TOPIC', 'COMPOSED_ORDER', 'CLOCK_MODES', 'NodeSpec', 'GraphOptions', 'GraphSpec', 'graph_spec',
+__all__ = ['PACKAGE', 'START_TOPIC', 'COMPOSED_ORDER', 'CLOCK_MODES', 'DRONE_CONTRACTS', 'SETPOINT_DELAY_MAX_S', 'NodeSpec',
+           'GraphOptions', 'GraphSpec', 'graph_spec',
            'clock_waits']
 
 PACKAGE = 'drone_density_ros'
@@ -33,6 +34,13 @@ COMPOSED_ORDER = ('coordinator', 'sim_clock', 'drone_sim', 'monitor')
 whether the next commands are on time), the supervisor last."""
 
 CLOCK_MODES = ('lockstep', 'realtime')
+
+DRONE_CONTRACTS = ('plan', 'setpoint')
+"""How the simulated drones take commands (``drone_sim`` ``contract``; the coordinator's ``drone_contract``)."""
+
+SETPOINT_DELAY_MAX_S = 0.05
+"""Setpoint drones of the graph apply each command after a delay drawn in [0, this] [s]: the coordinator's
+declared bound ``latency_max_s``."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +83,10 @@ class GraphOptions:
     """Run the recorder."""
     output_dir: str = 'runs'
     """The recorder's output folder (the bag is ``<output_dir>/bag``)."""
+    drones: str = 'plan'
+    """How the drones take commands (:data:`DRONE_CONTRACTS`): ``plan`` (follow stamps and ``cmd_plan``) or
+    ``setpoint`` (the latest command on receipt, delayed by up to :data:`SETPOINT_DELAY_MAX_S`; real time only).
+    The coordinator is told the same, as a drone declaring its contract."""
     supervisor: bool = False
     """The bring-up's supervisor listens to the run (odometry, statistics, the monitor's summary and outcome)
     and gives the clock its start on :data:`START_TOPIC`; ``swarm`` has one, a launch does not."""
@@ -127,11 +139,21 @@ def graph_spec(scenario_path: str, sc, options: GraphOptions) -> GraphSpec:
     lock = options.clock == 'lockstep'
     physics_dt = sc.dt if (lock or not options.odom_rate_hz) else 1.0 / options.odom_rate_hz
     common = {'scenario': scenario_path, 'use_sim_time': True}
+    if options.drones not in DRONE_CONTRACTS:
+        raise ValueError(f'drones: must be one of {", ".join(DRONE_CONTRACTS)}, got {options.drones!r}')
+    if options.drones == 'setpoint' and lock:
+        raise ValueError('drones: setpoint drones run in real time only (lock-step drones step on the command for '
+                         'their time)')
+    contract = {'contract': options.drones}
+    if options.drones == 'setpoint':
+        contract['apply_delay_max_s'] = SETPOINT_DELAY_MAX_S
     nodes = [NodeSpec('drone_sim', 'drone_sim', f'/drone_{i}',
-                      {**common, 'drone_id': i, 'lockstep': lock, 'physics_dt': physics_dt, 'control_dt': sc.dt})
+                      {**common, **contract, 'drone_id': i, 'lockstep': lock, 'physics_dt': physics_dt,
+                       'control_dt': sc.dt})
              for i in range(sc.n)]
     extra = {'solver': options.solver} if options.solver else {}
-    nodes.append(NodeSpec('coordinator', 'coordinator', '/', {**common, **extra, 'lockstep': lock}))
+    nodes.append(NodeSpec('coordinator', 'coordinator', '/', {**common, **extra, 'lockstep': lock,
+                                                              'drone_contract': options.drones}))
     nodes.append(NodeSpec('monitor', 'monitor', '/', {**common, **extra, 'lockstep': lock, 'history_qos': True}))
     clock = {'scenario': scenario_path, 'use_sim_time': False, 'mode': options.clock, 'rate': options.rate,
              'wait_for_subscribers': clock_waits(sc.n, options),

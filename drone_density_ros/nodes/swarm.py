@@ -28,7 +28,7 @@ from pathlib import Path
 from ..cli.common import EXIT_STATUS_HELP, OneLineParser
 from ..core.config_checks import ConfigError, expect_number
 from ..core.scenario import load_scenario
-from .graph import CLOCK_MODES, GraphOptions, graph_spec
+from .graph import CLOCK_MODES, DRONE_CONTRACTS, GraphOptions, graph_spec
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,6 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "'package.module:Factory')")
     p.add_argument('--time-limit', type=float, help='override run.time_limit_s [s of simulated time]')
     p.add_argument('--odom-rate', type=float, help='odometry rate [Hz] in realtime mode (physics step 1/rate)')
+    p.add_argument('--drones', choices=DRONE_CONTRACTS, default='plan',
+                   help="how the simulated drones take commands: 'plan' (at their stamps, following cmd_plan; default) "
+                        "or 'setpoint' (the latest on receipt, up to 50 ms late, failsafe braking: as autopilots do; "
+                        'with --clock realtime)')
     p.add_argument('--startup-timeout', type=float, default=90.0, help='wall seconds to wait for the first tick')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
     return p
@@ -57,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
 def graph_options(args, output_dir: str = 'runs') -> GraphOptions:
     """The graph options of parsed ``swarm`` arguments (with the bring-up's supervisor)."""
     return GraphOptions(clock=args.clock, rate=args.rate, odom_rate_hz=args.odom_rate, solver=args.solver,
-                        record=bool(args.record), output_dir=output_dir, supervisor=True)
+                        record=bool(args.record), output_dir=output_dir, supervisor=True, drones=args.drones)
 
 
 def run_swarm(args) -> int:
@@ -118,6 +122,9 @@ def check_options(args) -> None:
     if args.odom_rate:                                        # (0: the control rate) drone_sim's 'physics_dt' = 1/rate
         expect_number(args.odom_rate, '--odom-rate', minimum=0.1, maximum=1e4)
     expect_number(args.startup_timeout, '--startup-timeout', positive=True, maximum=86400.0)
+    if args.drones == 'setpoint' and args.clock != 'realtime':
+        raise ConfigError('--drones', 'setpoint: needs --clock realtime (lock-step drones step on the command for '
+                          'their time)')
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,59 @@
+"""The two drone contracts in the graph, and the controller's load verdict (core/setpoint.py, core/load.py)."""
+
+import subprocess
+
+import numpy as np
+import pytest
+from rostest_util import exe, isolated_env
+
+from drone_density_ros.core.load import LoadMonitor
+from drone_density_ros.core.scenario import load_scenario
+from drone_density_ros.core.setpoint import SetpointReceiver
+from drone_density_ros.nodes.graph import SETPOINT_DELAY_MAX_S, GraphOptions, graph_spec
+
+MS = 1_000_000
+
+
+def test_a_setpoint_receiver_holds_the_latest_command_then_brakes_after_the_timeout():
+    r = SetpointReceiver(300 * MS)
+    assert r.input_at(0) is None                                   # never commanded: failsafe (at rest: stays)
+    r.receive(120 * MS, np.array([1.0, 0, 0]))
+    r.receive(100 * MS, np.array([2.0, 0, 0]))                     # applied first (its delay was shorter)
+    assert r.input_at(99 * MS) is None
+    assert r.input_at(100 * MS)[0] == 2.0
+    assert r.input_at(119 * MS)[0] == 2.0
+    assert r.input_at(120 * MS)[0] == 1.0                          # the latest applied wins
+    assert r.input_at(419 * MS)[0] == 1.0                          # held T after it took effect ...
+    assert r.input_at(420 * MS) is None and r.failsafes == 1       # ... then the failsafe
+    r.receive(500 * MS, np.array([0, 0, 1.0]))
+    assert r.input_at(500 * MS)[2] == 1.0                          # a new command ends the failsafe
+
+
+def test_the_graph_declares_the_drones_contract_to_the_coordinator():
+    sc = load_scenario('config/paper_cube5_n4.yaml')
+    for drones in ('plan', 'setpoint'):
+        spec = graph_spec('/x.yaml', sc, GraphOptions(clock='realtime', drones=drones))
+        sims = [s for s in spec.nodes if s.executable == 'drone_sim']
+        coord = next(s for s in spec.nodes if s.executable == 'coordinator')
+        assert {s.parameters['contract'] for s in sims} == {drones}
+        assert coord.parameters['drone_contract'] == drones
+        if drones == 'setpoint':
+            assert {s.parameters['apply_delay_max_s'] for s in sims} == {SETPOINT_DELAY_MAX_S}
+    with pytest.raises(ValueError, match='real time only'):
+        graph_spec('/x.yaml', sc, GraphOptions(clock='lockstep', drones='setpoint'))
+    run = subprocess.run([exe('swarm'), 'config/paper_cube5_n4.yaml', '--drones', 'setpoint'], env=isolated_env(),
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2 and run.stderr.strip().splitlines() == [
+        'error: --drones: setpoint: needs --clock realtime (lock-step drones step on the command for their time)']
+
+
+def test_the_load_verdict_counts_skipped_withheld_and_cut_short_periods():
+    m = LoadMonitor(0.1)
+    changes = [m.record(k, False, False, 0.02) for k in range(20)]
+    assert changes == [None] * 20 and not m.overloaded
+    assert m.record(22, False, False, 0.02) is None                # two skipped: 2 of 20
+    assert m.record(23, True, False, 0.15) == 'overloaded'         # and one withheld: 3 of 20 > 10 %
+    assert '3 of the last 20 control periods missed (2 skipped, 1 withheld, 0 cut short)' in m.message()
+    changes = [m.record(k, False, k == 30, 0.02) for k in range(24, 44)]
+    assert 'recovered' in changes and not m.overloaded
+    assert m.periods_missed == 4
