@@ -57,3 +57,14 @@ def test_the_load_verdict_counts_skipped_withheld_and_cut_short_periods():
     changes = [m.record(k, False, k == 30, 0.02) for k in range(24, 44)]
     assert 'recovered' in changes and not m.overloaded
     assert m.periods_missed == 4
+
+
+def test_the_control_timer_phase_is_measured_the_near_way_round_in_integers():
+    from drone_density_ros.core.timing import grid_phase_error_ns
+
+    dt = 100 * MS
+    epoch = 1_797_604_590 * 1_000_000_000                          # the wall-clock epoch: integers stay exact
+    assert grid_phase_error_ns(epoch + 2 * MS, dt, 2 * MS) == 0
+    assert grid_phase_error_ns(epoch + 13 * MS, dt, 2 * MS) == 11 * MS
+    assert grid_phase_error_ns(epoch + 97 * MS, dt, 2 * MS) == 5 * MS  # 5 ms early for the next point
+    assert grid_phase_error_ns(epoch + 52 * MS, dt, 2 * MS) == 50 * MS

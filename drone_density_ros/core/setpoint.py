@@ -425,7 +425,7 @@ interop, delays in [0, 50] ms): paper_cube5_n4 arrives in 10 of 10 runs with two
 (median about 30 s, more fallbacks); the default N = 6 swap arrives in 0 of 3 runs with two and 1 of 6 with one
 (60 s each, all separated): the short horizon jams there under either (issue 17's coordination is the cure)."""
 
-PLANNING_ROOM_AIRSPACE = 0.1
+PLANNING_ROOM_AIRSPACE = 1.0
 """Cruise tubes a plan keeps from the airspace's boundary beyond the continuous-time margin: the airspace is
 certified on the true motion (:func:`airspace_margin_over_switch_times`), which needs little room along a wall;
 a tenth of a tube halved the fallbacks of the default N = 6 against none (15 against 29, headless)."""

@@ -25,7 +25,7 @@ import numpy as np
 from .prediction import NS_PER_S, seconds_to_ns
 
 __all__ = ['DELIVERY_WALL_S', 'PUBLISH_RESERVE', 'TICK_TOLERANCE', 'CLOCK_WINDOW_S', 's_to_ns', 'ns_to_s', 'whole_periods',
-           'Tick', 'CommandTiming', 'ClockEstimate']
+           'Tick', 'CommandTiming', 'ClockEstimate', 'grid_phase_error_ns']
 
 DELIVERY_WALL_S = 0.025
 """Real time: the wall time [s] the default publish margin leaves at least for commands to reach the drones."""
@@ -295,3 +295,11 @@ class ClockEstimate:
                 self._fit = (int(t[-1]), int(w[-1]), self.rate)
         t_last, w_last, rate = self._fit
         return t_last if w_last is None else t_last + int(round(rate * (system_now_ns - w_last)))
+
+
+def grid_phase_error_ns(due_ns: int, dt_ns: int, phase_ns: int) -> int:
+    """How far [ns] a timer's next call ``due_ns`` [ns of ROS time] is from ``phase_ns`` after a point of the grid
+    of period ``dt_ns`` (the nearer way round: 0 .. dt_ns / 2), in integers.
+    """
+    off = (int(due_ns) - int(phase_ns)) % int(dt_ns)
+    return min(off, int(dt_ns) - off)

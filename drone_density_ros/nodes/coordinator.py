@@ -47,7 +47,7 @@ from ..core.goals import GoalsInForce
 from ..core.load import LoadMonitor
 from ..core.prediction import NS_PER_S, braking_inputs, command_in_force, propagate
 from ..core.setpoint import DelayEstimator, SetpointContract, schedule_errors, setpoint_settings
-from ..core.timing import ClockEstimate, CommandTiming, Tick, ns_to_s, s_to_ns, whole_periods
+from ..core.timing import ClockEstimate, CommandTiming, Tick, grid_phase_error_ns, ns_to_s, s_to_ns, whole_periods
 from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate,
                      GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
                      drone_sim_counters, goal_topic, heard, input_plan_msg, json_default, ns_to_stamp, plan_topic, run_node,
@@ -82,6 +82,11 @@ PARAMS = SWARM_PARAMS + [
           '(its effective time less latency_max_s / 2) is withheld [s]', 0.0, 1.0),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
+
+TIMER_PHASE_NS = 2_000_000
+"""Setpoint drones: the control timer runs this long after each grid point [ns] (:meth:`Coordinator._align_timer`)."""
+TIMER_PHASE_SLACK_NS = 10_000_000
+"""... and is aligned again when its schedule is further off than this [ns]."""
 
 
 class Coordinator(GraphNode):
@@ -166,6 +171,8 @@ class Coordinator(GraphNode):
             if self.use_sim_time:
                 self.create_subscription(Clock, '/clock', self.on_clock_seen, CLOCK_SUB)
             self.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 100)
+            self.control_timer = None
+            self.timer_realigned = 0
             if self.contract is None:
                 self.create_timer(self.dt, self.on_timer)
             else:
@@ -284,6 +291,8 @@ class Coordinator(GraphNode):
 
     def on_timer(self) -> None:
         """Real time: one control tick every dt of ROS time, on the grid t = k dt the simulators step on."""
+        if self.contract is not None:
+            self._check_timer_phase()
         k = self.timing.tick_index(self.ros_now_ns())      # the tick of now, not of the last /clock taken
         if self.last_tick_k is not None and k <= self.last_tick_k:
             return
@@ -379,12 +388,33 @@ class Coordinator(GraphNode):
     def _align_timer(self) -> None:
         """Setpoint drones: start the control timer 2 ms after a point of the control grid, so that each tick runs
         right after its stamp k dt and its publication, L / 2 before k dt + lead, is still ahead (a timer started at
-        any phase could run a tick up to a period after its stamp, past that time).
+        any phase could run a tick up to a period after its stamp, past that time). The start itself can run late on a
+        busy machine (measured: once in ten runs beside two busy loops, every tick of the run was then withheld), so
+        :meth:`_check_timer_phase` checks the timer's schedule every tick and aligns it again when it is off.
         """
+        if self.control_timer is not None:
+            self.control_timer.cancel()
+            self.destroy_timer(self.control_timer)
+            self.control_timer = None
+
         def start():
-            self.create_timer(self.dt, self.on_timer)
+            self.control_timer = self.create_timer(self.dt, self.on_timer)
             self.on_timer()
-        self._once(self.dt_ns - self.ros_now_ns() % self.dt_ns + 2_000_000, start)
+        self._once(self.dt_ns - self.ros_now_ns() % self.dt_ns + TIMER_PHASE_NS, start)
+
+    def _check_timer_phase(self) -> None:
+        """Setpoint drones: the control timer's next call should fall TIMER_PHASE_NS after a grid point; when its
+        schedule is off by more than TIMER_PHASE_SLACK_NS (it was started late), align it again (logged).
+        """
+        if self.control_timer is None:
+            return
+        off = grid_phase_error_ns(self.ros_now_ns() + int(self.control_timer.time_until_next_call() or 0), self.dt_ns,
+                                  TIMER_PHASE_NS)
+        if off > TIMER_PHASE_SLACK_NS:
+            self.timer_realigned += 1
+            self.get_logger().warning(f'control timer {off / 1e6:.1f} ms off the grid (started late); aligning it again '
+                                      f'({self.timer_realigned} so far)', throttle_duration_sec=1.0)
+            self._align_timer()
 
     def _setpoint_context(self, x: np.ndarray, eff_ns: int) -> None:
         """Setpoint drones: tell the safety filter the input each drone holds until t_e and the error bounds of the
