@@ -73,7 +73,9 @@ def test_drones_and_coordinator_on_the_wall_clock_reach_the_goals_with_every_sta
     from nav_msgs.msg import Odometry
     from std_msgs.msg import String
 
-    from drone_density_ros.nodes.common import RELIABLE, drone_sim_counters, stamp_to_ns
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from drone_density_ros.nodes.common import RELIABLE, drone_sim_counters, plan_states_from_msg, stamp_to_ns
 
     path = CONFIG / 'paper_cube5_n2.yaml'
     sc = load_scenario(path)
@@ -87,6 +89,7 @@ def test_drones_and_coordinator_on_the_wall_clock_reach_the_goals_with_every_sta
     for i in range(sc.n):
         probe.collect(Odometry, f'/drone_{i}/odom', RELIABLE)
     probe.collect(AccelStamped, '/drone_0/cmd_accel', RELIABLE)
+    probe.collect(MultiDOFJointTrajectory, '/drone_0/cmd_plan', RELIABLE)
     probe.collect(String, '/coordinator/stats', 1000)
     probe.collect(DiagnosticArray, '/diagnostics', 1000)
 
@@ -126,3 +129,15 @@ def test_drones_and_coordinator_on_the_wall_clock_reach_the_goals_with_every_sta
     assert all(c['foreign_commands'] == 0 and c['rejected_commands'] == 0 for c in counts.values()), counts
     assert sum(c['late_commands'] for c in counts.values()) <= 0.05 * len(cmds) * sc.n, counts
     assert stats[-1]['command_lead_s'] == 0.2                                   # the lead never had to grow
+    # cmd_plan carries the planned states (for drones with their own position controller): point 0 is the state the
+    # coordinator predicted for the stamp, which the drone really had then (the odometry of that stamp), to 1 um
+    at = {stamp_to_ns(m.header.stamp): np.array([m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z,
+                                                 m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z])
+          for m in probe.msgs['/drone_0/odom']}
+    errors = []
+    for msg in probe.msgs['/drone_0/cmd_plan']:
+        stamp, inputs, step, states = plan_states_from_msg(msg)
+        assert states is not None and states.shape == (len(inputs), 6) and step == dt_ns
+        if stamp in at:
+            errors.append(float(np.abs(states[0] - at[stamp]).max()))
+    assert len(errors) >= 100 and np.mean(np.array(errors) < 1e-6) >= 0.95, sorted(errors)[-5:]

@@ -45,7 +45,7 @@ from ..core.metrics import stale_drones
 from ..core.controller import FALLBACKS, make_controller
 from ..core.goals import GoalsInForce
 from ..core.load import LoadMonitor
-from ..core.prediction import NS_PER_S, braking_inputs, command_in_force, propagate
+from ..core.prediction import NS_PER_S, braking_inputs, command_in_force, propagate, rollout
 from ..core.setpoint import DelayEstimator, SetpointContract, schedule_errors, setpoint_settings
 from ..core.timing import ClockEstimate, CommandTiming, Tick, grid_phase_error_ns, ns_to_s, s_to_ns, whole_periods
 from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate,
@@ -442,6 +442,7 @@ class Coordinator(GraphNode):
                                       'follow the previous certified plan', throttle_duration_sec=1.0)
         stamp = ns_to_stamp(eff_ns)
         cmds = []
+        planned = None                                     # the states along the sequences to rest (N, K + 1, 6)
         for i in range(self.n):
             if stale[i] or late:
                 cmds.append(None)
@@ -450,7 +451,9 @@ class Coordinator(GraphNode):
                 backup = res.backup_inputs[i]
                 self.sent[i] = ([c for c in self.sent[i] if c[0] + len(c[1]) * c[2] > t_ns - 2 * NS_PER_S]
                                 + [(eff_ns, backup.copy(), self.dt_ns)])
-                self.cmd_plan_pubs[i].publish(input_plan_msg(eff_ns, backup, self.dt_ns, base_frame(i)))
+                if planned is None:                        # from the predicted state the tick planned from
+                    planned = rollout(res.plan_states[:, 0], res.backup_inputs, self.dt)
+                self.cmd_plan_pubs[i].publish(input_plan_msg(eff_ns, backup, self.dt_ns, base_frame(i), states=planned[i]))
                 if self.contract is not None:
                     before = command_in_force(self.sent[i][:-1], eff_ns - 1)
                     self.delays[i].publish(now_ns, before, res.u0[i])
