@@ -68,3 +68,23 @@ def test_the_control_timer_phase_is_measured_the_near_way_round_in_integers():
     assert grid_phase_error_ns(epoch + 13 * MS, dt, 2 * MS) == 11 * MS
     assert grid_phase_error_ns(epoch + 97 * MS, dt, 2 * MS) == 5 * MS  # 5 ms early for the next point
     assert grid_phase_error_ns(epoch + 52 * MS, dt, 2 * MS) == 50 * MS
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_graph_with_setpoint_drones_arrives_separated(tmp_path):
+    """swarm --drones setpoint: drone_sim as autopilots (the latest command on receipt, up to 50 ms late, failsafe
+    braking), the coordinator told so; paper_cube5_n3 arrives with every tick published and no pair or ball closer
+    than allowed (measured 2026-12-18: 13.8 s, least margin +0.216 m)."""
+    import json
+
+    out = tmp_path / 'run'
+    run = subprocess.run([exe('swarm'), 'config/paper_cube5_n3.yaml', '--clock', 'realtime', '--drones', 'setpoint',
+                          '--no-record', '--out', str(out)], env=isolated_env(), capture_output=True, text=True,
+                         timeout=240)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    s = json.loads((out / 'summary.json').read_text())
+    assert s['outcome'] == 'reached', s
+    assert s['violations'] == 0 and s['airspace_violations'] == 0 and s['bounds_live']['violations'] == 0, s
+    assert s['min_separation_margin_ct_m'] >= 0 and s['min_clearance_margin_ct_m'] >= 0, s
+    assert s['late_ticks'] <= 0.05 * s['ticks'] and s['foreign_commands'] == 0 and s['rejected_commands'] == 0, s

@@ -42,6 +42,10 @@ SETPOINT_DELAY_MAX_S = 0.05
 """Setpoint drones of the graph apply each command after a delay drawn in [0, this] [s]: the coordinator's
 declared bound ``latency_max_s``."""
 
+SETPOINT_CLOCK_PERIOD_S = 0.002
+"""With setpoint drones, /clock is published at least this often [s of wall time]: the coordinator publishes their
+commands at a given ROS time, within its ``publish_jitter_s`` (10 ms), which a /clock every 50 ms cannot give."""
+
 
 @dataclass(frozen=True)
 class NodeSpec:
@@ -116,7 +120,8 @@ def clock_waits(n: int, options: GraphOptions) -> list[str]:
     odom_listeners = 2 + sup + int(lock) + rec   # coordinator, monitor (+ supervisor, sim_clock in lock-step, recorder)
     waits = [('coordinator/stats', 1 + sup + rec), ('monitor/summary', sup + rec), ('monitor/outcome', sup + rec)]
     waits += [(f'drone_{i}/odom', odom_listeners) for i in range(n)] + [(f'drone_{i}/cmd_accel', 1 + rec) for i in range(n)]
-    waits += [(f'drone_{i}/cmd_plan', 1 + rec) for i in range(n)]
+    if options.drones != 'setpoint':                   # setpoint drones take cmd_accel only
+        waits += [(f'drone_{i}/cmd_plan', 1 + rec) for i in range(n)]
     if rec:
         from .monitor import FLOAT_TOPICS
         waits += [('monitor/markers', 1), ('/tf', 1), ('coordinator/solve_time_ms', 1), ('coordinator/status', 1)]
@@ -158,8 +163,10 @@ def graph_spec(scenario_path: str, sc, options: GraphOptions) -> GraphSpec:
     clock = {'scenario': scenario_path, 'use_sim_time': False, 'mode': options.clock, 'rate': options.rate,
              'wait_for_subscribers': clock_waits(sc.n, options),
              # /clock twice per physics step of ROS time: every node wakes for each clock message,
-             # so a faster clock only burns the CPU the controller needs
-             'publish_period_s': max(1e-4, min(1.0, physics_dt / (2.0 * options.rate)))}
+             # so a faster clock only burns the CPU the controller needs; for setpoint drones every
+             # SETPOINT_CLOCK_PERIOD_S, since their commands go out at a time, within publish_jitter_s
+             'publish_period_s': max(1e-4, min(1.0, physics_dt / (2.0 * options.rate),
+                                               SETPOINT_CLOCK_PERIOD_S if options.drones == 'setpoint' else 1.0))}
     if options.supervisor:
         clock['start_topic'] = START_TOPIC             # and wait for its go (Supervisor.send_start_when_matched)
     nodes.append(NodeSpec('sim_clock', 'sim_clock', '/', clock))
