@@ -88,3 +88,23 @@ def test_the_graph_with_setpoint_drones_arrives_separated(tmp_path):
     assert s['violations'] == 0 and s['airspace_violations'] == 0 and s['bounds_live']['violations'] == 0, s
     assert s['min_separation_margin_ct_m'] >= 0 and s['min_clearance_margin_ct_m'] >= 0, s
     assert s['late_ticks'] <= 0.05 * s['ticks'] and s['foreign_commands'] == 0 and s['rejected_commands'] == 0, s
+
+
+@pytest.mark.ros
+def test_a_setpoint_drone_under_a_plan_coordinator_is_reported():
+    """drone_sim declares its contract on /diagnostics; a coordinator told the drones follow plans names the drone
+    that says it does not (its commands are not certified for it) -- the other way round is safe and quiet."""
+    from rostest_util import Proc
+
+    env = isolated_env()
+    wall = ['-p', 'use_sim_time:=false', '-p', 'scenario:=config/paper_cube5_n2.yaml']
+    procs = [Proc([exe('drone_sim'), '--ros-args', '-r', '__ns:=/drone_0', '-p', 'drone_id:=0', '-p', 'contract:=setpoint',
+                   *wall], env),
+             Proc([exe('drone_sim'), '--ros-args', '-r', '__ns:=/drone_1', '-p', 'drone_id:=1', *wall], env)]
+    coord = Proc([exe('coordinator'), '--ros-args', '-p', 'drone_contract:=plan', *wall], env)
+    try:
+        assert coord.wait_for('drone_0/sim declares contract setpoint', timeout=30), coord.output[-3000:]
+    finally:
+        for p in (coord, *procs):
+            p.stop()
+    assert 'drone_1/sim declares' not in coord.output

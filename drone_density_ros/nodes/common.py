@@ -564,6 +564,32 @@ def json_default(obj):
     raise TypeError(type(obj).__name__)
 
 
+TAKE_RACE = "Unable to convert call argument '0' to Python object"
+"""What rclpy raises when a take_message runs into the context being shut down (a SIGINT, ros/joint_state_publisher#117)."""
+
+MAX_TAKE_RACES = 100
+"""A node that meets :data:`TAKE_RACE` this often without a shutdown gives up (re-raises)."""
+
+
+def _spin(rclpy, node) -> None:
+    """``rclpy.spin(node)``, surviving :data:`TAKE_RACE`: the executor is inside take_message when a SIGINT shuts the
+    context down, and ``rclpy.ok()`` can still be True at that instant, so the error is not proof of a failure. Spin
+    again: during a shutdown the next spin returns or raises ExternalShutdownException at once; otherwise one message
+    was lost and the node goes on (logged), up to :data:`MAX_TAKE_RACES` times. Any other error is raised.
+    """
+    for _ in range(MAX_TAKE_RACES):
+        try:
+            rclpy.spin(node)
+            return
+        except RuntimeError as exc:
+            if TAKE_RACE not in str(exc):
+                raise
+            if rclpy.ok():
+                node.get_logger().warning(f'a message could not be taken ({exc}); spinning on',
+                                          throttle_duration_sec=1.0)
+    rclpy.spin(node)
+
+
 def run_node(make_node, argv=None, prog: str = '', summary: str = '', params: list[Param] | None = None,
              example: str = '') -> int:
     """Standard main: ``--help``, rclpy init, build the node, spin, clean shutdown.
@@ -590,18 +616,12 @@ def run_node(make_node, argv=None, prog: str = '', summary: str = '', params: li
     code = 0
     try:
         node = make_node()
-        rclpy.spin(node)
+        _spin(rclpy, node)
     except (ParameterError, ConfigError) as exc:
         print(f'error: {prog}: {exc}', file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RuntimeError:
-        # rclpy under load: a SIGINT that shuts the context down while the executor is inside take_message
-        # surfaces as "RuntimeError: Unable to convert call argument '0' to Python object" (the same race as
-        # ros/joint_state_publisher#117). That is a shutdown, not a failure; anything else is re-raised.
-        if rclpy.ok():
-            raise
     finally:
         import signal
         signal.signal(signal.SIGINT, signal.SIG_IGN)    # a late Ctrl-C must not cut the cleanup short

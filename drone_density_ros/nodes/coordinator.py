@@ -126,6 +126,7 @@ class Coordinator(GraphNode):
         self.late_ticks = 0
         self.load = None if self.lockstep else LoadMonitor(self.dt)   # real time: is this node keeping up? (core/load.py)
         self.deadlines_seen = 0
+        self.contract_warned: set[str] = set()        # drones named for declaring a contract we do not run
         if self.contract is None:
             self.controller = make_controller(sc)
         else:
@@ -270,6 +271,8 @@ class Coordinator(GraphNode):
         margin growing with it). Only ``late_commands`` count: the drones' ``foreign_commands`` (commands not
         from this node's stream, :mod:`..core.commands`) say nothing about its timing.
         """
+        if self.contract is None:
+            self._check_declared_contracts(msg)
         late = {name: counts.get('late_commands', 0) for name, counts in drone_sim_counters(msg).items()}
         grown = self.timing.report_late_commands(late, self.clock_estimate.rate)
         total = self.timing.late_commands_total
@@ -280,6 +283,20 @@ class Coordinator(GraphNode):
             self.get_logger().error(f'drones report {total} late commands at the longest lead '
                                     f'({self.timing.lead_s:.2f} s): they follow different plans, separation is not certified',
                                     throttle_duration_sec=5.0)
+
+    def _check_declared_contracts(self, msg: DiagnosticArray) -> None:
+        """Plan contract: a drone whose ``drone_<i>/sim`` status declares ``contract: setpoint`` applies commands on
+        receipt, which the plan contract's certificates do not cover; name it once (ERROR). (Plan-following drones
+        under the setpoint contract are safe: nothing to say.)
+        """
+        for st in msg.status:
+            if not (st.name.startswith('drone_') and st.name.endswith('/sim')) or st.name in self.contract_warned:
+                continue
+            if any(kv.key == 'contract' and kv.value == 'setpoint' for kv in st.values):
+                self.contract_warned.add(st.name)
+                self.get_logger().error(f'{st.name} declares contract setpoint, but drone_contract is plan: its commands '
+                                        'are not certified for a drone that applies them on receipt (drone_contract:='
+                                        'setpoint, or auto in real time)')
 
     def on_missing(self, msg: String) -> None:
         """Lock-step: the drones the clock no longer waits for (they are frozen obstacles until back)."""
