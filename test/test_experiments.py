@@ -48,10 +48,11 @@ def line(findings, prefix):
 
 
 def outcome_line(rows):
-    counts = {k: 0 for k in ('reached', 'deadlock', 'infeasible', 'time_limit', 'not_placeable', 'error')}
+    counts = {k: 0 for k in ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit', 'not_placeable', 'error')}
     for r in rows:
         counts[r['outcome']] += 1
-    return (f'- Outcomes: {len(rows)} runs: reached {counts["reached"]}, deadlock {counts["deadlock"]}, infeasible '
+    return (f'- Outcomes: {len(rows)} runs: reached {counts["reached"]}, unreachable {counts["unreachable"]}, '
+            f'deadlock {counts["deadlock"]}, infeasible '
             f'{counts["infeasible"]}, time_limit {counts["time_limit"]}, not placeable {counts["not_placeable"]}, '
             f'error {counts["error"]}.')
 

@@ -298,7 +298,8 @@ def _classify(traj: Trajectory, goals: np.ndarray, sc: Scenario, stats: list[dic
     t0 = traj.times_s[0]
     for k in range(len(traj.times_s)):
         tracker.update(states[k])
-        decided = classify(states[k], goals, traj.times_s[k] - t0, sc.run, tracker, int(streaks[k]))
+        decided = classify(states[k], goals, traj.times_s[k] - t0, sc.run, tracker, int(streaks[k]), sc.domain,
+                           sc.radii)
         if decided is not None:
             return decided, float(traj.times_s[k] - t0)
     return 'running', None

@@ -60,7 +60,8 @@ def format_summary(s: dict) -> str:
            else f"{s['min_separation_m']:.4f} m (margin {s['min_separation_margin_m']:+.2e} m)")
     return '\n'.join([
         f"scenario    {s['scenario']}: N = {s['n_drones']}, solver {s['solver']}, H = {s['horizon']}, terminal {s['terminal']}",
-        f"outcome     {s['outcome']} after {s['steps']} steps ({s['sim_time_s']:.1f} s simulated, {s['wall_time_s']:.1f} s wall)",
+        f"outcome     {s['outcome']} after {s['steps']} steps ({s['sim_time_s']:.1f} s simulated, {s['wall_time_s']:.1f} s wall)"
+        + (f": {s['unreachable_reason']}" if s.get('unreachable_reason') else ''),
         f"separation  min {sep}, violations {s['violations']} (in continuous time)",
         f"between     the samples: min margin {_m(s.get('min_separation_margin_ct_m'))}, airspace clearance "
         f"{_m(s.get('min_clearance_margin_m'))} at the samples, {_m(s.get('min_clearance_margin_ct_m'))} between, "

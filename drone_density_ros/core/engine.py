@@ -18,6 +18,7 @@ import numpy as np
 from .dynamics import DoubleIntegrator
 from .metrics import ClosedLoopMargins, ProgressTracker, classify, closed_loop_margins, goal_distances, trajectory_metrics
 from .controller import Controller, MPCResult, make_controller
+from .reachability import unreachable_reason
 from .safety import min_separation
 from .scenario import Scenario
 
@@ -34,7 +35,7 @@ class RunResult:
     Attributes
     ----------
     outcome : str
-        ``reached``, ``deadlock``, ``infeasible`` or ``time_limit`` (:mod:`.metrics`).
+        ``reached``, ``unreachable``, ``deadlock``, ``infeasible`` or ``time_limit`` (:mod:`.metrics`).
     times : array (T+1,)
         Simulated time of each state [s].
     states : array (T+1, N, 6)
@@ -119,6 +120,8 @@ class RunResult:
             'final_goal_distance_max_m': float(self.goal_distance_m[-1].max()),
             'accel_clamps': self.clamps['accel'], 'speed_clamps': self.clamps['speed'],
             'wall_time_s': self.wall_time_s,
+            'unreachable_reason': (unreachable_reason(sc.domain, sc.radii, self.states[-1][:, :3], sc.goals)
+                                   if self.outcome == 'unreachable' else None),
         }
 
     def save_npz(self, path) -> None:
@@ -155,7 +158,8 @@ class Engine:
 
     def outcome(self) -> str | None:
         """The outcome decided now, or None."""
-        return classify(self.state, self.goals, self.t, self.scenario.run, self.tracker, self.no_plan_streak)
+        return classify(self.state, self.goals, self.t, self.scenario.run, self.tracker, self.no_plan_streak,
+                        self.scenario.domain, self.scenario.radii)
 
     def control(self) -> MPCResult:
         """Call the controller for the current state."""

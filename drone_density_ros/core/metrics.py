@@ -11,6 +11,9 @@ Definitions (all times are *simulated* seconds, never wall-clock):
   best distance to its goal so far, progress(t) = sum_i [b_i(t - W) - b_i(t)] [m]: how much
   closer the swarm got, counting only new best approaches (oscillation earns nothing).
 * **deadlock** at t: not reached, t >= W, and progress(t) < ``deadlock_progress_m``.
+* **unreachable**: geometry forbids the swap (:mod:`.reachability`): some pair's start and goal lie in
+  different components of the pair's configuration space, so no controller can reach the goals; decided
+  at once, with the reason from :func:`.reachability.unreachable_reason`.
 * **infeasible**: the controller produced no verified plan for ``INFEASIBLE_TICKS``
   consecutive ticks (it is braking blind).
 * **time_limit**: t >= ``time_limit_s`` without any of the above.
@@ -35,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dynamics import clamp_norm
+from .reachability import unreachable_pairs
 from .safety import step_margins
 from .scenario import RunSettings
 
@@ -42,7 +46,7 @@ __all__ = ['OUTCOMES', 'INFEASIBLE_TICKS', 'CONTROLLER_TIMEOUT_TICKS', 'Controll
            'is_reached', 'ProgressTracker', 'classify',
            'jerk_series', 'trajectory_metrics', 'ClosedLoopMargins', 'closed_loop_margins']
 
-OUTCOMES = ('reached', 'deadlock', 'infeasible', 'time_limit', 'controller_lost')
+OUTCOMES = ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit', 'controller_lost')
 INFEASIBLE_TICKS = 10
 """Consecutive ticks without a verified plan that end a run as ``infeasible`` (1 s at 10 Hz)."""
 CONTROLLER_TIMEOUT_TICKS = 5
@@ -171,12 +175,16 @@ class ProgressTracker:
 
 
 def classify(states: np.ndarray, goals: np.ndarray, t: float, run: RunSettings, tracker: ProgressTracker,
-             no_plan_streak: int) -> str | None:
+             no_plan_streak: int, airspace=None, radii: np.ndarray | None = None) -> str | None:
     """The outcome decided at time t [s], or None while the run continues (order: reached,
-    infeasible, deadlock, time limit).
+    unreachable, infeasible, deadlock, time limit). ``airspace`` and ``radii`` [m] given, a swap that
+    geometry forbids (:func:`.reachability.unreachable_pairs`, from the current positions to the goals)
+    is ``unreachable`` at once, not a deadlock later.
     """
     if is_reached(states, goals, run):
         return 'reached'
+    if airspace is not None and unreachable_pairs(airspace, radii, np.asarray(states)[:, :3], goals):
+        return 'unreachable'
     if no_plan_streak >= INFEASIBLE_TICKS:
         return 'infeasible'
     if tracker.deadlocked():

@@ -17,7 +17,7 @@ from .report import mean, median
 __all__ = ['ENGINE_OUTCOMES', 'simulated', 'reached', 'group_by', 'success', 'grid', 'success_text', 'cell_stat', 'cell_success',
            'cell_count']
 
-ENGINE_OUTCOMES = ('reached', 'deadlock', 'infeasible', 'time_limit')
+ENGINE_OUTCOMES = ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit')
 """Outcomes of a simulated run (the engine's classification in simulated time)."""
 
 

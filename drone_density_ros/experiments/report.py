@@ -19,7 +19,8 @@ from .worker import OUTCOMES_ALL
 __all__ = ['write_csv', 'read_csv', 'parse_cell', 'load_runs', 'md_table', 'outcome_counts', 'outcome_sentence', 'fmt',
            'pct', 'median', 'mean', 'write_text', 'OUTCOME_LABELS', 'TEXT_COLUMNS']
 
-OUTCOME_LABELS = {'reached': 'reached', 'deadlock': 'deadlock', 'infeasible': 'infeasible', 'time_limit': 'time_limit',
+OUTCOME_LABELS = {'reached': 'reached', 'unreachable': 'unreachable', 'deadlock': 'deadlock', 'infeasible': 'infeasible',
+                  'time_limit': 'time_limit',
                   'not_placeable': 'not placeable', 'error': 'error'}
 """How outcomes are named in the text."""
 

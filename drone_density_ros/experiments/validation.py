@@ -35,10 +35,10 @@ from ..core.packing import best_packing
 from ..core.config_checks import ConfigError
 from . import paper
 from .aggregate import group_by, reached, simulated
-from .report import fmt, load_runs, md_table, median, outcome_sentence, pct, write_csv, write_text
+from .report import OUTCOME_LABELS, fmt, load_runs, md_table, median, outcome_sentence, pct, write_csv, write_text
 from .session import ExperimentOptions, open_session
 from .spec import RunSpec, scenario_spec
-from .worker import ERROR, NOT_PLACEABLE, RESULT_FIELDS
+from .worker import ERROR, NOT_PLACEABLE, OUTCOMES_ALL, RESULT_FIELDS
 
 __all__ = ['NAME', 'DESCRIPTION', 'Config', 'CONFIGS', 'QUICK_CONFIGS', 'Ladder', 'ladder_table', 'COLUMNS', 'run']
 
@@ -356,12 +356,11 @@ def summary_markdown(rows: list[dict], table: list[dict]) -> str:
     out += ['## Runs by outcome and configuration', '']
     body = []
     for (cfg,), cell in group_by(rows, 'config').items():
-        c = {o: sum(r['outcome'] == o for r in cell) for o in ('reached', 'deadlock', 'infeasible', 'time_limit',
-                                                               NOT_PLACEABLE, ERROR)}
+        c = {o: sum(r['outcome'] == o for r in cell) for o in OUTCOMES_ALL}
         body.append([cfg, str(len(cell))] + [str(v) for v in c.values()]
                     + [fmt(median(simulated(cell), 'step_ms_median'), 1), fmt(sum(r['wall_time_s'] or 0 for r in cell), 0)])
-    out += [md_table(['configuration', 'runs', 'reached', 'deadlock', 'infeasible', 'time_limit', 'not placeable', 'error',
-                      'step ms (median)', 'summed wall [s]'], body)]
+    out += [md_table(['configuration', 'runs'] + [OUTCOME_LABELS[o] for o in OUTCOMES_ALL]
+                     + ['step ms (median)', 'summed wall [s]'], body)]
     return '\n'.join(out)
 
 

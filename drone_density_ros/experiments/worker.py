@@ -25,7 +25,7 @@ __all__ = ['execute', 'preload', 'worker_code_version', 'RESULT_FIELDS', 'OUTCOM
 
 NOT_PLACEABLE = 'not_placeable'
 ERROR = 'error'
-OUTCOMES_ALL = ('reached', 'deadlock', 'infeasible', 'time_limit', NOT_PLACEABLE, ERROR)
+OUTCOMES_ALL = ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit', NOT_PLACEABLE, ERROR)
 """Every outcome a run record can carry, in report order."""
 
 RESULT_FIELDS = (

@@ -406,7 +406,7 @@ class Monitor(GraphNode):
         out['max_violation_depth_m'] = max((e['depth_m'] for e in self.violation_events), default=0.0)
         run_t = ns_to_s(t_ns - self.t0_ns) if self.t0_ns is not None else 0.0
         if self.t0_ns is not None and self.outcome == 'running' and self.controller_state not in ('missing', 'lost'):
-            decided = classify(x, self.goals, run_t, sc.run, self.tracker, self.no_plan_streak)
+            decided = classify(x, self.goals, run_t, sc.run, self.tracker, self.no_plan_streak, sc.domain, sc.radii)
             if decided is not None:
                 self.outcome = decided
                 self.get_logger().info(f'outcome: {decided} at t = {run_t:.1f} s')
