@@ -276,8 +276,9 @@ class SetpointFilter(SafetyFilter):
     """The ``setpoint`` filter: every applied command is certified for setpoint drones (module docstring).
 
     A nominal candidate is certified when its first input held n_h periods then straight braking
-    (:func:`failsafe_backup`) passes :func:`.safety.check_plan` with radii r_k + e_k
-    (:func:`tube_radius_m`); if it does not, the same with the candidate's first input stripped of its
+    (:func:`failsafe_backup`) keeps its pairs apart with radii r_k + e_k (:func:`tube_radius_m`,
+    :func:`.safety.check_plan`) and its true motion keeps the airspace for every switch time
+    (:func:`airspace_margin_over_switch_times`); if it does not, the same with the candidate's first input stripped of its
     acceleration along the velocity (a hold that would pass v_max), then that scaled by 1/2 and 1/4 (a smaller input,
     a smaller tube). The fallback chain: the previous
     command again (no switch at all: the smallest tube), an input that brings the drone to rest by
@@ -421,14 +422,15 @@ class SetpointFilter(SafetyFilter):
 PLANNING_ROOM_PAIR = 2.0
 """Cruise tubes (:func:`cruise_tube_m`) a plan keeps between two drones beyond r_k + r_l and the continuous-time
 margin: e_k + e_l, what the certificates of a pair at full speed need. Measured over DDS (bench_graph --only
-interop, delays in [0, 50] ms): paper_cube5_n4 arrives in 10 of 10 runs with two (median 17.5 s) and with one
+interop, delays in [0, 50] ms): paper_cube5_n4 arrives in 10 of 10 runs with two (median 17.0 s) and with one
 (median about 30 s, more fallbacks); the default N = 6 swap arrives in 0 of 3 runs with two and 1 of 6 with one
 (60 s each, all separated): the short horizon jams there under either (issue 17's coordination is the cure)."""
 
 PLANNING_ROOM_AIRSPACE = 1.0
-"""Cruise tubes a plan keeps from the airspace's boundary beyond the continuous-time margin: the airspace is
-certified on the true motion (:func:`airspace_margin_over_switch_times`), which needs little room along a wall;
-a tenth of a tube halved the fallbacks of the default N = 6 against none (15 against 29, headless)."""
+"""Cruise tubes a plan keeps from the airspace's boundary beyond the continuous-time margin. The airspace is
+certified on the true motion (:func:`airspace_margin_over_switch_times`), which along a wall needs little room
+headless; over DDS the prediction's state errors need it: paper_cube5_n4 with one tube 0-1 fallbacks per run,
+arrival 17-21 s; with a tenth 30-175 fallbacks and 23-42 s (bench_graph --only interop, 2026-12-18)."""
 
 
 def setpoint_settings(scenario, contract: SetpointContract) -> dict:

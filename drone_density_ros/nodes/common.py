@@ -32,8 +32,8 @@ __all__ = [
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s', 'stamp_to_ns', 'ns_to_stamp',
     's_to_stamp', 'report_ns', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg',
-    'plan_states_from_msg',
-    'drone_sim_counters', 'run_node', 'DIAGNOSTICS_PERIOD_S', 'DiagnosticsRate', 'subscribe_goal', 'take_goal', 'NO_CLOCK_WAIT_S',
+    'plan_states_from_msg', 'drone_sim_counters', 'drone_sim_statuses', 'run_node', 'DIAGNOSTICS_PERIOD_S',
+    'DiagnosticsRate', 'subscribe_goal', 'take_goal', 'NO_CLOCK_WAIT_S',
     'warn_without_clock', 'json_default',
 ]
 
@@ -392,15 +392,18 @@ def plan_states_from_msg(msg) -> tuple[int, np.ndarray, int, np.ndarray | None]:
     return stamp, u, step, x
 
 
+def drone_sim_statuses(msg) -> list:
+    """The statuses of a DiagnosticArray that drones report as ``drone_<i>/sim`` (``drone_sim`` does; a drone
+    of the user's own may too).
+    """
+    return [st for st in msg.status if st.name.startswith('drone_') and st.name.endswith('/sim')]
+
+
 def drone_sim_counters(msg) -> dict[str, dict[str, int]]:
     """The integer counters (``late_commands``, ``rejected_commands``, clamps, ...) that each
     ``drone_sim`` reports on ``/diagnostics`` (status ``drone_<i>/sim``), by status name.
     """
-    out = {}
-    for st in msg.status:
-        if st.name.startswith('drone_') and st.name.endswith('/sim'):
-            out[st.name] = {kv.key: int(kv.value) for kv in st.values if kv.value.isdigit()}
-    return out
+    return {st.name: {kv.key: int(kv.value) for kv in st.values if kv.value.isdigit()} for st in drone_sim_statuses(msg)}
 
 
 def subscribe_goal(node, i: int, callback) -> None:

@@ -50,8 +50,8 @@ from ..core.setpoint import DelayEstimator, SetpointContract, schedule_errors, s
 from ..core.timing import ClockEstimate, CommandTiming, Tick, grid_phase_error_ns, ns_to_s, s_to_ns, whole_periods
 from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate,
                      GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
-                     drone_sim_counters, goal_topic, heard, input_plan_msg, json_default, ns_to_stamp, plan_topic, run_node,
-                     stamp_to_ns, subscribe_goal, subscribe_odom, take_goal, warn_without_clock)
+                     drone_sim_counters, drone_sim_statuses, goal_topic, heard, input_plan_msg, json_default, ns_to_stamp,
+                     plan_topic, run_node, stamp_to_ns, subscribe_goal, subscribe_odom, take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -289,8 +289,8 @@ class Coordinator(GraphNode):
         receipt, which the plan contract's certificates do not cover; name it once (ERROR). (Plan-following drones
         under the setpoint contract are safe: nothing to say.)
         """
-        for st in msg.status:
-            if not (st.name.startswith('drone_') and st.name.endswith('/sim')) or st.name in self.contract_warned:
+        for st in drone_sim_statuses(msg):
+            if st.name in self.contract_warned:
                 continue
             if any(kv.key == 'contract' and kv.value == 'setpoint' for kv in st.values):
                 self.contract_warned.add(st.name)
@@ -459,7 +459,8 @@ class Coordinator(GraphNode):
                                       'follow the previous certified plan', throttle_duration_sec=1.0)
         stamp = ns_to_stamp(eff_ns)
         cmds = []
-        planned = None                                     # the states along the sequences to rest (N, K + 1, 6)
+        # the states along the sequences to rest (N, K + 1, 6), from the predicted state the tick planned from
+        planned = None if self.lockstep or late else rollout(res.plan_states[:, 0], res.backup_inputs, self.dt)
         for i in range(self.n):
             if stale[i] or late:
                 cmds.append(None)
@@ -468,8 +469,6 @@ class Coordinator(GraphNode):
                 backup = res.backup_inputs[i]
                 self.sent[i] = ([c for c in self.sent[i] if c[0] + len(c[1]) * c[2] > t_ns - 2 * NS_PER_S]
                                 + [(eff_ns, backup.copy(), self.dt_ns)])
-                if planned is None:                        # from the predicted state the tick planned from
-                    planned = rollout(res.plan_states[:, 0], res.backup_inputs, self.dt)
                 self.cmd_plan_pubs[i].publish(input_plan_msg(eff_ns, backup, self.dt_ns, base_frame(i), states=planned[i]))
                 if self.contract is not None:
                     before = command_in_force(self.sent[i][:-1], eff_ns - 1)
@@ -524,6 +523,7 @@ class Coordinator(GraphNode):
         if self.t_start_ns is None:
             self.t_start_ns = tick.stamp_ns
         t = tick.t_s
+        overloaded = self._record_load(res, tick, published)
         stats = {'tick': self.tick, 't': t, 't_start': ns_to_s(self.t_start_ns), 't_effective': tick.effective_s,
                  't_ns': tick.stamp_ns, 't_start_ns': self.t_start_ns,
                  'command_lead_s': self.timing.lead_s, 'status': res.status,
@@ -537,7 +537,7 @@ class Coordinator(GraphNode):
                  'stale': [int(i) for i in np.flatnonzero(stale)],
                  'measured_delay_max_ms': (max(d.max_s for d in self.delays) * 1e3 if self.contract is not None
                                            else None),
-                 'overloaded': self._record_load(res, tick, published),
+                 'overloaded': overloaded,
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))
         if heard(self.status_pub):
