@@ -7,6 +7,7 @@ import pytest
 
 from drone_density_ros.core import bounds as B
 from drone_density_ros.core.domain import Sphere, cube
+from drone_density_ros.core.segments import segment_distances
 
 # Table 1 of the paper: [0,8]^3, r_s = 1 m: (U, V) -> (rho_dyn_jam as printed, N_dyn_jam as printed).
 TABLE1 = {
@@ -141,9 +142,11 @@ def test_conflict_graph_head_on_and_parallel():
 def test_segment_distance_against_brute_force():
     rng = np.random.default_rng(7)
     a0, a1, b0, b1 = (rng.normal(size=(200, 3)) for _ in range(4))
-    got = B._segment_distances(a0, a1, b0, b1)
+    b1[:40] = b0[:40]                     # point segments (a drone at its goal): the case the old version got wrong
+    a1[40:60] = a0[40:60]
+    got = segment_distances(a0, a1, b0, b1)
     s = np.linspace(0, 1, 201)
-    for k in range(0, 200, 17):
+    for k in list(range(0, 60, 3)) + list(range(60, 200, 17)):
         pa = a0[k] + s[:, None] * (a1[k] - a0[k])
         pb = b0[k] + s[:, None] * (b1[k] - b0[k])
         brute = np.linalg.norm(pa[:, None] - pb[None], axis=-1).min()

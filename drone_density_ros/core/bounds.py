@@ -24,6 +24,7 @@ import numpy as np
 
 from .domain import Domain
 from .limits import MAX_FINITE_PACKING
+from .segments import segment_distances
 
 __all__ = [
     'DELTA3', 'THETA3', 'ball_volume', 'packing_number', 'static_jamming_number',
@@ -159,33 +160,6 @@ def _reach_segments(positions: np.ndarray, goals: np.ndarray, v_max: float, wind
     return positions, positions + unit * reach[:, None]
 
 
-def _segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
-    """Minimum distance between segments [a0,a1] and [b0,b1], row-wise (vectorised).
-
-    Standard clamped closest-point computation (Ericson, Real-Time Collision Detection 5.1.9),
-    with the degenerate (point) segments handled.
-    """
-    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a = np.einsum('ij,ij->i', d1, d1)
-    e = np.einsum('ij,ij->i', d2, d2)
-    f = np.einsum('ij,ij->i', d2, r)
-    c = np.einsum('ij,ij->i', d1, r)
-    b = np.einsum('ij,ij->i', d1, d2)
-    eps = 1e-12
-    denom = a * e - b * b
-    s = np.where(denom > eps, np.clip((b * f - c * e) / np.where(denom > eps, denom, 1.0), 0.0, 1.0), 0.0)
-    s = np.where(a <= eps, 0.0, s)
-    t = np.where(e > eps, (b * s + f) / np.where(e > eps, e, 1.0), 0.0)
-    # Re-clamp t and recompute s where t left [0, 1].
-    t_cl = np.clip(t, 0.0, 1.0)
-    s_re = np.where(a > eps, np.clip((t_cl * b - c) / np.where(a > eps, a, 1.0), 0.0, 1.0), 0.0)
-    s = np.where(t != t_cl, s_re, s)
-    t = t_cl
-    p = a0 + d1 * s[:, None]
-    q = b0 + d2 * t[:, None]
-    return np.linalg.norm(p - q, axis=1)
-
-
 def conflict_graph(positions: np.ndarray, goals: np.ndarray, radii: np.ndarray | float, v_max: float,
                    horizon: int, dt: float) -> np.ndarray:
     """Conflict graph of a configuration (Section 4.5), as a boolean adjacency matrix.
@@ -215,7 +189,7 @@ def conflict_graph(positions: np.ndarray, goals: np.ndarray, radii: np.ndarray |
     r = np.broadcast_to(np.asarray(radii, float), (n,))
     a0, a1 = _reach_segments(p, g, v_max, horizon * dt)
     i, j = np.triu_indices(n, 1)
-    dist = _segment_distances(a0[i], a1[i], a0[j], a1[j])
+    dist = segment_distances(a0[i], a1[i], a0[j], a1[j])
     hit = dist < r[i] + r[j]
     adj[i[hit], j[hit]] = True
     adj[j[hit], i[hit]] = True

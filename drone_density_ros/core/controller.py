@@ -97,6 +97,12 @@ class MPCResult:
     pairs_total: int = 0
     message: str = ''
     backup_inputs: np.ndarray | None = None
+    coordination: dict | None = None
+    """What the coordination layer did this tick (:mod:`.coordination.layer`), None without a layer: ``mode``
+    (``mpc``, ``executing`` a plan, ``released`` at its end), ``targets`` (N, 3) the goals handed to the MPC [m],
+    ``plans`` made so far, ``reason`` the last planning failure, ``plan_s`` planning wall time this tick [s],
+    ``step`` / ``steps`` the plan clock and the plan's length [steps], ``moves_completed`` the plan steps the
+    clock has passed since the start (the progress the run's deadlock definition credits)."""
 
     @property
     def success(self) -> bool:
@@ -216,8 +222,14 @@ class Tick:
 
 def make_controller(scenario, **mpc_changes) -> Controller:
     """The scenario's controller: :class:`.mpc.JointMPC` with its named back-end and safety filter
-    (``mpc_changes`` override MPC settings, e.g. ``solver='exact'``).
+    (``mpc_changes`` override MPC settings, e.g. ``solver='exact'``), under the coordination layer
+    (:class:`.coordination.layer.CoordinatedController`) when the scenario's ``coordination.method`` names one.
     """
     from .mpc import JointMPC
 
-    return JointMPC.from_scenario(scenario, **mpc_changes)
+    mpc = JointMPC.from_scenario(scenario, **mpc_changes)
+    if not scenario.coordination.enabled:
+        return mpc
+    from .coordination.layer import CoordinatedController
+
+    return CoordinatedController(mpc, scenario.coordination, scenario.run, seed=mpc.settings.seed)

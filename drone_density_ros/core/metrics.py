@@ -10,7 +10,9 @@ Definitions (all times are *simulated* seconds, never wall-clock):
 * **progress** over a window W: with b_i(t) = min_{s <= t} ||p_i(s) - goal_i|| each drone's
   best distance to its goal so far, progress(t) = sum_i [b_i(t - W) - b_i(t)] [m]: how much
   closer the swarm got, counting only new best approaches (oscillation earns nothing).
-* **deadlock** at t: not reached, t >= W, and progress(t) < ``deadlock_progress_m``.
+* **deadlock** at t: not reached, t >= W, and progress(t) < ``deadlock_progress_m``; with a coordination
+  layer, a move its plan completes counts as progress too (:meth:`ProgressTracker.credit`): the window
+  starts again.
 * **unreachable**: geometry forbids the swap (:mod:`.reachability`): some pair's start and goal lie in
   different components of the pair's configuration space, so no controller can reach the goals; decided
   at once, with the reason from :func:`.reachability.unreachable_reason`.
@@ -157,6 +159,16 @@ class ProgressTracker:
         d = goal_distances(np.asarray(positions, float)[:, :3], self.goals)
         self.best = d if self.best is None else np.minimum(self.best, d)
         self.history.append(float(self.best.sum()))
+
+    def credit(self) -> None:
+        """Progress the goal distances do not show: the coordination layer's plan completed a move (a detour
+        around others is progress toward the goals though it is no new best approach). The window starts again
+        from here, so a deadlock needs a full window with neither.
+        """
+        if self.history:
+            last = self.history[-1]
+            self.history.clear()
+            self.history.append(last)
 
     @property
     def elapsed_s(self) -> float:

@@ -37,6 +37,7 @@ from .bounds import DELTA3, ball_volume, packing_number
 from .domain import Domain, domain_from_dict
 from .problem import resolve_margins
 from .registry import BACKENDS, SAFETY_FILTERS
+from .coordination.settings import COORDINATION_CHECKS, CoordinationSettings
 from .config_checks import (ConfigError, clip, expect_choice, expect_int, expect_mapping,
                          expect_number, expect_str, expect_vector, reject_unknown)
 from .limits import MAX_LENGTH_M, MAX_TIME_S, MAX_WEIGHT, check_braking, check_coupling, check_sizes, expect_horizon
@@ -174,6 +175,7 @@ class Scenario:
     mpc: MPCSettings = field(default_factory=MPCSettings)
     run: RunSettings = field(default_factory=RunSettings)
     description: str = ''
+    coordination: CoordinationSettings = field(default_factory=CoordinationSettings)
 
     @property
     def n(self) -> int:
@@ -204,7 +206,7 @@ class Scenario:
         """A copy with fields changed. ``mpc`` and ``run`` may be given as dicts of changes, which are
         validated by the same field checks as the file (so ``ConfigError`` names e.g. ``mpc.horizon``).
         """
-        for key, checks in (('mpc', _MPC_CHECKS), ('run', _RUN_CHECKS)):
+        for key, checks in (('mpc', _MPC_CHECKS), ('run', _RUN_CHECKS), ('coordination', COORDINATION_CHECKS)):
             if isinstance(changes.get(key), Mapping):
                 spec = changes[key]
                 reject_unknown(spec, checks, key)
@@ -222,6 +224,9 @@ class Scenario:
             'v_max': self.v_max, 'u_max': self.u_max, 'dt': self.dt,
             'drones': [{'radius': d.radius, 'start': list(d.start), 'goal': list(d.goal)} for d in self.drones],
             'mpc': dataclasses.asdict(self.mpc), 'run': dataclasses.asdict(self.run),
+            **({'coordination': {**dataclasses.asdict(self.coordination),
+                                 'lattice_divisions': list(self.coordination.lattice_divisions)}}
+               if self.coordination.enabled else {}),
         }
 
 
@@ -249,7 +254,7 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ConfigError(f'{clip(p.name, 200)}: {exc.field}', exc.problem) from None
 
 
-_TOP_KEYS = {'name', 'description', 'domain', 'drones', 'v_max', 'u_max', 'dt', 'mpc', 'run'}
+_TOP_KEYS = {'name', 'description', 'domain', 'drones', 'v_max', 'u_max', 'dt', 'mpc', 'run', 'coordination'}
 
 
 def _dataclass_from(spec: Any, cls, field_name: str, checks: dict):
@@ -311,6 +316,7 @@ def scenario_from_dict(data: Any) -> Scenario:
     check_braking(v_max, u_max, dt)
     mpc = _dataclass_from(data.get('mpc'), MPCSettings, 'mpc', _MPC_CHECKS)
     run = _dataclass_from(data.get('run'), RunSettings, 'run', _RUN_CHECKS)
+    coordination = _dataclass_from(data.get('coordination'), CoordinationSettings, 'coordination', COORDINATION_CHECKS)
     check_sizes(data['drones'], domain, dt, run.time_limit_s,   # before anything is allocated per drone or step
                 horizon=mpc.horizon, v_max=v_max, u_max=u_max)
 
@@ -320,7 +326,7 @@ def scenario_from_dict(data: Any) -> Scenario:
     drones = _parse_drones(data['drones'], domain, margins)
     validate_drones(domain, drones, *margins([d.radius for d in drones]))
     return Scenario(name=name, domain=domain, drones=drones, v_max=v_max, u_max=u_max, dt=dt,
-                    mpc=mpc, run=run, description=description)
+                    mpc=mpc, run=run, description=description, coordination=coordination)
 
 
 _GEN_KEYS = {'count', 'radius', 'radii', 'generator', 'seed', 'margin_m', 'min_travel_m'}

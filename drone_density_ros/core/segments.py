@@ -36,7 +36,8 @@ import math
 
 import numpy as np
 
-__all__ = ['norm_extremes', 'chord_lower_bound', 'separation_margin_m', 'airspace_margin_m']
+__all__ = ['norm_extremes', 'chord_lower_bound', 'origin_distance', 'segment_distances', 'separation_margin_m',
+           'airspace_margin_m']
 
 
 def separation_margin_m(distance_m: float, v_max: float, u_max: float, dt: float) -> float:
@@ -62,11 +63,45 @@ def chord_lower_bound(q0: np.ndarray, q_end: np.ndarray, q2: np.ndarray, duratio
     ``q0``, ``q_end``: the curve at t = 0 and t = ``duration`` [m]; ``q2``: its second derivative
     [m/s^2]. Returns dist(0, segment [q0, q_end]) - ||q2|| duration^2 / 8 [m].
     """
+    return origin_distance(q0, q_end) - 0.125 * duration * duration * np.linalg.norm(q2, axis=-1)
+
+
+def origin_distance(q0: np.ndarray, q_end: np.ndarray) -> np.ndarray:
+    """dist(0, segment [q0, q_end]) [m] for (..., 3) arrays: the least ||q(t)|| of a difference that moves at
+    constant velocity from q0 to q_end (two drones flying straight segments in the same time).
+    """
+    q0, q_end = np.asarray(q0, float), np.asarray(q_end, float)
     e = q_end - q0
     ee = np.sum(e * e, axis=-1)
     s = np.clip(-np.sum(q0 * e, axis=-1) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
-    seg = np.linalg.norm(q0 + s[..., None] * e, axis=-1)
-    return seg - 0.125 * duration * duration * np.linalg.norm(q2, axis=-1)
+    return np.linalg.norm(q0 + s[..., None] * e, axis=-1)
+
+
+def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
+    """Minimum distance between segments [a0, a1] and [b0, b1] [m], for broadcastable (..., 3) arrays.
+
+    Standard clamped closest-point computation (Ericson, Real-Time Collision Detection 5.1.9),
+    with the degenerate (point) segments handled.
+    """
+    a0, a1, b0, b1 = (np.asarray(v, float) for v in (a0, a1, b0, b1))
+    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
+    d1, d2, r = np.broadcast_arrays(d1, d2, r)
+    a = np.einsum('...i,...i->...', d1, d1)
+    e = np.einsum('...i,...i->...', d2, d2)
+    f = np.einsum('...i,...i->...', d2, r)
+    c = np.einsum('...i,...i->...', d1, r)
+    b = np.einsum('...i,...i->...', d1, d2)
+    eps = 1e-12
+    denom = a * e - b * b
+    s = np.where(denom > eps, np.clip((b * f - c * e) / np.where(denom > eps, denom, 1.0), 0.0, 1.0), 0.0)
+    s = np.where(e <= eps, np.clip(-c / np.where(a > eps, a, 1.0), 0.0, 1.0), s)    # [b0, b1] a point
+    s = np.where(a <= eps, 0.0, s)
+    t = np.where(e > eps, (b * s + f) / np.where(e > eps, e, 1.0), 0.0)
+    # Re-clamp t and recompute s where t left [0, 1].
+    t_cl = np.clip(t, 0.0, 1.0)
+    s_re = np.where(a > eps, np.clip((t_cl * b - c) / np.where(a > eps, a, 1.0), 0.0, 1.0), 0.0)
+    s = np.where(t != t_cl, s_re, s)
+    return np.linalg.norm(r + d1 * s[..., None] - d2 * t_cl[..., None], axis=-1)
 
 
 def _critical_times(q0, q1, q2, duration):

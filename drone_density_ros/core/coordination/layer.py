@@ -1,0 +1,204 @@
+"""The coordination layer: a :class:`~..controller.Controller` that changes where the MPC steers, never what is applied.
+
+The joint MPC looks H steps ahead; in dense symmetric swaps every drone's shortest way runs through
+the others and the swarm stalls, though the airspace has room (the paper's Section 6: "outer drones
+make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, each tick:
+
+1. watches progress with the run's own deadlock definition (:class:`..metrics.ProgressTracker`) on the
+   shorter ``coordination.stall_window_s``;
+2. when the swarm stalls (or at the start, ``engage: start``), plans a joint discrete motion from the
+   drones' positions to their goals on a lattice over the admissible centres (:mod:`.roadmap`) with
+   LaCAM over PIBT (:mod:`.lacam`), coarse lattice first; pairs keep r_i + r_j + the MPC's separation
+   margin along every move, in continuous time;
+3. flies the plan on one clock (:mod:`.schedule`): each drone's goal handed to the MPC is a point a
+   little ahead of the plan clock on its own path, and the clock waits for a drone that falls off its
+   path; at the end of the plan the drones are at their goals (the plan's last vertices are the goals
+   themselves) and the MPC has the true goals again;
+4. replans from where the drones are when, the clock standing still, the drones make no progress toward
+   where they are sent for a stall window (the same deadlock definition).
+
+The inner controller (with its certified safety filter) decides every input, so safety is the MPC's,
+unchanged; the layer only changes the goals it is given. Where the guarantee of arrival ends: a plan
+exists on the lattice or the search ran out of budget (:mod:`.lacam`), and the MPC is assumed to bring
+the drones along the plan when it leaves them room (the moves are short, and the plan keeps pairs a
+buffer farther apart than the MPC does); when it does not, the execution stalls and the layer replans. What it did is counted in
+``counters`` (``coordination_plans``, ``coordination_no_plan``, ``coordination_stalled``) and reported
+per tick in ``MPCResult.coordination``. Deterministic for a given scenario and ``mpc.seed``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from ..controller import MPCResult
+from ..metrics import ProgressTracker
+from .lacam import plan_moves
+from .roadmap import Roadmap
+from .schedule import LockstepSchedule
+from .settings import CoordinationSettings
+
+__all__ = ['CoordinatedController', 'PlanOutcome']
+
+
+@dataclasses.dataclass
+class PlanOutcome:
+    """One planning attempt: the schedule (None when no plan), what each lattice gave, and its wall time [s]."""
+
+    schedule: LockstepSchedule | None
+    attempts: list
+    wall_s: float
+
+    @property
+    def reason(self) -> str:
+        """Why there is no plan (empty when there is one)."""
+        if self.schedule is not None:
+            return ''
+        return '; '.join(f'buffer {a["buffer_m"]:g} m, lattice {a["step_m"]:.3f} m: {a["status"]} ({a["reason"]})'
+                         for a in self.attempts)
+
+
+class CoordinatedController:
+    """The coordination layer over a controller (see the module docstring).
+
+    Parameters
+    ----------
+    inner : JointMPC
+        The controller that decides the inputs (its ``problem`` gives radii, airspace and margins).
+    settings : CoordinationSettings
+        The scenario's ``coordination:`` section.
+    run : RunSettings
+        The run's settings (the progress threshold of a stall).
+    seed : int
+        Seed of the planner's tie-breaks.
+    """
+
+    def __init__(self, inner, settings: CoordinationSettings, run, seed: int = 0):
+        self.inner = inner
+        self.settings = settings
+        self.run = run
+        self.seed = int(seed)
+        p = inner.problem
+        self.radii = np.asarray(p.radii, float)
+        self.domain = p.domain
+        self.dt = float(p.dt)
+        self.need = self.radii[:, None] + self.radii[None, :] + float(p.separation_margin_m)   # before the buffer
+        self.clearance_m = float(self.radii.max()) + float(p.airspace_margin_m) if self.radii.size else 0.0
+        self._stall_run = dataclasses.replace(run, deadlock_window_s=settings.stall_window_s)
+        self.reset()
+
+    # -- the Controller interface --------------------------------------------------------------------
+    @property
+    def counters(self):
+        """The inner controller's counters, with the layer's events."""
+        return self.inner.counters
+
+    @property
+    def infeasible_streak(self) -> int:
+        """The inner controller's streak of calls without a nominal solution."""
+        return self.inner.infeasible_streak
+
+    @property
+    def problem(self):
+        """The inner controller's problem."""
+        return self.inner.problem
+
+    def reset(self) -> None:
+        """Forget the plan, the progress and the inner controller's state."""
+        self.inner.reset()
+        self.goals: np.ndarray | None = None
+        self.tracker: ProgressTracker | None = None
+        self.schedule: LockstepSchedule | None = None
+        self.exec_tracker: ProgressTracker | None = None
+        self.calls = 0
+        self.plans = 0
+        self.moves_completed = 0
+        self.last_reason = ''
+
+    def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None,
+              deadline_s: float | None = None) -> MPCResult:
+        """One tick: decide the goals handed to the inner controller, then call it (see the module docstring)."""
+        t0 = time.perf_counter()
+        x = np.asarray(states, float)
+        g = np.asarray(goals, float)
+        if self.goals is None or g.shape != self.goals.shape or not np.array_equal(g, self.goals):
+            self.goals = g.copy()
+            self.tracker = ProgressTracker(g, self._stall_run, self.dt)
+            self.schedule = None
+        pos = x[:, :3] if x.ndim == 2 and x.shape[1:] == (6,) and np.all(np.isfinite(x)) else None
+        any_frozen = frozen is not None and bool(np.any(frozen))
+        plan_s = 0.0
+        if pos is not None and not any_frozen:
+            self.tracker.update(pos)
+            first = self.calls == 0 and self.settings.engage == 'start'
+            if self.schedule is not None:
+                self.exec_tracker.update(pos)
+            stalled_exec = self.schedule is not None and self.exec_tracker.deadlocked()
+            if stalled_exec:
+                self.counters['coordination_stalled'] += 1
+            if (self.schedule is None and (first or self.tracker.deadlocked())) or stalled_exec:
+                outcome = self.plan(pos, g)
+                plan_s = outcome.wall_s
+                self.schedule = outcome.schedule
+                self.last_reason = outcome.reason
+                self.exec_tracker = None
+                self.tracker.reset(g)
+        elif any_frozen and self.schedule is not None:
+            self.schedule = None                        # a drone held as an obstacle: its plan no longer holds
+            self.counters['coordination_dropped_frozen'] += 1
+        targets, mode = g, 'mpc'
+        if self.schedule is not None and pos is not None:
+            targets, completed = self.schedule.targets(pos)
+            if self.exec_tracker is None or not np.array_equal(targets, self.exec_tracker.goals):
+                # the clock moved: the stall window of the execution starts again at the new targets
+                self.exec_tracker = ProgressTracker(targets, self._stall_run, self.dt)
+                self.exec_tracker.update(pos)
+            self.moves_completed += completed
+            mode = 'executing'
+            if self.schedule.complete:
+                self.schedule = None
+                self.tracker.reset(g)
+                targets, mode = g, 'released'
+        self.calls += 1
+        res = self.inner.solve(states, targets, frozen, deadline_s)
+        res.coordination = {'mode': mode, 'targets': np.array(targets, float), 'plans': self.plans,
+                            'reason': self.last_reason, 'plan_s': plan_s,
+                            'moves_completed': self.moves_completed,
+                            'step': float(self.schedule.clock) if self.schedule is not None else 0.0,
+                            'steps': int(self.schedule.steps) if self.schedule is not None else 0}
+        res.solve_time_s = time.perf_counter() - t0
+        return res
+
+    # -- planning --------------------------------------------------------------------------------------
+    def plan(self, positions: np.ndarray, goals: np.ndarray) -> PlanOutcome:
+        """A joint discrete plan from ``positions`` (N, 3) to ``goals`` (N, 3) [m], coarse lattice first."""
+        t0 = time.perf_counter()
+        n = len(positions)
+        attempts = []
+        if n > 1:
+            pair_min = float(self.need[np.triu_indices(n, 1)].min())
+            private = np.vstack([positions, goals])
+            owners = np.concatenate([np.arange(n), np.arange(n)])
+            for buffer in self.settings.buffers_m:
+                need = self.need + buffer
+                for division in self.settings.lattice_divisions:
+                    rm = Roadmap.build(self.domain, self.clearance_m, pair_min / division, private, owners)
+                    g0 = len(rm.points) - 2 * n
+                    res = plan_moves(rm, g0 + np.arange(n), g0 + n + np.arange(n), need,
+                                     seed=self.seed + self.plans, max_successors=self.settings.max_successors)
+                    attempts.append({'buffer_m': buffer, 'step_m': rm.step_m, 'status': res.status,
+                                     'reason': res.reason, 'steps': res.steps, 'nodes': res.nodes})
+                    if res.configurations is not None:
+                        self.plans += 1
+                        self.counters['coordination_plans'] += 1
+                        pos = rm.points[np.array(res.configurations)]           # (T+1, N, 3)
+                        return PlanOutcome(self._schedule(pos), attempts, time.perf_counter() - t0)
+        self.counters['coordination_no_plan'] += 1
+        return PlanOutcome(None, attempts, time.perf_counter() - t0)
+
+    def _schedule(self, positions: np.ndarray) -> LockstepSchedule:
+        s = self.settings
+        return LockstepSchedule(positions, s.track_tolerance_m, s.track_speed_fraction * self.inner.problem.v_max,
+                                self.dt)

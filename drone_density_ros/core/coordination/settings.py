@@ -1,0 +1,90 @@
+"""The scenario's ``coordination:`` section (validated like every other field; default: no layer)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..config_checks import ConfigError, expect_choice, expect_int, expect_number, shown
+
+__all__ = ['CoordinationSettings', 'COORDINATION_METHODS', 'ENGAGE_MODES', 'COORDINATION_CHECKS']
+
+COORDINATION_METHODS = ('none', 'mapf')
+ENGAGE_MODES = ('stall', 'start')
+
+
+@dataclass(frozen=True)
+class CoordinationSettings:
+    """The coordination layer above the MPC (:mod:`drone_density_ros.core.coordination`).
+
+    Attributes
+    ----------
+    method : str
+        ``'none'`` (default: the MPC alone, today's behaviour bit for bit) or ``'mapf'``: when the swarm
+        stalls, a joint discrete plan on a lattice (:mod:`.lacam`) gives the MPC intermediate goals.
+    engage : str
+        ``'stall'`` (default): plan when the swarm's progress over ``stall_window_s`` falls below the
+        run's ``deadlock_progress_m`` (the deadlock definition of :mod:`..metrics` on a shorter
+        window); ``'start'``: plan at the first tick too.
+    stall_window_s : float
+        The stall window [s] (shorter than ``run.deadlock_window_s``, so the layer acts before the
+        run would be a deadlock); a plan whose execution completes no move for this long is replanned.
+    lattice_divisions : tuple of int
+        Lattice spacings tried, coarse first: the smallest pair distance divided by each (a coarse
+        lattice is a small search space, a fine one has room where the coarse one has none).
+    max_successors : int
+        Search budget per lattice: successor configurations generated (about 1 ms each for 8 drones).
+    buffers_m : tuple of float
+        Extra distance [m] the plan keeps between pairs beyond r_i + r_j + the MPC's separation margin, tried
+        in order (for each, every lattice): room for drones that are not exactly on their vertices (the joint
+        MPC moves waiting drones aside a little when others pass) and for the MPC's linearised separation; a
+        tight airspace may only have plans with a small one.
+    track_tolerance_m : float
+        The plan clock stands still while a drone is farther than this from its path ahead [m]
+        (:mod:`.schedule`).
+    track_speed_fraction : float
+        The plan's reference moves at most this fraction of v_max.
+    """
+
+    method: str = 'none'
+    engage: str = 'stall'
+    stall_window_s: float = 3.0
+    lattice_divisions: tuple = (2, 3)
+    max_successors: int = 5000
+    buffers_m: tuple = (0.25, 0.05)
+    track_tolerance_m: float = 0.4
+    track_speed_fraction: float = 0.8
+
+    @property
+    def enabled(self) -> bool:
+        """Whether a layer runs."""
+        return self.method != 'none'
+
+
+def _divisions(value: Any, field: str) -> tuple:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, (list, tuple)) or not value or len(value) > 6:
+        raise ConfigError(field, f'must be a list of 1 to 6 integers from 1 to 8, got {shown(value)}')
+    return tuple(expect_int(v, f'{field}[{k}]', minimum=1, maximum=8) for k, v in enumerate(value))
+
+
+def _buffers(value: Any, field: str) -> tuple:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, (list, tuple)) or not value or len(value) > 6:
+        raise ConfigError(field, f'must be a list of 1 to 6 distances [m], got {shown(value)}')
+    return tuple(expect_number(v, f'{field}[{k}]', nonnegative=True, maximum=100.0) for k, v in enumerate(value))
+
+
+COORDINATION_CHECKS = {
+    'method': lambda v, f: expect_choice(v, f, COORDINATION_METHODS),
+    'engage': lambda v, f: expect_choice(v, f, ENGAGE_MODES),
+    'stall_window_s': lambda v, f: expect_number(v, f, positive=True, maximum=1000.0),
+    'lattice_divisions': _divisions,
+    'max_successors': lambda v, f: expect_int(v, f, minimum=1, maximum=10_000_000),
+    'buffers_m': _buffers,
+    'track_tolerance_m': lambda v, f: expect_number(v, f, positive=True, maximum=100.0),
+    'track_speed_fraction': lambda v, f: expect_number(v, f, positive=True, maximum=1.0),
+}
+"""Field checks of the ``coordination:`` section (one line naming the field on bad input)."""

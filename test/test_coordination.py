@@ -1,0 +1,193 @@
+"""The coordination layer (core/coordination/): its plans, schedules and closed loop, checked from outside.
+
+Plans are checked by sampling the lock-step motion between the configurations (not by the planner's closed-form
+minimum), and the closed loop by the engine's continuous-time margins.
+"""
+
+import numpy as np
+import pytest
+
+from drone_density_ros.core.config_checks import ConfigError
+from drone_density_ros.core.controller import make_controller
+from drone_density_ros.core.coordination.lacam import plan_moves
+from drone_density_ros.core.coordination.layer import CoordinatedController
+from drone_density_ros.core.coordination.roadmap import Roadmap
+from drone_density_ros.core.coordination.schedule import LockstepSchedule
+from drone_density_ros.core.domain import cube
+from drone_density_ros.core.engine import simulate
+from drone_density_ros.core.metrics import ProgressTracker
+from drone_density_ros.core.mpc import JointMPC
+from drone_density_ros.core.problem import resolve_margins
+from drone_density_ros.core.reachability import unreachable_pairs
+from drone_density_ros.core.scenario import RunSettings, load_scenario, scenario_from_dict
+from drone_density_ros.core.segments import origin_distance, segment_distances
+
+CONFIG = __import__('pathlib').Path(__file__).resolve().parents[1] / 'config'
+
+HEAD_ON = {
+    'name': 'head_on_2', 'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0, 'dt': 0.1,
+    'drones': [{'radius': 1.0, 'start': [1.2, 2.5, 2.5], 'goal': [3.8, 2.5, 2.5]},
+               {'radius': 1.0, 'start': [3.8, 2.5, 2.5], 'goal': [1.2, 2.5, 2.5]}],
+    'mpc': {'horizon': 5, 'symmetry_break': 0.0}, 'run': {'time_limit_s': 40.0},
+}
+"""Two drones head-on on one line with the symmetry break off: the joint MPC stalls face to face."""
+
+
+def _plan(sc, division=2, buffer=0.0, seed=0, max_successors=5000):
+    """A plan for scenario ``sc`` from its starts to its goals: (roadmap, result, need, clearance)."""
+    sep, air = resolve_margins(sc.radii, sc.v_max, sc.u_max, sc.dt, sc.mpc)
+    r, n = sc.radii, sc.n
+    need = r[:, None] + r[None, :] + sep + buffer
+    clearance = float(r.max()) + air
+    rm = Roadmap.build(sc.domain, clearance, float(2 * r.min() + sep) / division, np.vstack([sc.starts, sc.goals]),
+                       np.concatenate([np.arange(n)] * 2))
+    g0 = len(rm.points) - 2 * n
+    res = plan_moves(rm, g0 + np.arange(n), g0 + n + np.arange(n), need, seed=seed, max_successors=max_successors)
+    return rm, res, need, clearance
+
+
+def _sampled_min(p0, p1, q0, q1, samples=401):
+    """Least distance of two points flown straight p0 -> p1 and q0 -> q1 in the same time, sampled."""
+    t = np.linspace(0.0, 1.0, samples)[:, None]
+    return float(np.linalg.norm((p0 + t * (p1 - p0)) - (q0 + t * (q1 - q0)), axis=1).min())
+
+
+def _point_segment_sampled(p, a, b, samples=401):
+    t = np.linspace(0.0, 1.0, samples)[:, None]
+    return float(np.linalg.norm(a + t * (b - a) - p, axis=1).min())
+
+
+def test_lockstep_distance_is_exact_against_sampling():
+    rng = np.random.default_rng(3)
+    a0, a1, b0, b1 = (rng.normal(size=(300, 3)) for _ in range(4))
+    lock = origin_distance(a0 - b0, a1 - b1)
+    assert np.allclose(lock, [_sampled_min(*z, samples=2001) for z in zip(a0, a1, b0, b1)], atol=2e-3)
+    assert np.all(lock <= [_sampled_min(*z, samples=2001) + 1e-12 for z in zip(a0, a1, b0, b1)])
+    assert np.all(segment_distances(a0, a1, b0, b1) <= lock + 1e-12)     # apart is stricter than lock-step
+
+
+@pytest.mark.parametrize('n', [4, 6])
+def test_plans_keep_every_pair_apart_between_the_configurations(n):
+    sc = load_scenario(CONFIG / f'paper_cube5_n{n}.yaml')
+    rm, res, need, clearance = _plan(sc)
+    assert res.status == 'found', res.reason
+    conf = np.array(res.configurations)
+    x = rm.points[conf]                                   # (T+1, N, 3)
+    assert np.allclose(x[0], sc.starts) and np.allclose(x[-1], sc.goals)
+    assert np.all(sc.domain.clearance(x.reshape(-1, 3)) >= sc.radii.min() - 1e-9)
+    lattice = rm.owner[conf] < 0
+    assert np.all(sc.domain.clearance(x[lattice]) >= clearance - 1e-9)
+    for k in range(len(x) - 1):
+        for i in range(n):
+            assert conf[k + 1, i] == conf[k, i] or conf[k + 1, i] in rm.neighbours[conf[k, i]]
+            for j in range(i + 1, n):
+                d = _sampled_min(x[k, i], x[k + 1, i], x[k, j], x[k + 1, j])
+                assert d >= min(need[i, j], np.linalg.norm(x[k, i] - x[k, j])) - 1e-9, (k, i, j, d)
+                moving = np.any(x[k, i] != x[k + 1, i]) and np.any(x[k, j] != x[k + 1, j])
+                if moving:           # both move: also safe one after the other in some order, or far apart
+                    seg = min(_point_segment_sampled(p, x[k, i], x[k + 1, i]) for p in
+                              np.linspace(x[k, j], x[k + 1, j], 101))
+                    i_first = (_point_segment_sampled(x[k, j], x[k, i], x[k + 1, i]) >= need[i, j] - 1e-9
+                               and _point_segment_sampled(x[k + 1, i], x[k, j], x[k + 1, j]) >= need[i, j] - 1e-9)
+                    j_first = (_point_segment_sampled(x[k, i], x[k, j], x[k + 1, j]) >= need[i, j] - 1e-9
+                               and _point_segment_sampled(x[k + 1, j], x[k, i], x[k + 1, i]) >= need[i, j] - 1e-9)
+                    assert seg >= need[i, j] - 1e-9 or i_first or j_first, (k, i, j)
+
+
+def test_no_plan_where_geometry_forbids_the_swap():
+    # two r = 1.5 m drones in [0,5]^3: the centres' difference lives in 8 corners (issue 17); the search must
+    # exhaust its space and say so, in agreement with the independent octant argument of core/reachability
+    sc = scenario_from_dict({'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0,
+                             'drones': [{'radius': 1.5, 'start': [1.55, 1.55, 1.55], 'goal': [3.45, 3.45, 3.45]},
+                                        {'radius': 1.5, 'start': [3.45, 3.45, 3.45], 'goal': [1.55, 1.55, 1.55]}]})
+    assert unreachable_pairs(sc.domain, sc.radii, sc.starts, sc.goals) == [(0, 1)]
+    for division in (1, 2, 3):
+        _, res, _, _ = _plan(sc, division=division)
+        assert res.status == 'no_plan', res.status
+        assert res.configurations is None
+
+
+def test_lockstep_schedule_waits_for_the_slowest_drone():
+    path = np.array([[[0.0, 0, 0], [5.0, 0, 0]], [[1.0, 0, 0], [5.0, 1, 0]], [[2.0, 0, 0], [5.0, 2, 0]]])
+    s = LockstepSchedule(path, tolerance_m=0.1, speed_mps=1.0, dt=0.1)
+    assert s.steps == 2 and np.allclose(s.at(0.5), [[0.5, 0, 0], [5, 0.5, 0]])
+    pos = path[0].copy()
+    targets, _ = s.targets(pos)                          # both on their path: the clock runs
+    assert s.clock == pytest.approx(0.1)
+    assert np.allclose(targets, s.at(1.1))            # one step (the lead) ahead of the clock
+    pos[1] = [7.0, 0, 0]                                 # drone 1 off its path: the clock stands still
+    for _ in range(5):
+        s.targets(pos)
+    assert s.clock == pytest.approx(0.1)
+    calls = 0
+    while not s.complete and calls < 1000:               # drones that fly exactly to where they are sent
+        pos = s.at(s.clock)
+        s.targets(pos)
+        calls += 1
+    assert s.complete and calls == 19                     # 2 steps of 1 m at 1 m/s and 0.1 s per call
+    assert np.allclose(s.targets(pos)[0], path[-1])
+
+
+def test_layer_turns_the_head_on_deadlock_into_an_arrival():
+    sc = scenario_from_dict(HEAD_ON)
+    alone = simulate(sc).summary()
+    assert alone['outcome'] == 'deadlock'
+    lay = sc.replace(coordination={'method': 'mapf'})
+    ctl = make_controller(lay)
+    assert isinstance(ctl, CoordinatedController)
+    run = simulate(lay, controller=ctl)
+    s = run.summary()
+    assert s['outcome'] == 'reached', s
+    assert s['violations'] == 0 and s['airspace_violations'] == 0
+    assert s['min_separation_margin_ct_m'] >= 0.0 and s['min_clearance_margin_ct_m'] >= 0.0
+    assert ctl.counters['coordination_plans'] >= 1
+    again = simulate(lay)                                 # deterministic
+    assert np.array_equal(again.states, run.states)
+
+
+def test_without_a_layer_the_controller_is_the_mpc_itself():
+    sc = load_scenario(CONFIG / 'default.yaml')
+    assert type(make_controller(sc)) is JointMPC
+    assert 'coordination' not in sc.to_dict()
+    back = scenario_from_dict(sc.replace(coordination={'method': 'mapf', 'lattice_divisions': [3]}).to_dict())
+    assert back.coordination.method == 'mapf' and back.coordination.lattice_divisions == (3,)
+
+
+@pytest.mark.parametrize('section, field', [
+    ({'method': 'lacam9'}, 'coordination.method'),
+    ({'engage': 'sometimes'}, 'coordination.engage'),
+    ({'stall_window_s': -1}, 'coordination.stall_window_s'),
+    ({'lattice_divisions': []}, 'coordination.lattice_divisions'),
+    ({'lattice_divisions': [2, 'x']}, 'coordination.lattice_divisions[1]'),
+    ({'buffers_m': [0.1, -0.2]}, 'coordination.buffers_m[1]'),
+    ({'max_successors': 0}, 'coordination.max_successors'),
+    ({'track_speed_fraction': 1.5}, 'coordination.track_speed_fraction'),
+    ({'planner': 'x'}, 'coordination.planner'),
+])
+def test_bad_coordination_settings_name_the_field(section, field):
+    data = dict(HEAD_ON, coordination=section)
+    with pytest.raises(ConfigError) as err:
+        scenario_from_dict(data)
+    assert err.value.field == field, str(err.value)
+    assert '\n' not in str(err.value)
+
+
+def test_a_completed_move_restarts_the_deadlock_window():
+    run = RunSettings(deadlock_window_s=1.0, deadlock_progress_m=0.1)
+    tracker = ProgressTracker(np.zeros((1, 3)), run, dt=0.1)
+    for _ in range(11):
+        tracker.update(np.ones((1, 3)))
+    assert tracker.deadlocked()
+    tracker.credit()
+    assert not tracker.deadlocked()
+    for _ in range(10):
+        tracker.update(np.ones((1, 3)))
+    assert tracker.deadlocked()
+
+
+def test_the_lattice_reaches_the_faces_and_stays_admissible():
+    rm = Roadmap.build(cube(5.0), 1.0, 0.7, np.zeros((0, 3)), np.zeros(0, int))
+    assert rm.points.min() == pytest.approx(1.0) and rm.points.max() == pytest.approx(4.0)
+    assert np.all(cube(5.0).clearance(rm.points) >= 1.0 - 1e-9)
+    assert rm.step_m <= 0.7 + 1e-12
+    assert all(len(nb) <= 26 for nb in rm.neighbours)
