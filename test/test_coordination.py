@@ -191,3 +191,38 @@ def test_the_lattice_reaches_the_faces_and_stays_admissible():
     assert np.all(cube(5.0).clearance(rm.points) >= 1.0 - 1e-9)
     assert rm.step_m <= 0.7 + 1e-12
     assert all(len(nb) <= 26 for nb in rm.neighbours)
+
+
+@pytest.mark.ros
+def test_the_lockstep_graph_with_the_layer_equals_the_engine(tmp_path):
+    # the coordinator runs the layer, the monitor credits its plan steps as the engine does: same run, same outcome
+    import json
+    import subprocess
+
+    import yaml
+    from rostest_util import exe, isolated_env
+
+    path = tmp_path / 'head_on.yaml'
+    path.write_text(yaml.safe_dump(dict(HEAD_ON, coordination={'method': 'mapf'})))
+    out = tmp_path / 'graph'
+    run = subprocess.run([exe('swarm'), str(path), '--composed', '--no-record', '--out', str(out)], env=isolated_env(),
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    engine = simulate(load_scenario(path))
+    assert summary['outcome'] == engine.outcome == 'reached' and summary['violations'] == 0
+    traj = np.load(out / 'trajectory.npz')
+    assert traj['states'].shape == engine.states.shape
+    assert np.abs(traj['states'] - engine.states).max() <= 1e-9
+
+
+def test_auto_engages_at_the_start_only_when_theorem_5_finds_too_many_conflicts():
+    lanes = dict(HEAD_ON, drones=[{'radius': 1.0, 'start': [1.2, 1.2, 2.5], 'goal': [3.8, 1.2, 2.5]},
+                                  {'radius': 1.0, 'start': [1.2, 3.8, 2.5], 'goal': [3.8, 3.8, 2.5]}],
+                 coordination={'method': 'mapf'})
+    for data, planned in ((lanes, 0), (dict(HEAD_ON, coordination={'method': 'mapf'}), 1)):
+        sc = scenario_from_dict(data)
+        ctl = make_controller(sc)
+        res = ctl.solve(sc.initial_state, sc.goals)
+        assert ctl.counters['coordination_plans'] == planned
+        assert res.coordination['mode'] == ('executing' if planned else 'mpc')

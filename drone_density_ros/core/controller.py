@@ -102,7 +102,8 @@ class MPCResult:
     (``mpc``, ``executing`` a plan, ``released`` at its end), ``targets`` (N, 3) the goals handed to the MPC [m],
     ``plans`` made so far, ``reason`` the last planning failure, ``plan_s`` planning wall time this tick [s],
     ``step`` / ``steps`` the plan clock and the plan's length [steps], ``moves_completed`` the plan steps the
-    clock has passed since the start (the progress the run's deadlock definition credits)."""
+    clock has passed since the start (the progress the run's deadlock definition credits), ``stalls`` plans whose
+    flight stalled and ``failed_plans`` stalls without a plan, so far."""
 
     @property
     def success(self) -> bool:

@@ -26,6 +26,7 @@ from ..io.odom_cdr import OdomCodecError, decode_odom
 
 __all__ = [
     'GraphNode', 'WORLD_FRAME', 'ODOM', 'CMD_ACCEL', 'CMD_PLAN', 'GOAL', 'PLAN', 'STATS_TOPIC', 'TICK_TOPIC', 'MISSING_TOPIC',
+    'INTERMEDIATE_GOALS_TOPIC',
     'SUMMARY_TOPIC', 'OUTCOME_TOPIC', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic',
     'base_frame',
     'RELIABLE', 'ODOM_LATEST', 'RELIABLE_DEEP',
@@ -89,6 +90,9 @@ PLAN = 'plan'
 """The coordinator's predicted positions of a drone, nav_msgs/Path (in its namespace)."""
 STATS_TOPIC = 'coordinator/stats'
 """The coordinator's per-tick statistics (its ``~/stats``), std_msgs/String JSON."""
+INTERMEDIATE_GOALS_TOPIC = 'coordinator/intermediate_goals'
+"""The coordination layer's goals for the MPC while it flies a plan (the coordinator's ``~/intermediate_goals``),
+geometry_msgs/PoseArray in ``world``, one pose per drone in drone order; the true goals otherwise."""
 TICK_TOPIC = 'coordinator/tick'
 """Lock-step: the coordinator's tick announcements (its ``~/tick``), std_msgs/Header."""
 MISSING_TOPIC = 'sim_clock/missing'

@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import AccelStamped, PoseStamped
+from geometry_msgs.msg import AccelStamped, Pose, PoseArray, PoseStamped
 from nav_msgs.msg import Path
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Header, String
@@ -151,6 +151,7 @@ class Coordinator(GraphNode):
         self.plan_pubs = [self.create_publisher(Path, plan_topic(i), 10) for i in range(self.n)]
         self.goal_pubs = [self.create_publisher(PoseStamped, goal_topic(i), LATCHED) for i in range(self.n)]
         self.stats_pub = self.create_publisher(String, '~/stats', HISTORY_PUB)
+        self.intermediate_pub = self.create_publisher(PoseArray, '~/intermediate_goals', 10)
         self.status_pub = self.create_publisher(String, '~/status', 10)
         self.time_pub = self.create_publisher(Float64, '~/solve_time_ms', 10)
         self.tick_pub = self.create_publisher(Header, '~/tick', RELIABLE)
@@ -538,8 +539,11 @@ class Coordinator(GraphNode):
                  'measured_delay_max_ms': (max(d.max_s for d in self.delays) * 1e3 if self.contract is not None
                                            else None),
                  'overloaded': overloaded,
+                 'coordination': res.coordination,       # the layer's mode, plan clock, goals (None without one)
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))
+        if res.coordination is not None and heard(self.intermediate_pub):
+            self.intermediate_pub.publish(_pose_array(res.coordination['targets'], tick.stamp_ns))
         if heard(self.status_pub):
             self.status_pub.publish(String(data=res.status))
         if heard(self.time_pub):
@@ -563,6 +567,18 @@ class Coordinator(GraphNode):
         self.diag_pub.publish(arr)
 
 
+def _pose_array(points, stamp_ns: int) -> PoseArray:
+    """Positions (N, 3) [m; world] as a geometry_msgs/PoseArray stamped ``stamp_ns`` [ns]."""
+    msg = PoseArray()
+    msg.header.stamp, msg.header.frame_id = ns_to_stamp(stamp_ns), WORLD_FRAME
+    for x in np.asarray(points, float).reshape(-1, 3):
+        pose = Pose()
+        pose.position.x, pose.position.y, pose.position.z = (float(v) for v in x)
+        pose.orientation.w = 1.0
+        msg.poses.append(pose)
+    return msg
+
+
 def main(argv=None) -> int:
     """Entry point of ``coordinator``."""
     return run_node(Coordinator, argv, 'coordinator', SUMMARY, PARAMS,
@@ -572,3 +588,4 @@ def main(argv=None) -> int:
 def entry():
     """Console-script entry."""
     raise SystemExit(main())
+

@@ -114,6 +114,9 @@ class Monitor(GraphNode):
         self.dt_ns = s_to_ns(sc.dt)
         self.period = 1.0 / p['rate_hz'] if not self.lockstep else sc.dt
         self.tracker = ProgressTracker(self.goals, sc.run, self.period)
+        self.moves_at: dict[int, int] = {}                 # lock-step: tick [ns] -> plan steps the layer passed
+        self.moves_credited = 0                             # the layer's plan steps credited as progress so far
+        self.coordination: dict | None = None               # the layer's last report (coordinator/stats)
         self.violation_events: list[dict] = []
         self.violating = np.zeros((self.n, self.n), dtype=bool)   # pairs in an open violation event (symmetric)
         self.ct_key: int | None = None                      # the last stamp [ns] checked in continuous time
@@ -269,6 +272,7 @@ class Monitor(GraphNode):
                 continue
             if self.t0_ns is not None and k - self.dt_ns >= self.t0_ns:
                 self.no_plan_streak = 0 if self.verified_at.get(k - self.dt_ns, True) else self.no_plan_streak + 1
+                self._credit(self.moves_at.get(k - self.dt_ns))
             self.evaluate(k, [(k, self.history[j][k]) if k in self.history[j]
                               else (int(self.latest_t[j]), self.latest_x[j]) for j in range(self.n)])
 
@@ -298,14 +302,39 @@ class Monitor(GraphNode):
         self.watch.heard(time.monotonic(), t_ns)
         if self.t0_ns is None:
             self.t0_ns = report_ns(st, 't_start', 't')
+        coordination = st.get('coordination')
+        moves = coordination.get('moves_completed') if isinstance(coordination, dict) else None
+        if isinstance(coordination, dict):
+            self._report_coordination(coordination)
         if self.lockstep:                 # counted in tick order when the tick is evaluated
             self.verified_at[t_ns] = bool(st.get('verified', True))
-            if len(self.verified_at) > 2 * HISTORY_TICKS:
-                for k in sorted(self.verified_at)[:-HISTORY_TICKS]:
-                    del self.verified_at[k]
+            if isinstance(moves, int):
+                self.moves_at[t_ns] = moves
+            for table in (self.verified_at, self.moves_at):
+                if len(table) > 2 * HISTORY_TICKS:
+                    for k in sorted(table)[:-HISTORY_TICKS]:
+                        del table[k]
             self._lockstep_eval()
             return
         self.no_plan_streak = 0 if st.get('verified', True) else self.no_plan_streak + 1
+        self._credit(moves)
+
+    def _report_coordination(self, c: dict) -> None:
+        """Keep the layer's last report; log each stall of a plan's flight and each stall it found no plan for."""
+        last = self.coordination or {}
+        if (c.get('stalls') or 0) > (last.get('stalls') or 0):
+            self.get_logger().warning('coordination: the plan stalled (no progress toward its goals); replanning')
+        if (c.get('failed_plans') or 0) > (last.get('failed_plans') or 0):
+            self.get_logger().warning(f"coordination: the swarm stalled and no plan was found: {c.get('reason')}")
+        self.coordination = c
+
+    def _credit(self, moves) -> None:
+        """The coordination layer's plan clock passed steps: progress for the deadlock definition (as the engine
+        counts it, :meth:`..core.metrics.ProgressTracker.credit`).
+        """
+        if isinstance(moves, int) and moves > self.moves_credited:
+            self.moves_credited = moves
+            self.tracker.credit()
 
     def on_timer(self) -> None:
         """Real time: evaluate at rate_hz."""
@@ -414,6 +443,9 @@ class Monitor(GraphNode):
         out['outcome'] = self.outcome
         out['run_time_s'] = run_t
         out['goals'] = self.goals.tolist()                 # in force (the supervisor measures the run by them)
+        c = self.coordination
+        out['coordination'] = None if c is None else {k: c.get(k) for k in ('mode', 'step', 'steps', 'plans', 'stalls',
+                                                                             'failed_plans', 'reason')}
         out['controller'] = self.controller_state
         self.last_out = out
         self._publish(out, x)
@@ -507,6 +539,16 @@ class Monitor(GraphNode):
                         mk.points += [Point(x=float(corners[a][0]), y=float(corners[a][1]), z=float(corners[a][2])),
                                       Point(x=float(corners[b][0]), y=float(corners[b][1]), z=float(corners[b][2]))]
         arr.markers.append(mk)
+        targets = (self.coordination or {}).get('targets')
+        if targets is not None and np.shape(targets) == (self.n, 3):
+            for i, g in enumerate(np.asarray(targets, float)):   # where the coordination layer sends each drone
+                mk = Marker(ns='intermediate_goals', id=i, type=Marker.SPHERE, action=Marker.ADD)
+                mk.header.stamp, mk.header.frame_id = stamp, WORLD_FRAME
+                mk.pose.position.x, mk.pose.position.y, mk.pose.position.z = (float(v) for v in g)
+                mk.pose.orientation.w = 1.0
+                mk.scale.x = mk.scale.y = mk.scale.z = 0.15
+                mk.color = ColorRGBA(r=1.0, g=0.8, b=0.1, a=0.9)
+                arr.markers.append(mk)
         return arr
 
 

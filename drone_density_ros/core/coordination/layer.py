@@ -6,7 +6,8 @@ make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, ea
 
 1. watches progress with the run's own deadlock definition (:class:`..metrics.ProgressTracker`) on the
    shorter ``coordination.stall_window_s``;
-2. when the swarm stalls (or at the start, ``engage: start``), plans a joint discrete motion from the
+2. when the swarm stalls, or at the start (``engage: start``, or ``auto`` when Theorem 5's test finds more
+   conflicts than the horizon's budget kappa(H)), plans a joint discrete motion from the
    drones' positions to their goals on a lattice over the admissible centres (:mod:`.roadmap`) with
    LaCAM over PIBT (:mod:`.lacam`), coarse lattice first; pairs keep r_i + r_j + the MPC's separation
    margin along every move, in continuous time;
@@ -33,6 +34,7 @@ import time
 
 import numpy as np
 
+from .. import bounds as B
 from ..controller import MPCResult
 from ..metrics import ProgressTracker
 from .lacam import plan_moves
@@ -132,7 +134,7 @@ class CoordinatedController:
         plan_s = 0.0
         if pos is not None and not any_frozen:
             self.tracker.update(pos)
-            first = self.calls == 0 and self.settings.engage == 'start'
+            first = self.calls == 0 and self._engage_at_start(x, g)
             if self.schedule is not None:
                 self.exec_tracker.update(pos)
             stalled_exec = self.schedule is not None and self.exec_tracker.deadlocked()
@@ -166,10 +168,22 @@ class CoordinatedController:
         res.coordination = {'mode': mode, 'targets': np.array(targets, float), 'plans': self.plans,
                             'reason': self.last_reason, 'plan_s': plan_s,
                             'moves_completed': self.moves_completed,
+                            'stalls': int(self.counters['coordination_stalled']),
+                            'failed_plans': int(self.counters['coordination_no_plan']),
                             'step': float(self.schedule.clock) if self.schedule is not None else 0.0,
                             'steps': int(self.schedule.steps) if self.schedule is not None else 0}
         res.solve_time_s = time.perf_counter() - t0
         return res
+
+    def _engage_at_start(self, states: np.ndarray, goals: np.ndarray) -> bool:
+        """``engage``: plan at the first tick (``start``; ``auto`` when Delta(G) > kappa(H), Theorem 5)."""
+        mode = self.settings.engage
+        if mode != 'auto':
+            return mode == 'start'
+        p = self.inner.problem
+        r = float(self.radii.max()) if self.radii.size else 0.0
+        graph = B.conflict_graph(states[:, :3], goals, self.radii, p.v_max, p.horizon, p.dt)
+        return B.horizon_infeasible(graph, B.kappa(p.horizon, p.dt, r, p.v_max, p.u_max))
 
     # -- planning --------------------------------------------------------------------------------------
     def plan(self, positions: np.ndarray, goals: np.ndarray) -> PlanOutcome:

@@ -10,7 +10,7 @@ from ..config_checks import ConfigError, expect_choice, expect_int, expect_numbe
 __all__ = ['CoordinationSettings', 'COORDINATION_METHODS', 'ENGAGE_MODES', 'COORDINATION_CHECKS']
 
 COORDINATION_METHODS = ('none', 'mapf')
-ENGAGE_MODES = ('stall', 'start')
+ENGAGE_MODES = ('auto', 'stall', 'start')
 
 
 @dataclass(frozen=True)
@@ -23,9 +23,12 @@ class CoordinationSettings:
         ``'none'`` (default: the MPC alone, today's behaviour bit for bit) or ``'mapf'``: when the swarm
         stalls, a joint discrete plan on a lattice (:mod:`.lacam`) gives the MPC intermediate goals.
     engage : str
-        ``'stall'`` (default): plan when the swarm's progress over ``stall_window_s`` falls below the
-        run's ``deadlock_progress_m`` (the deadlock definition of :mod:`..metrics` on a shorter
-        window); ``'start'``: plan at the first tick too.
+        When the first plan is made. ``'stall'``: when the swarm's progress over ``stall_window_s`` falls
+        below the run's ``deadlock_progress_m`` (the deadlock definition of :mod:`..metrics` on a shorter
+        window); ``'start'``: at the first tick; ``'auto'`` (default): at the first tick when Theorem 5's
+        test says the horizon cannot resolve the conflicts (the conflict graph's largest degree at the
+        start exceeds kappa(H), :func:`..bounds.horizon_infeasible`), else on a stall. After a plan,
+        a stall always replans.
     stall_window_s : float
         The stall window [s] (shorter than ``run.deadlock_window_s``, so the layer acts before the
         run would be a deadlock); a plan whose execution completes no move for this long is replanned.
@@ -47,7 +50,7 @@ class CoordinationSettings:
     """
 
     method: str = 'none'
-    engage: str = 'stall'
+    engage: str = 'auto'
     stall_window_s: float = 3.0
     lattice_divisions: tuple = (2, 3)
     max_successors: int = 5000
