@@ -226,3 +226,31 @@ def test_auto_engages_at_the_start_only_when_theorem_5_finds_too_many_conflicts(
         res = ctl.solve(sc.initial_state, sc.goals)
         assert ctl.counters['coordination_plans'] == planned
         assert res.coordination['mode'] == ('executing' if planned else 'mpc')
+
+
+def test_the_eight_drone_swap_the_mpc_jams_arrives_with_the_layer():
+    # issue 17's case: [0,5]^3, r = 1 m, N = 8 antipodal at H = 10. Alone the MPC deadlocks (21.9 s); the layer's
+    # joint plan brings every drone home, separated in continuous time (the engine's independent margins)
+    sc = load_scenario(CONFIG / 'paper_cube5_n8_coordinated.yaml')
+    s = simulate(sc).summary()
+    assert s['outcome'] == 'reached', s
+    assert s['violations'] == 0 and s['airspace_violations'] == 0
+    assert s['min_separation_margin_ct_m'] >= 0.0 and s['min_clearance_margin_ct_m'] >= 0.0
+
+
+def test_in_real_time_the_search_runs_beside_the_ticks_and_yields_the_same_plan():
+    import time
+
+    sc = scenario_from_dict(dict(HEAD_ON, coordination={'method': 'mapf'}))
+    inline = make_controller(sc)
+    inline.solve(sc.initial_state, sc.goals)                       # lock-step: planned inside the tick
+    live = make_controller(sc)
+    res = live.solve(sc.initial_state, sc.goals, deadline_s=time.perf_counter() + 0.1)
+    assert res.coordination['mode'] in ('planning', 'executing')
+    for _ in range(200):                                           # the drones held at the start meanwhile
+        if res.coordination['mode'] == 'executing':
+            break
+        time.sleep(0.05)
+        res = live.solve(sc.initial_state, sc.goals, deadline_s=time.perf_counter() + 0.1)
+    assert res.coordination['mode'] == 'executing'
+    assert np.array_equal(live.schedule.positions, inline.schedule.positions)

@@ -24,12 +24,17 @@ exists on the lattice or the search ran out of budget (:mod:`.lacam`), and the M
 the drones along the plan when it leaves them room (the moves are short, and the plan keeps pairs a
 buffer farther apart than the MPC does); when it does not, the execution stalls and the layer replans. What it did is counted in
 ``counters`` (``coordination_plans``, ``coordination_no_plan``, ``coordination_stalled``) and reported
-per tick in ``MPCResult.coordination``. Deterministic for a given scenario and ``mpc.seed``.
+per tick in ``MPCResult.coordination``. Deterministic for a given scenario and ``mpc.seed`` in lock-step
+(no deadline: the plan is made inside the tick). In real time (a deadline given) the search runs in a
+thread beside the ticks (mode ``planning``, the MPC steering to the true goals meanwhile) and its plan is
+flown from where the drones are when it arrives; it competes with the MPC for the interpreter, so ticks
+are slower while it runs.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 
 import numpy as np
@@ -113,6 +118,7 @@ class CoordinatedController:
         self.goals: np.ndarray | None = None
         self.tracker: ProgressTracker | None = None
         self.schedule: LockstepSchedule | None = None
+        self._pending = None                            # real time: (planning thread, its result, the goals then)
         self.exec_tracker: ProgressTracker | None = None
         self.calls = 0
         self.plans = 0
@@ -140,17 +146,21 @@ class CoordinatedController:
             stalled_exec = self.schedule is not None and self.exec_tracker.deadlocked()
             if stalled_exec:
                 self.counters['coordination_stalled'] += 1
-            if (self.schedule is None and (first or self.tracker.deadlocked())) or stalled_exec:
-                outcome = self.plan(pos, g)
-                plan_s = outcome.wall_s
-                self.schedule = outcome.schedule
-                self.last_reason = outcome.reason
-                self.exec_tracker = None
-                self.tracker.reset(g)
+            if self._pending is None and ((self.schedule is None and (first or self.tracker.deadlocked()))
+                                          or stalled_exec):
+                if deadline_s is None:                  # lock-step: plan now (deterministic)
+                    plan_s = self._take(self.plan(pos, g))
+                else:                                   # real time: plan beside the ticks, the MPC steering meanwhile
+                    self._plan_in_background(pos, g)
+            if self._pending is not None and not self._pending[0].is_alive():
+                thread, holder, goals_then = self._pending
+                self._pending = None
+                if np.array_equal(goals_then, g) and 'outcome' in holder:
+                    plan_s = self._take(holder['outcome'])
         elif any_frozen and self.schedule is not None:
             self.schedule = None                        # a drone held as an obstacle: its plan no longer holds
             self.counters['coordination_dropped_frozen'] += 1
-        targets, mode = g, 'mpc'
+        targets, mode = g, ('planning' if self._pending is not None else 'mpc')
         if self.schedule is not None and pos is not None:
             targets, completed = self.schedule.targets(pos)
             if self.exec_tracker is None or not np.array_equal(targets, self.exec_tracker.goals):
@@ -174,6 +184,24 @@ class CoordinatedController:
                             'steps': int(self.schedule.steps) if self.schedule is not None else 0}
         res.solve_time_s = time.perf_counter() - t0
         return res
+
+    def _take(self, outcome: PlanOutcome) -> float:
+        """Fly ``outcome``'s plan (or go on without one); returns its planning wall time [s]."""
+        self.schedule = outcome.schedule
+        self.last_reason = outcome.reason
+        self.exec_tracker = None
+        self.tracker.reset(self.goals)
+        return outcome.wall_s
+
+    def _plan_in_background(self, positions: np.ndarray, goals: np.ndarray) -> None:
+        """Real time: :meth:`plan` in a thread, so a tick never waits for the search (seconds for 8 drones)."""
+        holder: dict = {}
+        pos, g = positions.copy(), goals.copy()
+        thread = threading.Thread(target=lambda: holder.__setitem__('outcome', self.plan(pos, g)),
+                                  name='coordination-plan', daemon=True)
+        self._pending = (thread, holder, g)
+        self.schedule = None
+        thread.start()
 
     def _engage_at_start(self, states: np.ndarray, goals: np.ndarray) -> bool:
         """``engage``: plan at the first tick (``start``; ``auto`` when Delta(G) > kappa(H), Theorem 5)."""
