@@ -219,8 +219,8 @@ def test_the_lockstep_graph_with_the_layer_equals_the_engine(tmp_path):
 def test_auto_engages_at_the_start_only_when_theorem_5_finds_too_many_conflicts():
     lanes = dict(HEAD_ON, drones=[{'radius': 1.0, 'start': [1.2, 1.2, 2.5], 'goal': [3.8, 1.2, 2.5]},
                                   {'radius': 1.0, 'start': [1.2, 3.8, 2.5], 'goal': [3.8, 3.8, 2.5]}],
-                 coordination={'method': 'mapf'})
-    for data, planned in ((lanes, 0), (dict(HEAD_ON, coordination={'method': 'mapf'}), 1)):
+                 coordination={'method': 'mapf', 'engage': 'auto'})
+    for data, planned in ((lanes, 0), (dict(HEAD_ON, coordination={'method': 'mapf', 'engage': 'auto'}), 1)):
         sc = scenario_from_dict(data)
         ctl = make_controller(sc)
         res = ctl.solve(sc.initial_state, sc.goals)
@@ -241,7 +241,7 @@ def test_the_eight_drone_swap_the_mpc_jams_arrives_with_the_layer():
 def test_in_real_time_the_search_runs_beside_the_ticks_and_yields_the_same_plan():
     import time
 
-    sc = scenario_from_dict(dict(HEAD_ON, coordination={'method': 'mapf'}))
+    sc = scenario_from_dict(dict(HEAD_ON, coordination={'method': 'mapf', 'engage': 'start'}))
     inline = make_controller(sc)
     inline.solve(sc.initial_state, sc.goals)                       # lock-step: planned inside the tick
     live = make_controller(sc)

@@ -25,10 +25,12 @@ class CoordinationSettings:
     engage : str
         When the first plan is made. ``'stall'``: when the swarm's progress over ``stall_window_s`` falls
         below the run's ``deadlock_progress_m`` (the deadlock definition of :mod:`..metrics` on a shorter
-        window); ``'start'``: at the first tick; ``'auto'`` (default): at the first tick when Theorem 5's
-        test says the horizon cannot resolve the conflicts (the conflict graph's largest degree at the
-        start exceeds kappa(H), :func:`..bounds.horizon_infeasible`), else on a stall. After a plan,
-        a stall always replans.
+        window; the default: swaps the MPC resolves alone are flown exactly as without the layer);
+        ``'start'``: at the first tick; ``'auto'``: at the first tick when Theorem 5's test says the
+        horizon cannot resolve the conflicts (the conflict graph's largest degree at the start exceeds
+        kappa(H), :func:`..bounds.horizon_infeasible`), else on a stall. (At the paper's limits kappa(H)
+        = 0 for H <= 16, so ``auto`` plans at the start of every swap with a conflict: measured, that
+        slows the swaps the MPC resolves alone by 1.5-2x.) After a plan, a stall always replans.
     stall_window_s : float
         The stall window [s] (shorter than ``run.deadlock_window_s``, so the layer acts before the
         run would be a deadlock); a plan whose execution completes no move for this long is replanned.
@@ -36,7 +38,8 @@ class CoordinationSettings:
         Lattice spacings tried, coarse first: the smallest pair distance divided by each (a coarse
         lattice is a small search space, a fine one has room where the coarse one has none).
     max_successors : int
-        Search budget per lattice: successor configurations generated (about 1 ms each for 8 drones).
+        Search budget per lattice and buffer: successor configurations generated (about 1 ms each for 8
+        drones; a plan for the jammed [0,5]^3 N = 8 swap took 7.5 s).
     buffers_m : tuple of float
         Extra distance [m] the plan keeps between pairs beyond r_i + r_j + the MPC's separation margin, tried
         in order (for each, every lattice): room for drones that are not exactly on their vertices (the joint
@@ -50,11 +53,11 @@ class CoordinationSettings:
     """
 
     method: str = 'none'
-    engage: str = 'auto'
+    engage: str = 'stall'
     stall_window_s: float = 3.0
     lattice_divisions: tuple = (2, 3)
-    max_successors: int = 5000
-    buffers_m: tuple = (0.25, 0.05)
+    max_successors: int = 20000
+    buffers_m: tuple = (0.25, 0.0)
     track_tolerance_m: float = 0.4
     track_speed_fraction: float = 0.8
 
