@@ -254,3 +254,20 @@ def test_in_real_time_the_search_runs_beside_the_ticks_and_yields_the_same_plan(
         res = live.solve(sc.initial_state, sc.goals, deadline_s=time.perf_counter() + 0.1)
     assert res.coordination['mode'] == 'executing'
     assert np.array_equal(live.schedule.positions, inline.schedule.positions)
+
+
+def test_failed_plans_back_off_exponentially():
+    # two r = 1.5 m drones whose swap geometry forbids: every attempt ends without a plan, and the attempts thin out
+    sc = scenario_from_dict({'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0,
+                             'drones': [{'radius': 1.5, 'start': [1.55, 1.55, 1.55], 'goal': [3.45, 3.45, 3.45]},
+                                        {'radius': 1.5, 'start': [3.45, 3.45, 3.45], 'goal': [1.55, 1.55, 1.55]}],
+                             'coordination': {'method': 'mapf', 'stall_window_s': 0.5}})
+    ctl = make_controller(sc)
+    attempts = []
+    for k in range(300):
+        ctl.solve(sc.initial_state, sc.goals)                     # held still: a stall in every window
+        if ctl.counters['coordination_no_plan'] > len(attempts):
+            attempts.append(k)
+    gaps = np.diff(attempts)
+    assert len(attempts) >= 4 and np.all(gaps[1:] > gaps[:-1]), attempts
+    assert 'no_plan' in ctl.last_reason

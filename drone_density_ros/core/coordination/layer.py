@@ -16,7 +16,8 @@ make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, ea
    path; at the end of the plan the drones are at their goals (the plan's last vertices are the goals
    themselves) and the MPC has the true goals again;
 4. replans from where the drones are when, the clock standing still, the drones make no progress toward
-   where they are sent for a stall window (the same deadlock definition).
+   where they are sent for a stall window (the same deadlock definition); after k failed plans in a row
+   (none found, or the flight stalled) the next waits 2^k - 1 stall windows longer.
 
 The inner controller (with its certified safety filter) decides every input, so safety is the MPC's,
 unchanged; the layer only changes the goals it is given. Where the guarantee of arrival ends: a plan
@@ -94,6 +95,7 @@ class CoordinatedController:
         self.need = self.radii[:, None] + self.radii[None, :] + float(p.separation_margin_m)   # before the buffer
         self.clearance_m = float(self.radii.max()) + float(p.airspace_margin_m) if self.radii.size else 0.0
         self._stall_run = dataclasses.replace(run, deadlock_window_s=settings.stall_window_s)
+        self.stall_ticks = max(1, int(round(settings.stall_window_s / self.dt)))
         self.reset()
 
     # -- the Controller interface --------------------------------------------------------------------
@@ -124,6 +126,8 @@ class CoordinatedController:
         self.plans = 0
         self.moves_completed = 0
         self.last_reason = ''
+        self.failures = 0                               # plans in a row that failed (the back-off)
+        self.next_plan_call = 0                         # no plan before this call
 
     def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None,
               deadline_s: float | None = None) -> MPCResult:
@@ -144,10 +148,12 @@ class CoordinatedController:
             if self.schedule is not None:
                 self.exec_tracker.update(pos)
             stalled_exec = self.schedule is not None and self.exec_tracker.deadlocked()
-            if stalled_exec:
+            if stalled_exec:                            # the flight stalled: the MPC alone again, then a new plan
                 self.counters['coordination_stalled'] += 1
-            if self._pending is None and ((self.schedule is None and (first or self.tracker.deadlocked()))
-                                          or stalled_exec):
+                self.schedule = None
+                self._back_off()
+            if self._pending is None and self.calls >= self.next_plan_call and (
+                    first or (self.schedule is None and self.tracker.deadlocked())):
                 if deadline_s is None:                  # lock-step: plan now (deterministic)
                     plan_s = self._take(self.plan(pos, g))
                 else:                                   # real time: plan beside the ticks, the MPC steering meanwhile
@@ -171,6 +177,7 @@ class CoordinatedController:
             mode = 'executing'
             if self.schedule.complete:
                 self.schedule = None
+                self.failures = 0
                 self.tracker.reset(g)
                 targets, mode = g, 'released'
         self.calls += 1
@@ -185,8 +192,17 @@ class CoordinatedController:
         res.solve_time_s = time.perf_counter() - t0
         return res
 
+    def _back_off(self) -> None:
+        """A plan failed (none found, or its flight stalled): the next attempt waits 2^k - 1 stall windows more
+        (k failures in a row), so a swarm the layer cannot help does not spend its run searching.
+        """
+        self.failures += 1
+        self.next_plan_call = self.calls + self.stall_ticks * (2 ** min(self.failures, 10) - 1)
+
     def _take(self, outcome: PlanOutcome) -> float:
         """Fly ``outcome``'s plan (or go on without one); returns its planning wall time [s]."""
+        if outcome.schedule is None:
+            self._back_off()
         self.schedule = outcome.schedule
         self.last_reason = outcome.reason
         self.exec_tracker = None
