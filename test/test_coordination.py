@@ -178,10 +178,13 @@ def test_a_completed_move_restarts_the_deadlock_window():
     for _ in range(11):
         tracker.update(np.ones((1, 3)))
     assert tracker.deadlocked()
-    tracker.credit()
+    tracker.credit(1)                                    # the plan clock passed its first step
     assert not tracker.deadlocked()
     for _ in range(10):
         tracker.update(np.ones((1, 3)))
+    assert tracker.deadlocked()
+    tracker.credit(1)                                    # no new step, no credit (a count, not an event)
+    tracker.credit(None)
     assert tracker.deadlocked()
 
 

@@ -154,7 +154,6 @@ class Engine:
         self.t = 0.0
         self.tick = 0
         self.no_plan_streak = 0
-        self.moves_completed = 0                # the coordination layer's completed moves (progress, see metrics)
         self.tracker.update(self.state)
 
     def outcome(self) -> str | None:
@@ -166,9 +165,8 @@ class Engine:
         """Call the controller for the current state."""
         res = self.controller.solve(self.state, self.goals)
         self.no_plan_streak = 0 if res.verified else self.no_plan_streak + 1
-        if res.coordination is not None and res.coordination['moves_completed'] > self.moves_completed:
-            self.moves_completed = res.coordination['moves_completed']
-            self.tracker.credit()
+        if res.coordination is not None:
+            self.tracker.credit(res.coordination['moves_completed'])
         return res
 
     def plant_step(self, u: np.ndarray):

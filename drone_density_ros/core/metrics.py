@@ -146,6 +146,7 @@ class ProgressTracker:
         self.run = run
         self.dt = float(dt)
         self.window_ticks = max(1, int(round(run.deadlock_window_s / dt)))
+        self.plan_steps = 0                     # the coordination layer's plan steps credited so far (never reset)
         self.reset(goals)
 
     def reset(self, goals: np.ndarray) -> None:
@@ -160,11 +161,16 @@ class ProgressTracker:
         self.best = d if self.best is None else np.minimum(self.best, d)
         self.history.append(float(self.best.sum()))
 
-    def credit(self) -> None:
-        """Progress the goal distances do not show: the coordination layer's plan completed a move (a detour
-        around others is progress toward the goals though it is no new best approach). The window starts again
-        from here, so a deadlock needs a full window with neither.
+    def credit(self, plan_steps) -> None:
+        """Progress the goal distances do not show: the coordination layer's plan clock passed steps
+        (``plan_steps``, its count since the start of the run, :attr:`.controller.MPCResult.coordination`; a
+        detour around others is progress toward the goals though it is no new best approach). When the count
+        grew, the window starts again from here, so a deadlock needs a full window with neither. Anything but an
+        int (no layer, a foreign report) is ignored.
         """
+        if not isinstance(plan_steps, int) or isinstance(plan_steps, bool) or plan_steps <= self.plan_steps:
+            return
+        self.plan_steps = plan_steps
         if self.history:
             last = self.history[-1]
             self.history.clear()

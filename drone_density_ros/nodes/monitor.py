@@ -115,7 +115,6 @@ class Monitor(GraphNode):
         self.period = 1.0 / p['rate_hz'] if not self.lockstep else sc.dt
         self.tracker = ProgressTracker(self.goals, sc.run, self.period)
         self.moves_at: dict[int, int] = {}                 # lock-step: tick [ns] -> plan steps the layer passed
-        self.moves_credited = 0                             # the layer's plan steps credited as progress so far
         self.coordination: dict | None = None               # the layer's last report (coordinator/stats)
         self.violation_events: list[dict] = []
         self.violating = np.zeros((self.n, self.n), dtype=bool)   # pairs in an open violation event (symmetric)
@@ -272,7 +271,7 @@ class Monitor(GraphNode):
                 continue
             if self.t0_ns is not None and k - self.dt_ns >= self.t0_ns:
                 self.no_plan_streak = 0 if self.verified_at.get(k - self.dt_ns, True) else self.no_plan_streak + 1
-                self._credit(self.moves_at.get(k - self.dt_ns))
+                self.tracker.credit(self.moves_at.get(k - self.dt_ns))
             self.evaluate(k, [(k, self.history[j][k]) if k in self.history[j]
                               else (int(self.latest_t[j]), self.latest_x[j]) for j in range(self.n)])
 
@@ -317,7 +316,7 @@ class Monitor(GraphNode):
             self._lockstep_eval()
             return
         self.no_plan_streak = 0 if st.get('verified', True) else self.no_plan_streak + 1
-        self._credit(moves)
+        self.tracker.credit(moves)
 
     def _report_coordination(self, c: dict) -> None:
         """Keep the layer's last report; log each stall of a plan's flight and each stall it found no plan for."""
@@ -327,14 +326,6 @@ class Monitor(GraphNode):
         if (c.get('failed_plans') or 0) > (last.get('failed_plans') or 0):
             self.get_logger().warning(f"coordination: the swarm stalled and no plan was found: {c.get('reason')}")
         self.coordination = c
-
-    def _credit(self, moves) -> None:
-        """The coordination layer's plan clock passed steps: progress for the deadlock definition (as the engine
-        counts it, :meth:`..core.metrics.ProgressTracker.credit`).
-        """
-        if isinstance(moves, int) and moves > self.moves_credited:
-            self.moves_credited = moves
-            self.tracker.credit()
 
     def on_timer(self) -> None:
         """Real time: evaluate at rate_hz."""

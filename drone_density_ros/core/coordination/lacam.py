@@ -107,13 +107,12 @@ class _Node:
 class _Generator:
     """PIBT for large agents under LaCAM's constraints (module docstring)."""
 
-    def __init__(self, roadmap: Roadmap, need: np.ndarray, dist: np.ndarray, fixed: np.ndarray,
-                 rng: np.random.Generator, calls_per_successor: int):
+    def __init__(self, roadmap: Roadmap, need: np.ndarray, dist: np.ndarray, rng: np.random.Generator,
+                 calls_per_successor: int):
         self.rm = roadmap
         self.x = roadmap.points
         self.need = need
         self.dist = dist
-        self.fixed = fixed
         self.n = len(need)
         self.calls_per_successor = calls_per_successor
         self.tie = rng.random((self.n, len(roadmap.points))) * 1e-6
@@ -124,12 +123,9 @@ class _Generator:
         key = (i, v)
         c = self.cands.get(key)
         if c is None:
-            if self.fixed[i]:
-                c = np.array([v])
-            else:
-                nb = np.array([u for u in self.rm.neighbours[v] if self.rm.usable(u, i)] + [v], int)
-                c = nb[np.argsort(self.dist[i, nb] + self.tie[i, nb], kind='stable')]
-                c = c[np.isfinite(self.dist[i, c])]
+            nb = np.array([u for u in self.rm.neighbours[v] if self.rm.usable(u, i)] + [v], int)
+            c = nb[np.argsort(self.dist[i, nb] + self.tie[i, nb], kind='stable')]
+            c = c[np.isfinite(self.dist[i, c])]
             self.cands[key] = c
         return c
 
@@ -137,8 +133,7 @@ class _Generator:
                frm: np.ndarray) -> np.ndarray:
         """Whether drone i moving v -> u is valid against each of ``others`` moving frm -> to, for every u of
         ``targets`` (K,): bool (K, M). Valid: the pair keeps its distance flown together (module docstring),
-        and, when both move, also one after the other in some order (the schedule then orders them,
-        :mod:`.schedule`) or their segments are that far apart.
+        and, when both move, also one after the other in some order or their segments are that far apart.
         """
         x = self.x
         a0, b0, b1 = x[v], x[frm[others]], x[to[others]]                 # (3,), (M, 3), (M, 3)
@@ -216,24 +211,22 @@ class _Generator:
 
 
 def plan_moves(roadmap: Roadmap, starts: np.ndarray, goals: np.ndarray, need: np.ndarray, *,
-               fixed: np.ndarray | None = None, seed: int = 0, max_nodes: int = 20000,
+               seed: int = 0, max_nodes: int = 20000,
                max_successors: int = 20000, calls_per_successor: int | None = None) -> MapfResult:
     """A sequence of valid moves (module docstring) from vertex configuration ``starts`` (N,) to ``goals`` (N,).
 
-    ``need`` (N, N) [m]: the distance every pair must keep; ``fixed`` (N,) bool: drones that may not move
-    (they stay on their start vertex, which must then be their goal for a plan to exist).
+    ``need`` (N, N) [m]: the distance every pair must keep.
     """
     starts = np.asarray(starts, int)
     goals = np.asarray(goals, int)
     n = len(starts)
-    fixed = np.zeros(n, bool) if fixed is None else np.asarray(fixed, bool)
     unique, inverse = np.unique(goals, return_inverse=True)
     dist = roadmap.distances_to(unique)[inverse]              # (N, V) path length to each drone's goal [m]
     if np.any(~np.isfinite(dist[np.arange(n), starts])):
         bad = int(np.flatnonzero(~np.isfinite(dist[np.arange(n), starts]))[0])
         return MapfResult(None, 'no_plan', 0, f'drone {bad}: its goal vertex is not connected to its position')
     rng = np.random.default_rng(seed)
-    gen = _Generator(roadmap, np.asarray(need, float), dist, fixed, rng,
+    gen = _Generator(roadmap, np.asarray(need, float), dist, rng,
                      calls_per_successor if calls_per_successor is not None else 20 * n + 50)
     goal_key = tuple(int(g) for g in goals)
 
@@ -266,7 +259,7 @@ def plan_moves(roadmap: Roadmap, starts: np.ndarray, goals: np.ndarray, need: np
             stack.pop()
             continue
         constraint = node.tree.popleft()
-        parent_c, who, where, depth = constraint
+        depth = constraint[3]
         if depth < n:
             k = int(node.order[depth])
             for u in gen.candidates(k, node.config[k]):

@@ -86,7 +86,6 @@ class CoordinatedController:
     def __init__(self, inner, settings: CoordinationSettings, run, seed: int = 0):
         self.inner = inner
         self.settings = settings
-        self.run = run
         self.seed = int(seed)
         p = inner.problem
         self.radii = np.asarray(p.radii, float)
@@ -239,10 +238,14 @@ class CoordinatedController:
             pair_min = float(self.need[np.triu_indices(n, 1)].min())
             private = np.vstack([positions, goals])
             owners = np.concatenate([np.arange(n), np.arange(n)])
+            roadmaps = {}                               # per division: the same lattice for every buffer
             for buffer in self.settings.buffers_m:
                 need = self.need + buffer
                 for division in self.settings.lattice_divisions:
-                    rm = Roadmap.build(self.domain, self.clearance_m, pair_min / division, private, owners)
+                    if division not in roadmaps:
+                        roadmaps[division] = Roadmap.build(self.domain, self.clearance_m, pair_min / division,
+                                                           private, owners)
+                    rm = roadmaps[division]
                     g0 = len(rm.points) - 2 * n
                     res = plan_moves(rm, g0 + np.arange(n), g0 + n + np.arange(n), need,
                                      seed=self.seed + self.plans, max_successors=self.settings.max_successors)

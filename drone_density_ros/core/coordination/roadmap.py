@@ -31,10 +31,12 @@ __all__ = ['Roadmap', 'lattice_points']
 _NEAREST_FALLBACK = 8
 
 
-def lattice_points(domain, clearance_m: float, step_m: float, max_points: int) -> tuple[np.ndarray, float]:
-    """Lattice points p [m] with ``domain.clearance(p) >= clearance_m``, spacing about ``step_m`` [m], and the
-    spacing used (larger when ``max_points`` would otherwise be exceeded). Per axis of the domain's bounding
-    box the admissible interval [lo + c, hi - c] is divided into equal steps no longer than the spacing.
+def lattice_points(domain, clearance_m: float, step_m: float,
+                   max_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Lattice points p [m] with ``domain.clearance(p) >= clearance_m``, spacing about ``step_m`` [m]: the points
+    (P, 3), their integer lattice indices (P, 3), each axis' step [m] (3,), and the spacing used (larger when
+    ``max_points`` would otherwise be exceeded). Per axis of the domain's bounding box the admissible interval
+    [lo + c, hi - c] is divided into equal steps no longer than the spacing.
     """
     lo, hi = (np.asarray(b, float) for b in domain.bounding_box)
     lo, hi = lo + clearance_m, hi - clearance_m
@@ -48,8 +50,10 @@ def lattice_points(domain, clearance_m: float, step_m: float, max_points: int) -
     axes = [np.linspace(lo[a], hi[a], counts[a]) if counts[a] > 1 else np.array([0.5 * (lo[a] + hi[a])])
             for a in range(3)]
     grid = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, 3)
+    index = np.indices(counts).reshape(3, -1).T
+    steps = np.array([ax[1] - ax[0] if len(ax) > 1 else 1.0 for ax in axes])
     keep = domain.clearance(grid) >= clearance_m - 1e-9
-    return grid[keep], step
+    return grid[keep], index[keep], steps, step
 
 
 @dataclass
@@ -79,15 +83,12 @@ class Roadmap:
         """The lattice of :func:`lattice_points` plus the ``private`` points (P, 3) [m], point p usable by drone
         ``owners[p]`` only.
         """
-        grid, step = lattice_points(domain, clearance_m, step_m, max_points)
+        grid, index, ax_step, step = lattice_points(domain, clearance_m, step_m, max_points)
         g = len(grid)
         private = np.asarray(private, float).reshape(-1, 3)
         points = np.vstack([grid, private])
         owner = np.concatenate([np.full(g, -1), np.asarray(owners, int).reshape(-1)])
         # lattice edges: index offsets on the integer lattice
-        lo = grid.min(axis=0) if g else np.zeros(3)
-        ax_step = np.array([_axis_step(grid[:, a]) for a in range(3)]) if g else np.ones(3)   # each axis' own step
-        index = np.rint((grid - lo) / ax_step).astype(int) if g else np.zeros((0, 3), int)
         lookup = {tuple(k): n for n, k in enumerate(index)}
         rows, cols = [], []
         for n, k in enumerate(index):
@@ -127,7 +128,3 @@ class Roadmap:
         graph = csr_matrix((np.maximum(w, 1e-9), (rows, cols)), shape=(len(self.points),) * 2)
         return dijkstra(graph, directed=False, indices=np.asarray(targets, int))
 
-
-def _axis_step(values: np.ndarray) -> float:
-    u = np.unique(np.round(values, 9))
-    return float(np.min(np.diff(u))) if len(u) > 1 else 1.0

@@ -67,29 +67,24 @@ class CoordinationSettings:
         return self.method != 'none'
 
 
-def _divisions(value: Any, field: str) -> tuple:
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = [value]
-    if not isinstance(value, (list, tuple)) or not value or len(value) > 6:
-        raise ConfigError(field, f'must be a list of 1 to 6 integers from 1 to 8, got {shown(value)}')
-    return tuple(expect_int(v, f'{field}[{k}]', minimum=1, maximum=8) for k, v in enumerate(value))
-
-
-def _buffers(value: Any, field: str) -> tuple:
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = [value]
-    if not isinstance(value, (list, tuple)) or not value or len(value) > 6:
-        raise ConfigError(field, f'must be a list of 1 to 6 distances [m], got {shown(value)}')
-    return tuple(expect_number(v, f'{field}[{k}]', nonnegative=True, maximum=100.0) for k, v in enumerate(value))
+def _list_of(what: str, item):
+    """A check of a list of 1 to 6 values, each checked by ``item(value, field)`` (a single value is a list of one)."""
+    def check(value: Any, field: str) -> tuple:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, (list, tuple)) or not value or len(value) > 6:
+            raise ConfigError(field, f'must be a list of 1 to 6 {what}, got {shown(value)}')
+        return tuple(item(v, f'{field}[{k}]') for k, v in enumerate(value))
+    return check
 
 
 COORDINATION_CHECKS = {
     'method': lambda v, f: expect_choice(v, f, COORDINATION_METHODS),
     'engage': lambda v, f: expect_choice(v, f, ENGAGE_MODES),
     'stall_window_s': lambda v, f: expect_number(v, f, positive=True, maximum=1000.0),
-    'lattice_divisions': _divisions,
+    'lattice_divisions': _list_of('integers from 1 to 8', lambda v, f: expect_int(v, f, minimum=1, maximum=8)),
     'max_successors': lambda v, f: expect_int(v, f, minimum=1, maximum=10_000_000),
-    'buffers_m': _buffers,
+    'buffers_m': _list_of('distances [m]', lambda v, f: expect_number(v, f, nonnegative=True, maximum=100.0)),
     'track_tolerance_m': lambda v, f: expect_number(v, f, positive=True, maximum=100.0),
     'track_speed_fraction': lambda v, f: expect_number(v, f, positive=True, maximum=1.0),
 }
