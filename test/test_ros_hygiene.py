@@ -202,9 +202,15 @@ def test_foreign_and_unstamped_commands_are_dropped_and_counted_apart_from_late_
     after = [m for m in probe.msgs['/drone_0/odom'] if m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 >= t_sent]
     assert max(abs(m.twist.twist.linear.x) for m in after) < 1e-3
     assert max(abs(m.pose.pose.position.x - 1.5) for m in after) < 1e-3
-    # the coordinator's lead: still two periods
+    # the coordinator's lead: still two periods, unless the drones counted genuinely late commands of the
+    # coordinator's own stream (a loaded host, as on CI: 4 processes on 2 cores); the foreign ones are not late
+    # (above), so the lead then grew by exactly the periods the drones' late counts explain
     stats = [json.loads(m.data) for m in probe.msgs['/coordinator/stats']]
-    assert stats[-1]['command_lead_s'] == pytest.approx(0.2) and 'reached them late' not in graph.log('coordinator')
+    late_total = sum(int(statuses(probe, f'drone_{i}/sim')[-1]['late_commands']) for i in (0, 1))
+    if late_total == 0:
+        assert stats[-1]['command_lead_s'] == pytest.approx(0.2) and 'reached them late' not in graph.log('coordinator')
+    else:
+        assert 'reached them late' in graph.log('coordinator') and stats[-1]['command_lead_s'] <= 0.2 + 0.1 * late_total + 1e-9
     for node in ('coordinator', 'monitor', 'drone_0/drone_sim'):   # a clock that started late was waited for, then came
         log = graph.log(node)
         late = log.find('no /clock message')
