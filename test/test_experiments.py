@@ -75,6 +75,11 @@ def validation(tmp_path_factory):
     return quick_report(tmp_path_factory, 'validation')
 
 
+@pytest.fixture(scope='module')
+def capacity(tmp_path_factory):
+    return quick_report(tmp_path_factory, 'capacity')
+
+
 # --- small pieces -------------------------------------------------------------------------------
 
 
@@ -208,7 +213,7 @@ def test_validation_quick_writes_report_and_figure(validation):
     assert {r['config'] for r in rows} == {'[0,9]^3 r2 U3 V5', '[0,8]^3 U1 V5'}
     assert max(r['n_drones'] for r in rows) <= 3 and all(r['time_limit_s'] == 20.0 for r in rows)
     summary = (out / 'summary.md').read_text()
-    assert '| configuration | Qp/R |' in summary and '[0,8]^3 U1 V5' in summary
+    assert '| configuration | controller | Qp/R |' in summary and '| [0,8]^3 U1 V5 | mpc |' in summary
 
 
 def test_validation_findings_come_from_runs_csv(validation):
@@ -259,7 +264,11 @@ def _free_port():
     (('validation', '--quick', '--seeds', '0'), '--seeds: must be >= 1'),
     (('validation', '--n-max', 'many'), '--n-max: expected an integer or "packing"'),
     (('validation', '--only', '[0,7]^3'), "--only: no configuration label contains '[0,7]^3'"),
-    (('horizon-sweep', '--only', 'r2'), '--only: only the validation experiment'),
+    (('horizon-sweep', '--only', 'r2'), '--only: only the validation and capacity experiments'),
+    (('validation', '--quick', '--controllers', 'mpc,mpcc'), "--controllers: unknown controller 'mpcc'"),
+    (('validation', '--quick', '--controllers', 'mpc,mpc'), '--controllers: a controller is named twice'),
+    (('tables', '--controllers', 'mpc'), '--controllers: the tables experiment runs no controller'),
+    (('capacity', '--only', '[0,7]^3'), "--only: no configuration label contains '[0,7]^3'"),
     (('horizon-sweep', '--quick', '--scheduler', 'tcp://127.0.0.1:{port}', '--connect-timeout', '2'),
      'cannot connect to the Dask scheduler'),
 ])
@@ -270,3 +279,52 @@ def test_bad_input_is_one_line_and_exit_2(args, needle, tmp_path):
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('error: ') and needle in lines[0], res.stderr
     assert 'Traceback' not in res.stderr
+
+
+# --- capacity -------------------------------------------------------------------------------------
+
+
+def test_capacity_quick_climbs_both_controllers_from_two_drones(capacity):
+    out = capacity[0]
+    for name in REPORT + ('capacity.png',):
+        assert (out / name).stat().st_size > 0, name
+    rows = load_runs(out / 'runs.csv')
+    assert {(r['config'], r['controller']) for r in rows} == {(c, k) for c in ('[0,5]^3 U3 V2.5', '[0,9]^3 r2 U3 V5')
+                                                              for k in ('mpc', 'coordinated')}
+    assert min(r['n_drones'] for r in rows) == 2 and all(r['rule'] == 'all' for r in rows)
+    # the layer is in the scenario of its runs only (the MPC alone: the validation's own scenario, the same keys)
+    mpc = {(r['config'], r['n_drones'], r['seed']): r['key'] for r in rows if r['controller'] == 'mpc'}
+    ctl = {(r['config'], r['n_drones'], r['seed']): r['key'] for r in rows if r['controller'] == 'coordinated'}
+    assert mpc.keys() == ctl.keys() and not set(mpc.values()) & set(ctl.values())
+    assert all(r['coordination_plans'] is not None for r in rows if r['controller'] == 'coordinated')
+    assert all(r['coordination_plans'] in (None, '') for r in rows if r['controller'] == 'mpc')
+
+
+def test_capacity_findings_come_from_runs_csv(capacity):
+    """Capacity recomputed here from runs.csv alone (every placeable seed reached, the largest such N)."""
+    out = capacity[0]
+    rows = load_runs(out / 'runs.csv')
+    findings = (out / 'findings.md').read_text()
+    assert line(findings, '- Outcomes:') == outcome_line(rows)
+    text = line(findings, '- Capacity per configuration:')
+    for cfg, ctl in sorted({(r['config'], r['controller']) for r in rows}):
+        sel = [r for r in rows if (r['config'], r['controller']) == (cfg, ctl)]
+        best = 0
+        for n in sorted({r['n_drones'] for r in sel}):
+            placed = [r for r in sel if r['n_drones'] == n and r['outcome'] != 'not_placeable']
+            if placed and all(r['outcome'] == 'reached' for r in placed):
+                best = n
+        m = re.search(re.escape(f'{cfg} ({ctl}): ') + r'(\d+)', text)
+        assert m and int(m.group(1)) == best, (cfg, ctl, text)
+    assert line(findings, '- Coordination layer against the MPC alone:')
+
+
+def test_ladder_rule_all_needs_every_placeable_seed():
+    from drone_density_ros.experiments.validation import level_verdict
+
+    assert level_verdict(['reached', 'reached', 'not_placeable'], 'all') == 'resolved'
+    assert level_verdict(['reached', 'reached', 'deadlock'], 'all') == 'unresolved'
+    assert level_verdict(['reached', 'reached', 'deadlock'], 'majority') == 'resolved'
+    with pytest.raises(ValueError, match='rule'):
+        level_verdict(['reached'], 'most')
+

@@ -1,7 +1,8 @@
 """``ros2 run drone_density_ros experiment NAME``: reproduce the paper's tables and figures on the headless engine.
 
 Experiments: ``tables`` (Tables 1-2, Sections 5.1-5.2), ``horizon-sweep`` (Figures 2-3),
-``validation`` (Figure 7). Each writes a report folder (default ``runs/experiments/NAME``):
+``validation`` (Figure 7), ``capacity`` (the largest N every seed resolves, up to the packing
+number, with the MPC alone and with the coordination layer). Each writes a report folder (default ``runs/experiments/NAME``):
 ``runs.csv``, ``summary.md``, ``findings.md``, PNG figures, and caches every finished run in
 ``<out>/cache`` so a second invocation only runs what is missing. Runs go to a local
 process pool (all cores by default) or, with ``--scheduler tcp://host:port``, to an existing
@@ -19,6 +20,7 @@ from pathlib import Path
 from ..core.config_checks import ConfigError, expect_int, expect_number
 from ..core.limits import MAX_DRONES
 from ..experiments import EXPERIMENTS, experiment_module
+from ..experiments.controllers import parse_controllers
 from ..experiments.executor import WorkerPoolBroken
 from ..experiments.session import ExperimentOptions
 from .common import EXIT_STATUS_HELP, OUTPUT_FAULT, OneLineParser, cli_main
@@ -43,8 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--n-max', metavar='N',
                    help='validation: largest N of every ladder, an integer or "packing" (the finite packing number of '
                         'each configuration); default floor(N_dyn_jam) + 2 in full mode')
-    p.add_argument('--only', metavar='TEXT', help='validation: only the configurations whose label contains TEXT '
-                                                   '(e.g. "[0,9]^3 r2")')
+    p.add_argument('--only', metavar='TEXT', help='validation, capacity: only the configurations whose label contains '
+                                                   'TEXT (e.g. "[0,9]^3 r2")')
+    p.add_argument('--controllers', metavar='LIST',
+                   help='horizon-sweep, validation: comma-separated controllers, mpc (the MPC alone, the default) and '
+                        'coordinated (under the coordination layer), reported side by side; capacity runs both')
     p.add_argument('--connect-timeout', metavar='SECONDS', type=float, default=10.0,
                    help='how long to try to reach the Dask scheduler (default 10 s)')
     p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
@@ -81,9 +86,15 @@ def options_from_args(args) -> ExperimentOptions:
     out = Path(args.out) if args.out else Path('runs') / 'experiments' / args.name
     if out.exists() and not out.is_dir():
         raise ConfigError('--out', f'{out} exists and is not a directory')
-    if args.only is not None and args.name != 'validation':
-        raise ConfigError('--only', f'only the validation experiment has configurations to choose, not {args.name}')
-    extra = {k: v for k, v in (('n_max', n_max), ('only', args.only)) if v is not None}
+    if args.only is not None and args.name not in ('validation', 'capacity'):
+        raise ConfigError('--only', f'only the validation and capacity experiments have configurations to choose, '
+                                    f'not {args.name}')
+    controllers = None
+    if args.controllers is not None:
+        if args.name not in ('horizon-sweep', 'validation', 'capacity'):
+            raise ConfigError('--controllers', f'the {args.name} experiment runs no controller')
+        controllers = parse_controllers(args.controllers)
+    extra = {k: v for k, v in (('n_max', n_max), ('only', args.only), ('controllers', controllers)) if v is not None}
     return ExperimentOptions(name=args.name, out=out, quick=args.quick, workers=args.workers, scheduler=args.scheduler,
                              seeds=args.seeds, limit=args.limit, connect_timeout_s=args.connect_timeout,
                              progress=not args.no_progress, extra=extra)

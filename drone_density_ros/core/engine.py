@@ -63,6 +63,9 @@ class RunResult:
         How often the plant clamped the input or the speed (should be zero).
     wall_time_s : float
         Wall time of the whole run [s].
+    coordination : dict or None
+        With a coordination layer (the scenario's ``coordination`` section): its account of the run
+        (:func:`coordination_record`), also in the summary as ``coordination``; None without one.
     """
 
     scenario: Scenario
@@ -83,6 +86,7 @@ class RunResult:
     wall_time_s: float
     plans: list = field(default_factory=list)
     margins: ClosedLoopMargins | None = None
+    coordination: dict | None = None
 
     def _min(self, name: str):
         values = getattr(self.margins, name) if self.margins is not None else np.zeros(0)
@@ -122,6 +126,7 @@ class RunResult:
             'wall_time_s': self.wall_time_s,
             'unreachable_reason': (unreachable_reason(sc.domain, sc.radii, self.states[-1][:, :3], sc.goals)
                                    if self.outcome == 'unreachable' else None),
+            **({'coordination': dict(self.coordination)} if self.coordination is not None else {}),
         }
 
     def save_npz(self, path) -> None:
@@ -190,8 +195,11 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
     clamps = Counter(accel=0, speed=0)
     t_start = time.perf_counter()
     outcome = eng.outcome()
+    layer = None
     while outcome is None:
         res = eng.control()
+        if res.coordination is not None:
+            layer = coordination_record(res.coordination, layer)
         u_over, v_over = eng.plant_step(res.u0)
         clamps['accel'] += int(u_over.sum())
         clamps['speed'] += int(v_over.sum())
@@ -217,4 +225,15 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
         iterations=np.array(iters), pairs_kept=np.array(kept),
         min_separation_m=np.array([s[0] for s in seps]), min_margin_m=np.array([s[1] for s in seps]),
         goal_distance_m=goal_distances(st[:, :, :3], sc.goals), violations=margins.pair_violations,
-        clamps=dict(clamps), wall_time_s=time.perf_counter() - t_start, plans=plans, margins=margins)
+        clamps=dict(clamps), wall_time_s=time.perf_counter() - t_start, plans=plans, margins=margins,
+        coordination=layer)
+
+
+def coordination_record(tick: dict, so_far: dict | None) -> dict:
+    """The run's account of the coordination layer after one more tick (``MPCResult.coordination``): plans
+    found, failed plan attempts, stalled flights, the planning wall time summed over the run [s], the last
+    attempt's reason (why the last search ended as it did) and the plan steps flown.
+    """
+    return {'plans': int(tick['plans']), 'failed_plans': int(tick['failed_plans']), 'stalls': int(tick['stalls']),
+            'plan_s': (so_far or {}).get('plan_s', 0.0) + float(tick['plan_s']), 'reason': str(tick['reason']),
+            'moves_completed': int(tick['moves_completed']), 'last_mode': str(tick['mode'])}

@@ -5,7 +5,8 @@ disk), :mod:`.worker` (what a worker process runs), :mod:`.executor` (local proc
 Dask cluster behind one ``concurrent.futures`` interface), :mod:`.progress` (the progress
 bar), :mod:`.session` (options and one invocation), :mod:`.paper` (the printed numbers),
 :mod:`.aggregate`, :mod:`.report` and :mod:`.figures` (the report folder), and one module per experiment:
-:mod:`.tables`, :mod:`.horizon_sweep`, :mod:`.validation`.
+:mod:`.tables`, :mod:`.horizon_sweep`, :mod:`.validation`, :mod:`.capacity`; :mod:`.controllers` names the
+controllers an experiment compares (the MPC alone, under the coordination layer).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ EXPERIMENTS = {
     'tables': 'tables',
     'horizon-sweep': 'horizon_sweep',
     'validation': 'validation',
+    'capacity': 'capacity',
 }
 """Experiment name (command line) -> module of this package."""
 

@@ -149,7 +149,8 @@ def plot_vs_horizon(series: dict[int, dict[str, list]], path: str | Path, title:
     _save(fig, path)
 
 
-def plot_validation(panels: list[dict], path: str | Path) -> None:
+def plot_validation(panels: list[dict], path: str | Path,
+                    title: str = 'Analytic jamming numbers vs drones resolved (hatched: our ladder hit its cap)') -> None:
     """Figure 7 layout: per configuration, analytic jamming numbers, the paper's counts and ours.
 
     Parameters
@@ -162,7 +163,7 @@ def plot_validation(panels: list[dict], path: str | Path) -> None:
     """
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.6), squeeze=False)
-    colors = ['#40b0a6', '#9fd8d2', '#bbbbbb', '#777777', '#7b3294']
+    colors = ['#40b0a6', '#9fd8d2', '#bbbbbb', '#777777', '#7b3294', '#e08214', '#b35806']
     for ax, panel in zip(axes.ravel(), panels):
         names = list(panel['bars'])
         x = np.arange(len(panel['labels']))
@@ -185,7 +186,7 @@ def plot_validation(panels: list[dict], path: str | Path) -> None:
         ax.set_title(panel['title'], fontsize=9)
         ax.grid(True, axis='y', alpha=0.3)
     axes.ravel()[0].legend(fontsize=7)
-    fig.suptitle('Analytic jamming numbers vs drones resolved (hatched: our ladder hit its cap)', fontsize=10)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     _save(fig, path)
 

@@ -65,8 +65,9 @@ def parse_cell(text: str):
     return text
 
 
-TEXT_COLUMNS = frozenset({'key', 'experiment', 'domain', 'domain_type', 'config', 'outcome', 'error', 'code_version',
-                          'quantity', 'source', 'printed', 'computed_text'})
+TEXT_COLUMNS = frozenset({'key', 'experiment', 'domain', 'domain_type', 'config', 'controller', 'rule', 'outcome', 'error',
+                          'code_version', 'quantity', 'source', 'printed', 'computed_text', 'coordination_reason',
+                          'unreachable_reason'})
 """Columns always read back as text (hex keys such as ``12e4...`` would otherwise parse as numbers)."""
 
 

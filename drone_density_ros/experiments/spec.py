@@ -4,8 +4,9 @@ A run is one closed-loop simulation of one scenario (the YAML form of
 :mod:`drone_density_ros.core.scenario`, drones generated from a seed) or one placement probe
 (can the generator place N drones of radius r in the domain with this seed?). Its key is the
 SHA-256 of the canonical JSON of the scenario dict, the solver settings, the seed and the
-*code version* -- the hash of every ``core/*.py`` source plus the package version -- so a
-change of the core invalidates every cached run and nothing else does.
+*code version* -- the hash of every source under ``core/`` (its subpackages too: the QP solver,
+the back-ends, the coordination layer) plus the package version -- so a change of the core
+invalidates every cached run and nothing else does.
 """
 
 from __future__ import annotations
@@ -32,13 +33,13 @@ def code_version() -> str:
     Returns
     -------
     str
-        ``sha256(version + for each core/*.py in name order: name + source)[:16]``.
+        ``sha256(version + for each core/**/*.py in path order: relative path + source)[:16]``.
     """
     from .. import __version__
 
     h = hashlib.sha256(f'drone_density_ros {__version__}\n'.encode())
-    for path in sorted(_CORE.glob('*.py')):
-        h.update(path.name.encode() + b'\n' + path.read_bytes() + b'\n')
+    for path in sorted(_CORE.rglob('*.py')):
+        h.update(path.relative_to(_CORE).as_posix().encode() + b'\n' + path.read_bytes() + b'\n')
     return h.hexdigest()[:16]
 
 

@@ -18,6 +18,12 @@ For each configuration a *ladder* raises N = 1, 2, ...:
 * **resolved count** = the largest resolved N visited (0 when not even N = 1 resolves);
   the largest N with every N' <= N resolved is reported beside it.
 
+``--controllers mpc,coordinated`` climbs a ladder per configuration and controller (the MPC alone
+and under the coordination layer, :mod:`.controllers`), reported side by side. The ladder itself
+(:class:`Ladder`, :class:`LadderPlan`, :func:`run_ladders`, :func:`ladder_table`) also serves
+``experiment capacity`` (:mod:`.capacity`), which climbs to the packing number and counts an N as
+resolved only when every seed reaches.
+
 Report folder: ``runs.csv`` (one row per run), ``summary.md`` (ladders), ``findings.md``,
 ``fig7_validation.png``.
 """
@@ -26,7 +32,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core import bounds as B
@@ -35,12 +41,14 @@ from ..core.packing import best_packing
 from ..core.config_checks import ConfigError
 from . import paper
 from .aggregate import group_by, reached, simulated
+from .controllers import DEFAULT_CONTROLLERS, with_controller
 from .report import OUTCOME_LABELS, fmt, load_runs, md_table, median, outcome_sentence, pct, write_csv, write_text
 from .session import ExperimentOptions, open_session
 from .spec import RunSpec, scenario_spec
 from .worker import ERROR, NOT_PLACEABLE, OUTCOMES_ALL, RESULT_FIELDS
 
-__all__ = ['NAME', 'DESCRIPTION', 'Config', 'CONFIGS', 'QUICK_CONFIGS', 'Ladder', 'ladder_table', 'COLUMNS', 'run']
+__all__ = ['NAME', 'DESCRIPTION', 'Config', 'CONFIGS', 'QUICK_CONFIGS', 'Ladder', 'LadderPlan', 'RULES',
+           'level_verdict', 'run_ladders', 'ladder_table', 'COLUMNS', 'run']
 
 NAME = 'validation'
 DESCRIPTION = 'Figure 7: drones resolved by the controller vs the analytic jamming numbers'
@@ -53,7 +61,7 @@ class Config:
     Attributes
     ----------
     domain : str
-        ``cube8`` ([0,8]^3) or ``cube9`` ([0,9]^3).
+        ``cube8`` ([0,8]^3), ``cube9`` ([0,9]^3) or ``cube5`` ([0,5]^3, the example of Section 5.3.1).
     radius : float
         Safety radius r_s [m].
     u_max, v_max : float
@@ -72,7 +80,7 @@ class Config:
     @property
     def side(self) -> float:
         """Cube side L [m]."""
-        return {'cube8': 8.0, 'cube9': 9.0}[self.domain]
+        return {'cube5': 5.0, 'cube8': 8.0, 'cube9': 9.0}[self.domain]
 
     @property
     def domain_label(self) -> str:
@@ -101,9 +109,9 @@ class Config:
         return B.dynamic_jamming_number_definition2(self.volume, self.radius, self.v_max, self.u_max)
 
     @property
-    def paper_counts(self) -> tuple[int, int]:
-        """The authors' (expected, resolved) of Figure 7."""
-        return paper.FIGURE7[(self.domain, self.radius, self.u_max, self.v_max)]
+    def paper_counts(self) -> tuple:
+        """The authors' (expected, resolved) of Figure 7; (None, None) for a configuration not in it."""
+        return paper.FIGURE7.get((self.domain, self.radius, self.u_max, self.v_max), (None, None))
 
 
 def _weights(u: float) -> tuple[float, float]:
@@ -117,9 +125,9 @@ CONFIGS = tuple(
 QUICK_CONFIGS = (Config('cube9', 2.0, 3.0, 5.0, 5.0, 0.8), Config('cube8', 1.0, 1.0, 5.0, 6.0, 1.0))
 """The two configurations of ``--quick``: small, fast, and the paper's sanity check (U1, V5)."""
 
-PARAM_COLUMNS = ('key', 'config', 'domain', 'radius_m', 'u_max_mps2', 'v_max_mps', 'q_position', 'r_input', 'horizon',
-                 'n_drones', 'seed', 'time_limit_s', 'n_cap', 'patience', 'n_dyn_jam_tables', 'n_dyn_jam_definition2',
-                 'packing_finite', 'paper_expected', 'paper_resolved')
+PARAM_COLUMNS = ('key', 'config', 'controller', 'domain', 'radius_m', 'u_max_mps2', 'v_max_mps', 'q_position', 'r_input',
+                 'horizon', 'n_drones', 'seed', 'time_limit_s', 'n_cap', 'patience', 'rule', 'n_dyn_jam_tables',
+                 'n_dyn_jam_definition2', 'packing_finite', 'paper_expected', 'paper_resolved')
 COLUMNS = PARAM_COLUMNS + tuple(c for c in RESULT_FIELDS if c not in PARAM_COLUMNS)
 """Columns of ``runs.csv``."""
 
@@ -129,9 +137,14 @@ def _finite_packing(side: float, radius: float) -> int:
     return best_packing(cube(side), radius).count
 
 
+RULES = ('majority', 'all')
+"""When an N counts as resolved: ``majority`` (validation, as the paper: reached in a strict majority of the
+placeable seeds) or ``all`` (capacity: reached in every placeable seed)."""
+
+
 @dataclass
 class Ladder:
-    """The N-ladder of one configuration (see the module docstring for the rule).
+    """The N-ladder of one configuration and controller (see the module docstring for the rule).
 
     Attributes
     ----------
@@ -143,12 +156,21 @@ class Ladder:
         Largest N tried.
     patience : int
         Consecutive unresolved N after which the ladder stops.
+    controller : str
+        :data:`.controllers.CONTROLLERS` name.
+    rule : str
+        :data:`RULES`.
+    n_start : int
+        First N of the ladder.
     """
 
     config: Config
     seeds: tuple
     n_cap: int
     patience: int
+    controller: str = 'mpc'
+    rule: str = 'majority'
+    n_start: int = 1
 
     def __post_init__(self):
         self.outcomes: dict[int, dict[int, str]] = {}
@@ -166,7 +188,7 @@ class Ladder:
 
     def decide(self, n: int) -> None:
         """Apply the stopping rule after level ``n``."""
-        verdict = level_verdict(list(self.outcomes[n].values()))
+        verdict = level_verdict(list(self.outcomes[n].values()), self.rule)
         if verdict == 'not placeable':
             self.stop_reason = f'generator cannot place N = {n}'
         elif verdict == 'resolved':
@@ -181,15 +203,19 @@ class Ladder:
                 self.stop_reason = f'cap N_max = {self.n_cap} reached'
 
 
-def level_verdict(outcomes: list[str]) -> str:
+def level_verdict(outcomes: list[str], rule: str = 'majority') -> str:
     """``resolved``, ``unresolved`` or ``not placeable`` for the outcomes of one N (all seeds).
 
-    Resolved: ``reached`` in a strict majority of the placeable seeds.
+    Resolved: ``reached`` in a strict majority of the placeable seeds (``rule='majority'``) or in every
+    placeable seed (``rule='all'``).
     """
+    if rule not in RULES:
+        raise ValueError(f'rule: must be one of {RULES}, got {rule!r}')
     placed = [o for o in outcomes if o != NOT_PLACEABLE]
     if not placed:
         return 'not placeable'
-    return 'resolved' if 2 * sum(o == 'reached' for o in placed) > len(placed) else 'unresolved'
+    ok = sum(o == 'reached' for o in placed)
+    return 'resolved' if (2 * ok > len(placed) if rule == 'majority' else ok == len(placed)) else 'unresolved'
 
 
 def _n_cap(cfg: Config, quick: bool, n_max: int | str | None) -> int:
@@ -213,63 +239,118 @@ def select_configs(configs, only: str | None):
     return chosen
 
 
-def _spec(cfg: Config, n: int, seed: int, time_limit: float, n_cap: int, patience: int) -> RunSpec:
+@dataclass(frozen=True)
+class LadderPlan:
+    """What a ladder experiment climbs: configurations x controllers, each from ``n_start`` to its cap.
+
+    Attributes
+    ----------
+    configs : tuple of Config
+        The configurations.
+    controllers : tuple of str
+        :data:`.controllers.CONTROLLERS` names; one ladder per configuration and controller.
+    seeds : tuple of int
+        Seeds run at every N.
+    patience : int
+        Consecutive unresolved N after which a ladder stops.
+    time_limit_s : float
+        Simulated-time limit of every run [s].
+    rule : str
+        :data:`RULES`.
+    n_start : int
+        First N of every ladder.
+    n_caps : dict
+        Config label -> largest N tried.
+    horizon : int
+        MPC horizon H [steps].
+    """
+
+    configs: tuple
+    controllers: tuple
+    seeds: tuple
+    patience: int
+    time_limit_s: float
+    rule: str = 'majority'
+    n_start: int = 1
+    n_caps: dict = field(default_factory=dict)
+    horizon: int = 5
+
+    def ladders(self) -> list:
+        """One fresh :class:`Ladder` per configuration and controller, in plan order."""
+        return [Ladder(c, self.seeds, self.n_caps[c.label], self.patience, ctl, self.rule, self.n_start)
+                for c in self.configs for ctl in self.controllers]
+
+
+def _spec(lad: Ladder, n: int, seed: int, plan: LadderPlan) -> RunSpec:
+    cfg = lad.config
     slug = cfg.label.replace('[0,', 'cube').replace(']^3', '').replace(' ', '_')
     sc = scenario_spec(f'val_{slug}_n{n}_s{seed}', {'type': 'cube', 'side': cfg.side}, n, cfg.radius, cfg.v_max, cfg.u_max,
-                       seed, horizon=5, time_limit_s=time_limit, q_position=cfg.q_position, r_input=cfg.r_input)
+                       seed, horizon=plan.horizon, time_limit_s=plan.time_limit_s, q_position=cfg.q_position,
+                       r_input=cfg.r_input)
     exp, res = cfg.paper_counts
-    params = {'config': cfg.label, 'domain': cfg.domain_label, 'radius_m': cfg.radius, 'u_max_mps2': cfg.u_max,
-              'v_max_mps': cfg.v_max, 'q_position': cfg.q_position, 'r_input': cfg.r_input, 'horizon': 5, 'n_drones': n,
-              'seed': seed, 'time_limit_s': time_limit, 'n_cap': n_cap, 'patience': patience,
+    params = {'config': cfg.label, 'controller': lad.controller, 'domain': cfg.domain_label, 'radius_m': cfg.radius,
+              'u_max_mps2': cfg.u_max, 'v_max_mps': cfg.v_max, 'q_position': cfg.q_position, 'r_input': cfg.r_input,
+              'horizon': plan.horizon, 'n_drones': n, 'seed': seed, 'time_limit_s': plan.time_limit_s,
+              'n_cap': lad.n_cap, 'patience': lad.patience, 'rule': lad.rule,
               'n_dyn_jam_tables': cfg.n_dyn_jam_tables, 'n_dyn_jam_definition2': cfg.n_dyn_jam_definition2,
               'packing_finite': _finite_packing(cfg.side, cfg.radius), 'paper_expected': exp, 'paper_resolved': res}
-    return RunSpec('simulate', sc, seed, params)
+    return RunSpec('simulate', with_controller(sc, lad.controller), seed, params)
 
 
-def run(options: ExperimentOptions) -> Path:
-    """Run (or resume) every ladder and write the report folder; returns it."""
-    configs = select_configs(QUICK_CONFIGS if options.quick else CONFIGS, options.extra.get('only'))
-    seeds = tuple(range(options.seeds or (1 if options.quick else 3)))
-    patience = 1 if options.quick else 2
-    time_limit = 20.0 if options.quick else 60.0
-    n_max = options.extra.get('n_max')
-    ladders = [Ladder(c, seeds, _n_cap(c, options.quick, n_max), patience) for c in configs]
+def run_ladders(options: ExperimentOptions, plan: LadderPlan, columns=None) -> list:
+    """Climb every ladder of ``plan`` (each N once the previous one is decided, every ladder in parallel),
+    write ``runs.csv`` (``columns``, default :data:`COLUMNS`) to ``options.out``; returns the ladders.
+    """
+    ladders = plan.ladders()
     out = Path(options.out)
-    index: dict[str, tuple[Ladder, int, int]] = {}
+    index: dict[str, list] = {}
     visited: list[tuple[RunSpec, dict]] = []
-    upper = sum(lad.n_cap * len(seeds) for lad in ladders)
+    upper = sum((lad.n_cap - lad.n_start + 1) * len(plan.seeds) for lad in ladders)
     budget = options.limit
     with open_session(options, upper=min(upper, budget) if budget else upper) as session:
         runner = session.runner
 
         def start(lad: Ladder, n: int) -> None:
-            for seed in seeds:
-                spec = _spec(lad.config, n, seed, time_limit, lad.n_cap, patience)
-                index[spec.key] = (lad, n, seed)
+            for seed in plan.seeds:
+                spec = _spec(lad, n, seed, plan)
+                index.setdefault(spec.key, []).append((lad, n, seed))
                 runner.start(spec)
 
         started = 0
         for lad in ladders:
             if budget is None or started < budget:
-                start(lad, 1)
-                started += len(seeds)
+                start(lad, lad.n_start)
+                started += len(plan.seeds)
         while runner.pending:
             spec, res = runner.next_done()
             visited.append((spec, res))
-            lad, n, seed = index[spec.key]
+            lad, n, seed = index[spec.key].pop(0)
             if lad.record(n, seed, res.get('outcome', ERROR)) and lad.stop_reason is None:
                 if budget is None or started < budget:
                     start(lad, n + 1)
-                    started += len(seeds)
+                    started += len(plan.seeds)
                 else:
                     lad.stop_reason = '--limit reached'
-        session.notes.update(ladders={lad.config.label: lad.stop_reason for lad in ladders})
-    order = {c.label: i for i, c in enumerate(configs)}
-    visited.sort(key=lambda sr: (order[sr[0].params['config']], sr[0].params['n_drones'], sr[0].params['seed']))
+        session.notes.update(ladders={f'{lad.config.label} {lad.controller}': lad.stop_reason for lad in ladders})
+    order = {c.label: i for i, c in enumerate(plan.configs)}
+    ctl_order = {c: i for i, c in enumerate(plan.controllers)}
+    visited.sort(key=lambda sr: (order[sr[0].params['config']], ctl_order[sr[0].params['controller']],
+                                 sr[0].params['n_drones'], sr[0].params['seed']))
     rows = [{'key': spec.key, **spec.params, **res} for spec, res in visited]
-    write_csv(out / 'runs.csv', rows, COLUMNS)
-    write_report(out, configs)
-    return out
+    write_csv(out / 'runs.csv', rows, columns or COLUMNS)
+    return ladders
+
+
+def run(options: ExperimentOptions) -> Path:
+    """Run (or resume) every ladder and write the report folder; returns it."""
+    configs = select_configs(QUICK_CONFIGS if options.quick else CONFIGS, options.extra.get('only'))
+    n_max = options.extra.get('n_max')
+    plan = LadderPlan(configs, tuple(options.extra.get('controllers', DEFAULT_CONTROLLERS)),
+                      tuple(range(options.seeds or (1 if options.quick else 3))), 1 if options.quick else 2,
+                      20.0 if options.quick else 60.0, n_caps={c.label: _n_cap(c, options.quick, n_max) for c in configs})
+    run_ladders(options, plan)
+    write_report(Path(options.out), configs)
+    return Path(options.out)
 
 
 def write_report(out: Path, configs) -> None:
@@ -282,52 +363,59 @@ def write_report(out: Path, configs) -> None:
 
 
 def ladder_table(rows: list[dict], configs) -> list[dict]:
-    """Per configuration (in ``configs`` order, those with runs): the ladder as recomputed from the rows.
+    """Per configuration and controller (in ``configs`` order, those with runs): the ladder as recomputed from the rows.
 
-    Keys: ``config``, ``levels`` (N -> (reached, placeable, verdict)), ``resolved``,
-    ``contiguous``, ``first_unresolved``, ``stop``, ``capped``, jamming numbers and the
-    paper's counts.
+    Keys: ``config``, ``controller``, ``levels`` (N -> (reached, placeable, verdict)), ``resolved``,
+    ``contiguous`` (the largest N with every N' from the ladder's first N up to it resolved),
+    ``first_unresolved``, ``stop``, ``capped``, ``rule``, jamming numbers and the paper's counts.
     """
     out = []
-    groups = group_by(rows, 'config')
+    groups = group_by(rows, 'config', 'controller')
+    controllers = list(dict.fromkeys(r['controller'] for r in rows))
     for cfg in configs:
-        sel = groups.get((cfg.label,))
-        if not sel:
-            continue
-        levels = {}
-        for (n,), cell in sorted(group_by(sel, 'n_drones').items()):
-            outcomes = [r['outcome'] for r in cell]
-            placed = [o for o in outcomes if o != NOT_PLACEABLE]
-            levels[n] = (sum(o == 'reached' for o in placed), len(placed), level_verdict(outcomes))
-        resolved = max((n for n, lv in levels.items() if lv[2] == 'resolved'), default=0)
-        contiguous = 0
-        for n in sorted(levels):
-            if n != contiguous + 1 or levels[n][2] != 'resolved':
-                break
-            contiguous = n
-        first_un = min((n for n, lv in levels.items() if lv[2] == 'unresolved'), default=None)
-        n_cap, patience = sel[0]['n_cap'], sel[0]['patience']
-        last = max(levels)
-        misses = 0
-        for n in sorted(levels):
-            misses = 0 if levels[n][2] == 'resolved' else misses + 1
-        if levels[last][2] == 'not placeable':
-            stop = f'generator cannot place N = {last}'
-        elif misses >= patience:
-            stop = f'{patience} consecutive unresolved N'
-        elif last >= n_cap:
-            stop = f'cap N_max = {n_cap}'
-        else:
-            stop = 'incomplete (--limit)'
-        exp, res = cfg.paper_counts
-        out.append({'config': cfg.label, 'domain': cfg.domain, 'domain_label': cfg.domain_label, 'radius': cfg.radius,
-                    'levels': levels, 'resolved': resolved,
-                    'contiguous': contiguous, 'first_unresolved': first_un, 'stop': stop,
-                    'capped': levels[last][2] == 'resolved' and last >= n_cap, 'n_cap': n_cap,
-                    'n_dyn_jam_tables': sel[0]['n_dyn_jam_tables'], 'n_dyn_jam_definition2': sel[0]['n_dyn_jam_definition2'],
-                    'packing_finite': sel[0]['packing_finite'], 'paper_expected': exp, 'paper_resolved': res,
-                    'weights': (sel[0]['q_position'], sel[0]['r_input'])})
+        for ctl in controllers:
+            sel = groups.get((cfg.label, ctl))
+            if sel:
+                out.append(_ladder_row(cfg, ctl, sel))
     return out
+
+
+def _ladder_row(cfg: Config, controller: str, sel: list[dict]) -> dict:
+    rule = sel[0].get('rule') or 'majority'
+    levels = {}
+    for (n,), cell in sorted(group_by(sel, 'n_drones').items()):
+        outcomes = [r['outcome'] for r in cell]
+        placed = [o for o in outcomes if o != NOT_PLACEABLE]
+        levels[n] = (sum(o == 'reached' for o in placed), len(placed), level_verdict(outcomes, rule))
+    resolved = max((n for n, lv in levels.items() if lv[2] == 'resolved'), default=0)
+    first = min(levels)
+    contiguous = first - 1
+    for n in sorted(levels):
+        if n != contiguous + 1 or levels[n][2] != 'resolved':
+            break
+        contiguous = n
+    first_un = min((n for n, lv in levels.items() if lv[2] == 'unresolved'), default=None)
+    n_cap, patience = sel[0]['n_cap'], sel[0]['patience']
+    last = max(levels)
+    misses = 0
+    for n in sorted(levels):
+        misses = 0 if levels[n][2] == 'resolved' else misses + 1
+    if levels[last][2] == 'not placeable':
+        stop = f'generator cannot place N = {last}'
+    elif misses >= patience:
+        stop = f'{patience} consecutive unresolved N'
+    elif last >= n_cap:
+        stop = f'cap N_max = {n_cap}'
+    else:
+        stop = 'incomplete (--limit)'
+    exp, res = cfg.paper_counts
+    return {'config': cfg.label, 'controller': controller, 'rule': rule, 'domain': cfg.domain,
+            'domain_label': cfg.domain_label, 'radius': cfg.radius, 'levels': levels, 'resolved': resolved,
+            'contiguous': contiguous, 'first_unresolved': first_un, 'stop': stop,
+            'capped': levels[last][2] == 'resolved' and last >= n_cap, 'n_cap': n_cap,
+            'n_dyn_jam_tables': sel[0]['n_dyn_jam_tables'], 'n_dyn_jam_definition2': sel[0]['n_dyn_jam_definition2'],
+            'packing_finite': sel[0]['packing_finite'], 'paper_expected': exp, 'paper_resolved': res,
+            'weights': (sel[0]['q_position'], sel[0]['r_input'])}
 
 
 def _levels_text(levels: dict) -> str:
@@ -347,17 +435,18 @@ def summary_markdown(rows: list[dict], table: list[dict]) -> str:
            f'- {outcome_sentence(rows)}', '']
     body = []
     for t in table:
-        body.append([t['config'], f'{t["weights"][0]:g}/{t["weights"][1]:g}', fmt(t['n_dyn_jam_tables'], 2),
+        body.append([t['config'], t['controller'], f'{t["weights"][0]:g}/{t["weights"][1]:g}', fmt(t['n_dyn_jam_tables'], 2),
                      fmt(t['n_dyn_jam_definition2'], 3), str(t['packing_finite']), str(t['paper_expected']),
                      str(t['paper_resolved']), str(t['resolved']) + (' (cap)' if t['capped'] else ''), str(t['contiguous']),
                      t['stop'], _levels_text(t['levels'])])
-    out += [md_table(['configuration', 'Qp/R', 'N_dyn_jam (delta3)', 'Def. 2 (theta3)', 'finite packing', 'paper expected',
-                      'paper resolved', 'ours resolved', 'ours 1..N all', 'ladder stopped', 'N: reached/placeable'], body), '']
+    out += [md_table(['configuration', 'controller', 'Qp/R', 'N_dyn_jam (delta3)', 'Def. 2 (theta3)', 'finite packing',
+                      'paper expected', 'paper resolved', 'ours resolved', 'ours 1..N all', 'ladder stopped',
+                      'N: reached/placeable'], body), '']
     out += ['## Runs by outcome and configuration', '']
     body = []
-    for (cfg,), cell in group_by(rows, 'config').items():
+    for (cfg, ctl), cell in group_by(rows, 'config', 'controller').items():
         c = {o: sum(r['outcome'] == o for r in cell) for o in OUTCOMES_ALL}
-        body.append([cfg, str(len(cell))] + [str(v) for v in c.values()]
+        body.append([f'{cfg} ({ctl})', str(len(cell))] + [str(v) for v in c.values()]
                     + [fmt(median(simulated(cell), 'step_ms_median'), 1), fmt(sum(r['wall_time_s'] or 0 for r in cell), 0)])
     out += [md_table(['configuration', 'runs'] + [OUTCOME_LABELS[o] for o in OUTCOMES_ALL]
                      + ['step ms (median)', 'summed wall [s]'], body)]
@@ -366,13 +455,16 @@ def summary_markdown(rows: list[dict], table: list[dict]) -> str:
 
 def findings_markdown(rows: list[dict], table: list[dict]) -> str:
     """``findings.md``: our resolved counts beside the paper's and the analytic numbers, from the runs."""
+    several = len({t['controller'] for t in table}) > 1
     out = ['# Findings: validation', '', f'- Outcomes: {outcome_sentence(rows)}.',
            '- Definition: resolved(N) = engine outcome "reached" (every drone at its goal within the simulated time '
            'limit, never a wall-clock timeout) in a strict majority of the placeable seeds; resolved count = the largest '
            'resolved N of the ladder.',
            '- Resolved per configuration: ' + '; '.join(
-               f'{t["config"]}: ours {t["resolved"]}{"+" if t["capped"] else ""}, paper {t["paper_resolved"]}'
+               f'{_name(t, several)}: ours {t["resolved"]}{"+" if t["capped"] else ""}, paper {t["paper_resolved"]}'
                for t in table) + ' ("+": the ladder hit its cap N_max).']
+    if several:
+        out.append(controller_comparison(table))
     eq = [t for t in table if t['resolved'] == t['paper_resolved']]
     hi = [t for t in table if t['resolved'] > t['paper_resolved']]
     lo = [t for t in table if t['resolved'] < t['paper_resolved']]
@@ -415,6 +507,26 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
     return '\n'.join(out)
 
 
+def _name(t: dict, several: bool) -> str:
+    return f'{t["config"]} ({t["controller"]})' if several else t['config']
+
+
+def controller_comparison(table: list[dict]) -> str:
+    """One findings line: per configuration, the resolved count under the coordination layer against the MPC
+    alone (the layer only changes where drones try to go, so it should never resolve fewer).
+    """
+    by = {(t['config'], t['controller']): t for t in table}
+    pairs = [(by[(c, 'mpc')], by[(c, 'coordinated')]) for c in dict.fromkeys(t['config'] for t in table)
+             if (c, 'mpc') in by and (c, 'coordinated') in by]
+    more = [(a, b) for a, b in pairs if b['resolved'] > a['resolved']]
+    fewer = [(a, b) for a, b in pairs if b['resolved'] < a['resolved']]
+    def names(sel):
+        return ' (' + ', '.join(f'{a["config"]}: {a["resolved"]} -> {b["resolved"]}' for a, b in sel) + ')' if sel else ''
+    return (f'- Coordination layer against the MPC alone: resolved more drones in {len(more)} of {len(pairs)} '
+            f'configurations{names(more)}, as many in {len(pairs) - len(more) - len(fewer)}, fewer in '
+            f'{len(fewer)}{names(fewer)}.')
+
+
 def figure(table: list[dict], path: Path) -> None:
     """Figure 7 layout: one panel per domain with the analytic numbers, the paper's counts and ours."""
     from .figures import plot_validation
@@ -422,13 +534,26 @@ def figure(table: list[dict], path: Path) -> None:
     panels = []
     for dom, title in (('cube8', '(a) [0,8]^3, r_s = 1 m'), ('cube9', '(b) [0,9]^3, r_s in {1, 1.5, 2} m')):
         sel = [t for t in table if t['domain'] == dom]
-        if not sel:
-            continue
-        panels.append({'title': title, 'labels': [t['config'].split(' ', 1)[1] for t in sel],
-                       'capped': [t['capped'] for t in sel],
-                       'bars': {'N_dyn_jam delta3 (tables)': [t['n_dyn_jam_tables'] for t in sel],
-                                'N_jam theta3 rho_dyn (Def. 2)': [t['n_dyn_jam_definition2'] for t in sel],
-                                'paper expected': [t['paper_expected'] for t in sel],
-                                'paper resolved': [t['paper_resolved'] for t in sel],
-                                'ours resolved': [t['resolved'] for t in sel]}})
+        if sel:
+            panels.append(figure_panel(title, sel, {'paper expected': 'paper_expected', 'paper resolved': 'paper_resolved'}))
     plot_validation(panels, path)
+
+
+def figure_panel(title: str, table: list[dict], extra: dict) -> dict:
+    """One panel of :func:`.figures.plot_validation` from ladder rows of one domain: the analytic numbers, the
+    ``extra`` bars (name -> ladder-row key) and ours per controller ("ours resolved" with one controller).
+    """
+    configs = list(dict.fromkeys(t['config'] for t in table))
+    controllers = list(dict.fromkeys(t['controller'] for t in table))
+    by = {(t['config'], t['controller']): t for t in table}
+    first = [next(t for t in table if t['config'] == c) for c in configs]
+    bars = {'N_dyn_jam delta3 (tables)': [t['n_dyn_jam_tables'] for t in first],
+            'N_jam theta3 rho_dyn (Def. 2)': [t['n_dyn_jam_definition2'] for t in first],
+            **{name: [float('nan') if t[key] is None else t[key] for t in first] for name, key in extra.items()}}
+    capped = []
+    for ctl in controllers:
+        name = 'ours resolved' if len(controllers) == 1 else f'ours resolved, {ctl}'
+        bars[name] = [by[(c, ctl)]['resolved'] if (c, ctl) in by else float('nan') for c in configs]
+        capped.append([(c, ctl) in by and by[(c, ctl)]['capped'] for c in configs])
+    return {'title': title, 'labels': [c.split(' ', 1)[1] for c in configs], 'bars': bars,
+            'capped': [any(col) for col in zip(*capped)] if capped else []}

@@ -10,7 +10,8 @@ Result fields of :func:`execute` (``outcome`` is one of ``reached``, ``deadlock`
 crashed): the engine summary (``steps``, ``sim_time_s``, ``time_to_goal_s``,
 ``wall_time_s``, ``step_ms_median``, ``step_ms_mean``, ``step_ms_p95``, distances [m],
 ``jerk_integral_m2ps5`` ...), plus ``conflict_degree_t0``, the max degree Delta(G) of the
-conflict graph of Section 4.5 at t = 0.
+conflict graph of Section 4.5 at t = 0, and with a coordination layer its plans, failed plans,
+stalled flights, planning wall time [s] and last reason.
 """
 
 from __future__ import annotations
@@ -32,9 +33,12 @@ RESULT_FIELDS = (
     'outcome', 'n_placed', 'steps', 'sim_time_s', 'time_to_goal_s', 'wall_time_s', 'step_ms_median', 'step_ms_mean',
     'step_ms_p95', 'step_ms_max', 'min_separation_m', 'min_separation_margin_m', 'max_distance_m',
     'mean_pairwise_distance_m', 'mean_step_distance_m', 'jerk_integral_m2ps5', 'jerk_mean_mps3', 'fallbacks',
-    'violations', 'accel_clamps', 'speed_clamps', 'final_goal_distance_max_m', 'conflict_degree_t0', 'error',
+    'violations', 'accel_clamps', 'speed_clamps', 'final_goal_distance_max_m', 'conflict_degree_t0',
+    'coordination_plans', 'coordination_failed_plans', 'coordination_stalls', 'coordination_plan_s',
+    'coordination_reason', 'unreachable_reason', 'error',
 )
-"""Columns of a run result, in ``runs.csv`` order."""
+"""Columns of a run result, in ``runs.csv`` order (``coordination_*``: the layer's account of the run,
+:func:`..core.engine.coordination_record`, empty without a layer)."""
 
 
 def _clean(value):
@@ -89,6 +93,7 @@ def _simulate(sc) -> dict:
 
     degree = B.max_degree(B.conflict_graph(sc.starts, sc.goals, sc.radii, sc.v_max, sc.mpc.horizon, sc.dt))
     summary = simulate(sc).summary()
+    summary.update({f'coordination_{k}': v for k, v in (summary.get('coordination') or {}).items()})
     out = {k: _clean(summary.get(k)) for k in RESULT_FIELDS if k in summary}
     out.update(n_placed=sc.n, conflict_degree_t0=int(degree), error=None)
     return out
