@@ -274,3 +274,40 @@ def test_failed_plans_back_off_exponentially():
     gaps = np.diff(attempts)
     assert len(attempts) >= 4 and np.all(gaps[1:] > gaps[:-1]), attempts
     assert 'no_plan' in ctl.last_reason
+
+
+def test_conflicts_are_those_of_the_straight_lockstep_flight_checked_by_sampling():
+    """``conflicting`` against an independent sampled check of the straight flights, on random and on crafted pairs:
+    crossing paths at the same time conflict, the same paths crossed at different times do not."""
+    ctl = make_controller(scenario_from_dict(HEAD_ON).replace(coordination={'method': 'mapf'}))
+    need = float(ctl.need[0, 1])
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        p, g = rng.uniform(0.0, 5.0, (2, 3)), rng.uniform(0.0, 5.0, (2, 3))
+        sampled = _sampled_min(p[0], g[0], p[1], g[1], samples=4001)
+        if abs(sampled - need) > 1e-3:
+            assert ctl.conflicting(p, g) == (sampled < need)
+    head_on = np.array([[1.2, 2.5, 2.5], [3.8, 2.5, 2.5]])
+    assert ctl.conflicting(head_on, head_on[::-1])
+    cross = np.array([[0.0, 2.5, 2.5], [2.5, 0.0, 2.5]]), np.array([[5.0, 2.5, 2.5], [2.5, 5.0, 2.5]])
+    assert ctl.conflicting(*cross)                                     # both at the centre halfway
+    late = np.array([[0.0, 2.5, 2.5], [2.5, -7.5, 2.5]]), np.array([[5.0, 2.5, 2.5], [2.5, 2.5, 2.5]])
+    assert need < 2.236 and not ctl.conflicting(*late)   # the second reaches the crossing as the first is 2.5 m past
+    assert not ctl.conflicting(head_on, head_on)                       # at the goals
+
+
+def test_a_slow_final_approach_is_no_jam_and_is_flown_as_without_the_layer():
+    """[0,5]^3, N = 3, H = 3: the MPC creeps to its goals (stalls of the short window near the end); the layer sees
+    no conflict left and does not plan, so the run is the MPC's own (a plan there used to miss the time limit)."""
+    from drone_density_ros.experiments.spec import scenario_spec
+
+    sc = scenario_from_dict(scenario_spec('slow_n3', {'type': 'cube', 'side': 5.0}, 3, 1.0, 2.5, 3.0, 0, horizon=3,
+                                          time_limit_s=40.0))
+    alone = simulate(sc)
+    lay = sc.replace(coordination={'method': 'mapf'})
+    ctl = make_controller(lay)
+    run = simulate(lay, controller=ctl)
+    assert alone.outcome == run.outcome == 'reached'
+    assert ctl.counters['coordination_stall_without_conflict'] >= 1 and ctl.counters['coordination_plans'] == 0
+    assert np.array_equal(run.states, alone.states)
+    assert run.summary()['coordination']['plans'] == 0

@@ -328,3 +328,26 @@ def test_ladder_rule_all_needs_every_placeable_seed():
     with pytest.raises(ValueError, match='rule'):
         level_verdict(['reached'], 'most')
 
+
+
+def test_horizon_sweep_with_both_controllers_reports_them_side_by_side(tmp_path):
+    """--controllers mpc,coordinated: every run of the plan once per controller, a section each, and the comparison
+    (failures per controller, the runs one resolved and the other not) recomputed here from runs.csv."""
+    out = tmp_path / 'hs2'
+    res = experiment('horizon-sweep', '--quick', '--workers', '2', '--controllers', 'mpc,coordinated', '--out', str(out),
+                     '--no-progress')
+    assert res.returncode == 0, res.stderr
+    rows = load_runs(out / 'runs.csv')
+    by = {c: [r for r in rows if r['controller'] == c] for c in ('mpc', 'coordinated')}
+    assert len(by['mpc']) == len(by['coordinated']) == len(rows) // 2 > 0
+    findings = (out / 'findings.md').read_text()
+    assert findings.count('# Findings: horizon sweep -- controller: ') == 2
+    for c, sel in by.items():
+        failed = sum(r['outcome'] in ('deadlock', 'time_limit', 'infeasible') for r in sel)
+        assert line(findings, f'- {c}: ').startswith(f'- {c}: {failed} of {len(simulated(sel))} simulated runs failed')
+    ident = ('radius_m', 'v_max_mps', 'u_max_mps2', 'n_drones', 'horizon', 'seed')
+    alone = {tuple(r[k] for k in ident): r['outcome'] for r in by['mpc']}
+    won = sum(alone[tuple(r[k] for k in ident)] != 'reached' and r['outcome'] == 'reached' for r in by['coordinated'])
+    lost = sum(alone[tuple(r[k] for k in ident)] == 'reached' and r['outcome'] != 'reached' for r in by['coordinated'])
+    assert f'the layer resolved {won} runs the MPC alone did not, lost {lost} it resolved' in findings
+    assert (out / 'fig2_horizon_sweep_coordinated.png').stat().st_size > 0

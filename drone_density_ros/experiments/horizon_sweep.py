@@ -11,11 +11,19 @@ Report folder: ``runs.csv`` (one row per run, placeable or not), ``summary.md``,
 ``findings.md``, ``fig2_horizon_sweep.png`` (Figure 2 layout: heatmaps over H x N),
 per-domain variants ``fig2_<domain>_r<r>.png`` when the sweep has more than one,
 ``fig3_time_jerk_vs_horizon.png`` (Figure 3 layout).
+
+``--controllers mpc,coordinated`` runs the whole plan once per controller (:mod:`.controllers`: the
+MPC alone, the MPC under the coordination layer); the report then has a section per controller,
+the figures of the second one carry its name (``fig2_horizon_sweep_coordinated.png``), and
+``findings.md`` ends with the comparison: failed runs (deadlock, time limit, infeasible) per
+controller, the runs one resolves and the other does not, and every run still failing under the
+layer with its reason.
 """
 
 from __future__ import annotations
 
 import re
+import statistics
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +32,7 @@ from ..core.domain import domain_from_dict
 from . import paper
 from .aggregate import (cell_count, cell_stat, cell_success, grid, group_by, reached, simulated, success,
                         success_text)
+from .controllers import DEFAULT_CONTROLLERS, with_controller
 from .report import fmt, load_runs, md_table, median, outcome_sentence, write_csv, write_text
 from .session import ExperimentOptions, open_session
 from .spec import RunSpec, scenario_spec, spread_subset
@@ -44,8 +53,8 @@ FULL_HORIZONS = (1, 2, 3, 4, 5, 6, 8, 10)
 """Horizons of the full sweep [steps]: Figure 3 spans 1..20; this subset keeps the full sweep
 feasible on 2 cores (see the README for the measured runtime)."""
 
-PARAM_COLUMNS = ('key', 'domain', 'domain_type', 'radius_m', 'v_max_mps', 'u_max_mps2', 'horizon', 'n_drones', 'seed',
-                 'time_limit_s', 'n_dyn_jam_tables', 'n_dyn_jam_definition2', 'headway_min_s', 'kappa')
+PARAM_COLUMNS = ('key', 'controller', 'domain', 'domain_type', 'radius_m', 'v_max_mps', 'u_max_mps2', 'horizon',
+                 'n_drones', 'seed', 'time_limit_s', 'n_dyn_jam_tables', 'n_dyn_jam_definition2', 'headway_min_s', 'kappa')
 COLUMNS = PARAM_COLUMNS + tuple(c for c in RESULT_FIELDS if c not in PARAM_COLUMNS)
 """Columns of ``runs.csv``."""
 
@@ -106,8 +115,10 @@ def _slug(label: str) -> str:
     return SLUGS.get(label) or re.sub(r'[^a-z0-9.]+', '', label.lower())
 
 
-def _specs(plan: SweepPlan) -> tuple[list[RunSpec], dict[tuple, RunSpec]]:
-    """Simulation specs in plan order, and one placement probe per (domain, r, N, seed)."""
+def _specs(plan: SweepPlan, controllers=DEFAULT_CONTROLLERS) -> tuple[list[RunSpec], dict[tuple, RunSpec]]:
+    """Simulation specs in plan order (the whole plan once per controller), and one placement probe per
+    (domain, r, N, seed).
+    """
     sims, probes = [], {}
     for label in plan.domains:
         dom = DOMAINS[label]
@@ -133,14 +144,18 @@ def _specs(plan: SweepPlan) -> tuple[list[RunSpec], dict[tuple, RunSpec]]:
                                           'time_limit_s': plan.time_limit_s, 'n_dyn_jam_tables': jam_t,
                                           'n_dyn_jam_definition2': jam_d, 'headway_min_s': h_min,
                                           'kappa': B.kappa(h, 0.1, r, v, u)}
-                                sims.append(RunSpec('simulate', sc, seed, params))
+                                for ctl in controllers:
+                                    sims.append(RunSpec('simulate', with_controller(sc, ctl), seed,
+                                                        {'controller': ctl, **params}))
+    order = {c: i for i, c in enumerate(controllers)}
+    sims.sort(key=lambda spec: order[spec.params['controller']])          # stable: plan order per controller
     return sims, probes
 
 
 def run(options: ExperimentOptions) -> Path:
     """Run (or resume) the sweep and write the report folder; returns it."""
     plan = make_plan(options.quick, options.seeds)
-    sims, probes = _specs(plan)
+    sims, probes = _specs(plan, tuple(options.extra.get('controllers', DEFAULT_CONTROLLERS)))
     out = Path(options.out)
     with open_session(options) as session:
         probe_keys = list(probes)
@@ -170,11 +185,80 @@ def run(options: ExperimentOptions) -> Path:
 
 
 def write_report(out: Path, plan: SweepPlan) -> None:
-    """``summary.md``, ``findings.md`` and the figures, computed from ``out/runs.csv``."""
+    """``summary.md``, ``findings.md`` and the figures, computed from ``out/runs.csv`` (a section per controller
+    when the sweep ran several, then their comparison).
+    """
     rows = load_runs(out / 'runs.csv')
-    write_text(out / 'summary.md', summary_markdown(rows, plan))
-    write_text(out / 'findings.md', findings_markdown(rows, plan))
-    figures(rows, plan, out)
+    by = group_by(rows, 'controller')
+    if len(by) <= 1:
+        write_text(out / 'summary.md', summary_markdown(rows, plan))
+        write_text(out / 'findings.md', findings_markdown(rows, plan))
+        figures(rows, plan, out)
+        return
+    summaries, findings = [], []
+    for k, ((ctl,), sel) in enumerate(by.items()):
+        summaries.append(_section(summary_markdown(sel, plan), ctl))
+        findings.append(_section(findings_markdown(sel, plan), ctl))
+        figures(sel, plan, out, suffix='' if k == 0 else f'_{ctl}')
+    write_text(out / 'summary.md', '\n\n'.join(summaries))
+    write_text(out / 'findings.md', '\n\n'.join(findings + [controller_comparison(rows)]))
+
+
+def _section(text: str, controller: str) -> str:
+    """A report of one controller's runs as a section: its title names the controller, its headings one level down."""
+    lines = text.splitlines()
+    head = lines[0].lstrip('# ') + f' -- controller: {controller}'
+    return '\n'.join(['# ' + head] + [('#' + x if x.startswith('## ') else x) for x in lines[1:]])
+
+
+FAILED = ('deadlock', 'time_limit', 'infeasible')
+"""Outcomes that count as a failure of the controller (not ``unreachable``: the geometry forbids the swap)."""
+
+
+def controller_comparison(rows: list[dict]) -> str:
+    """The last section of ``findings.md`` with several controllers: failures per controller, the runs resolved by
+    one and not the other (same scenario and seed), and every run the coordination layer still fails with its reason.
+    """
+    by = group_by(rows, 'controller')
+    out = ['# Controllers compared', '']
+    sim = {c: simulated(sel) for (c,), sel in by.items()}
+    for c, sel in sim.items():
+        failed = [r for r in sel if r['outcome'] in FAILED]
+        kinds = group_by(failed, 'outcome')
+        out.append(f'- {c}: {len(failed)} of {len(sel)} simulated runs failed'
+                   + (' (' + ', '.join(f'{k[0]} {len(v)}' for k, v in sorted(kinds.items())) + ')' if kinds else '')
+                   + ', unreachable '
+                   f'{sum(r["outcome"] == "unreachable" for r in sel)}, violations {sum(r["violations"] or 0 for r in sel)}.')
+    names = list(sim)
+    if 'mpc' in sim and 'coordinated' in sim:
+        def ident(r):
+            return (r['domain'], r['radius_m'], r['v_max_mps'], r['u_max_mps2'], r['n_drones'], r['horizon'], r['seed'])
+        alone = {ident(r): r for r in sim['mpc']}
+        layer = {ident(r): r for r in sim['coordinated']}
+        both = sorted(alone.keys() & layer.keys())
+        won = [k for k in both if alone[k]['outcome'] != 'reached' and layer[k]['outcome'] == 'reached']
+        lost = [k for k in both if alone[k]['outcome'] == 'reached' and layer[k]['outcome'] != 'reached']
+        slower = [layer[k]['sim_time_s'] / alone[k]['sim_time_s'] for k in both
+                  if alone[k]['outcome'] == layer[k]['outcome'] == 'reached' and alone[k]['sim_time_s']]
+        out.append(f'- Same scenario and seed under both ({len(both)} pairs): the layer resolved {len(won)} runs the MPC '
+                   f'alone did not, lost {len(lost)} it resolved'
+                   + (' (' + '; '.join(_ident_text(k) + f': {layer[k]["outcome"]}' for k in lost) + ')' if lost else '')
+                   + (f'; where both arrived, time to goal with the layer / alone: median {fmt(statistics.median(slower), 3)}, '
+                      f'max {fmt(max(slower), 3)}' if slower else '') + '.')
+        still = [layer[k] for k in sorted(layer) if layer[k]['outcome'] in FAILED]
+        out.append(f'- Still failing under the layer: {len(still)}' + (':' if still else '.'))
+        out += [f'  - {_ident_text(ident(r))}: {r["outcome"]}; layer: {r["coordination_plans"] or 0} plans, '
+                f'{r["coordination_failed_plans"] or 0} failed searches, {r["coordination_stalls"] or 0} stalled flights'
+                + (f'; last reason: {str(r["coordination_reason"])[:200]}' if r.get('coordination_reason') else '')
+                for r in still]
+    elif len(names) > 1:
+        out.append(f'- Controllers {", ".join(names)}: no pairwise comparison defined.')
+    return '\n'.join(out)
+
+
+def _ident_text(k: tuple) -> str:
+    d, r, v, u, n, h, seed = k
+    return f'{d} r={r:g} V={v:g} U={u:g} N={n} H={h} seed {seed}'
 
 
 def _present(rows, key, values):
@@ -330,8 +414,10 @@ def findings_markdown(rows: list[dict], plan: SweepPlan) -> str:
     return '\n'.join(out)
 
 
-def figures(rows: list[dict], plan: SweepPlan, out: Path) -> None:
-    """Figure 2 heatmaps (all runs, and per domain and radius when there are several) and Figure 3."""
+def figures(rows: list[dict], plan: SweepPlan, out: Path, suffix: str = '') -> None:
+    """Figure 2 heatmaps (all runs, and per domain and radius when there are several) and Figure 3; ``suffix`` ends
+    every file name (a second controller's figures).
+    """
     from .figures import HEATMAP_PANELS, plot_heatmap_grid, plot_vs_horizon
 
     ns, hs = list(plan.counts), list(plan.horizons)
@@ -349,13 +435,13 @@ def figures(rows: list[dict], plan: SweepPlan, out: Path) -> None:
             g[key] = grid(sel, 'n_drones', ns, 'horizon', hs, f)
         return g
 
-    plot_heatmap_grid(grids(rows), hs, ns, out / 'fig2_horizon_sweep.png',
+    plot_heatmap_grid(grids(rows), hs, ns, out / f'fig2_horizon_sweep{suffix}.png',
                       f'Horizon sweep, all configurations ({len(simulated(rows))} simulated runs)')
     groups = group_by(rows, 'domain', 'radius_m')
     if len(groups) > 1:
         for (d, r), sel in groups.items():
             if simulated(sel):
-                plot_heatmap_grid(grids(sel), hs, ns, out / f'fig2_{_slug(d)}_r{r:g}.png',
+                plot_heatmap_grid(grids(sel), hs, ns, out / f'fig2_{_slug(d)}_r{r:g}{suffix}.png',
                                   f'Horizon sweep, {d}, r_s = {r:g} m ({len(simulated(sel))} simulated runs)')
     sim = simulated(rows)
     series = {}
@@ -365,6 +451,6 @@ def figures(rows: list[dict], plan: SweepPlan, out: Path) -> None:
         series[n] = {'h': h_ok, 'step_ms': [median(cells[(h,)], 'step_ms_median') for h in h_ok],
                      'jerk': [max(median(cells[(h,)], 'jerk_integral_m2ps5') or 0.0, 1e-6) for h in h_ok],
                      'solved': [2 * success(cells[(h,)])[0] > success(cells[(h,)])[1] for h in h_ok]}
-    plot_vs_horizon(series, out / 'fig3_time_jerk_vs_horizon.png',
+    plot_vs_horizon(series, out / f'fig3_time_jerk_vs_horizon{suffix}.png',
                     'Controller step time and jerk vs horizon (median over configurations and seeds)')
 

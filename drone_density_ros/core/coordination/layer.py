@@ -6,7 +6,10 @@ make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, ea
 
 1. watches progress with the run's own deadlock definition (:class:`..metrics.ProgressTracker`) on the
    shorter ``coordination.stall_window_s``;
-2. when the swarm stalls, or at the start (``engage: start``, or ``auto`` when Theorem 5's test finds more
+2. when the swarm stalls and its conflicts are real (:meth:`CoordinatedController.conflicting`: some pair
+   would come closer than r_i + r_j + margin if every drone flew straight to its goal, all arriving
+   together -- a slow final approach is no coordination problem, and a plan there only adds its clock's
+   waits), or at the start (``engage: start``, or ``auto`` when Theorem 5's test finds more
    conflicts than the horizon's budget kappa(H)), plans a joint discrete motion from the
    drones' positions to their goals on a lattice over the admissible centres (:mod:`.roadmap`) with
    LaCAM over PIBT (:mod:`.lacam`), coarse lattice first; pairs keep r_i + r_j + the MPC's separation
@@ -43,6 +46,7 @@ import numpy as np
 from .. import bounds as B
 from ..controller import MPCResult
 from ..metrics import ProgressTracker
+from ..segments import origin_distance
 from .lacam import plan_moves
 from .roadmap import Roadmap
 from .schedule import LockstepSchedule
@@ -151,8 +155,12 @@ class CoordinatedController:
                 self.counters['coordination_stalled'] += 1
                 self.schedule = None
                 self._back_off()
-            if self._pending is None and self.calls >= self.next_plan_call and (
-                    first or (self.schedule is None and self.tracker.deadlocked())):
+            stalled = self.schedule is None and self.tracker.deadlocked()
+            if stalled and not first and not self.conflicting(pos, g):
+                self.counters['coordination_stall_without_conflict'] += 1
+                self.tracker.reset(g)                   # the MPC goes on alone; a new window before asking again
+                stalled = False
+            if self._pending is None and self.calls >= self.next_plan_call and (first or stalled):
                 if deadline_s is None:                  # lock-step: plan now (deterministic)
                     plan_s = self._take(self.plan(pos, g))
                 else:                                   # real time: plan beside the ticks, the MPC steering meanwhile
@@ -227,6 +235,22 @@ class CoordinatedController:
         r = float(self.radii.max()) if self.radii.size else 0.0
         graph = B.conflict_graph(states[:, :3], goals, self.radii, p.v_max, p.horizon, p.dt)
         return B.horizon_infeasible(graph, B.kappa(p.horizon, p.dt, r, p.v_max, p.u_max))
+
+    def conflicting(self, positions: np.ndarray, goals: np.ndarray) -> bool:
+        """Whether some pair i < j would come closer than r_i + r_j + margin if every drone flew the straight
+        segment from ``positions`` to ``goals`` (N, 3) [m], all starting and arriving together.
+
+        The difference of two such motions moves at constant velocity from p_i - p_j to g_i - g_j, so its least
+        norm is :func:`..segments.origin_distance` (exact). When no pair conflicts, that straight lock-step
+        motion is itself a plan the MPC can follow without help (the planner's own move rule,
+        :mod:`.lacam`), and a stall is the MPC's slow approach, not a jam.
+        """
+        n = len(positions)
+        if n < 2:
+            return False
+        i, j = np.triu_indices(n, 1)
+        d = origin_distance(positions[i] - positions[j], goals[i] - goals[j])
+        return bool(np.any(d < self.need[i, j]))
 
     # -- planning --------------------------------------------------------------------------------------
     def plan(self, positions: np.ndarray, goals: np.ndarray) -> PlanOutcome:
