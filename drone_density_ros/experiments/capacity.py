@@ -34,7 +34,7 @@ from . import paper
 from .controllers import CONTROLLERS
 from .report import fmt, load_runs, md_table, outcome_sentence, write_text
 from .session import ExperimentOptions
-from .validation import (CONFIGS, COLUMNS, Config, LadderPlan, _finite_packing, controller_comparison, figure_panel,
+from .validation import (CONFIGS, COLUMNS, Config, LadderPlan, finite_packing, controller_comparison, figure_panel,
                          ladder_table, run_ladders, select_configs)
 
 __all__ = ['NAME', 'DESCRIPTION', 'CUBE5', 'CAPACITY_CONFIGS', 'QUICK_CAPS', 'make_plan', 'run', 'write_report']
@@ -65,7 +65,7 @@ def make_plan(options: ExperimentOptions) -> LadderPlan:
     n_max = options.extra.get('n_max')
     caps = {}
     for c in configs:
-        packing = _finite_packing(c.side, c.radius)
+        packing = finite_packing(c.side, c.radius)
         cap = QUICK_CAPS[c.label] if quick else packing
         caps[c.label] = min(cap, packing if n_max in (None, 'packing') else int(n_max))
     return LadderPlan(configs, tuple(options.extra.get('controllers', tuple(CONTROLLERS))),

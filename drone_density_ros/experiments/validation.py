@@ -48,7 +48,8 @@ from .spec import RunSpec, scenario_spec
 from .worker import ERROR, NOT_PLACEABLE, OUTCOMES_ALL, RESULT_FIELDS
 
 __all__ = ['NAME', 'DESCRIPTION', 'Config', 'CONFIGS', 'QUICK_CONFIGS', 'Ladder', 'LadderPlan', 'RULES',
-           'level_verdict', 'run_ladders', 'ladder_table', 'COLUMNS', 'run']
+           'level_verdict', 'finite_packing', 'run_ladders', 'ladder_table', 'controller_comparison', 'figure_panel',
+           'COLUMNS', 'run']
 
 NAME = 'validation'
 DESCRIPTION = 'Figure 7: drones resolved by the controller vs the analytic jamming numbers'
@@ -133,7 +134,8 @@ COLUMNS = PARAM_COLUMNS + tuple(c for c in RESULT_FIELDS if c not in PARAM_COLUM
 
 
 @functools.cache
-def _finite_packing(side: float, radius: float) -> int:
+def finite_packing(side: float, radius: float) -> int:
+    """The most balls of radius ``radius`` [m] our search fits in the cube [0, side]^3 (:func:`..core.packing.best_packing`)."""
     return best_packing(cube(side), radius).count
 
 
@@ -220,7 +222,7 @@ def level_verdict(outcomes: list[str], rule: str = 'majority') -> str:
 
 def _n_cap(cfg: Config, quick: bool, n_max: int | str | None) -> int:
     if n_max == 'packing':
-        return _finite_packing(cfg.side, cfg.radius)
+        return finite_packing(cfg.side, cfg.radius)
     if n_max is not None:
         return int(n_max)
     if quick:
@@ -293,7 +295,7 @@ def _spec(lad: Ladder, n: int, seed: int, plan: LadderPlan) -> RunSpec:
               'horizon': plan.horizon, 'n_drones': n, 'seed': seed, 'time_limit_s': plan.time_limit_s,
               'n_cap': lad.n_cap, 'patience': lad.patience, 'rule': lad.rule,
               'n_dyn_jam_tables': cfg.n_dyn_jam_tables, 'n_dyn_jam_definition2': cfg.n_dyn_jam_definition2,
-              'packing_finite': _finite_packing(cfg.side, cfg.radius), 'paper_expected': exp, 'paper_resolved': res}
+              'packing_finite': finite_packing(cfg.side, cfg.radius), 'paper_expected': exp, 'paper_resolved': res}
     return RunSpec('simulate', with_controller(sc, lad.controller), seed, params)
 
 
