@@ -9,7 +9,7 @@ import pytest
 
 from drone_density_ros.core.config_checks import ConfigError
 from drone_density_ros.core.controller import make_controller
-from drone_density_ros.core.coordination.lacam import plan_moves
+from drone_density_ros.core.coordination.lacam import plan_moves, shortcut
 from drone_density_ros.core.coordination.layer import CoordinatedController
 from drone_density_ros.core.coordination.roadmap import Roadmap
 from drone_density_ros.core.coordination.schedule import LockstepSchedule
@@ -66,6 +66,26 @@ def test_lockstep_distance_is_exact_against_sampling():
     assert np.all(segment_distances(a0, a1, b0, b1) <= lock + 1e-12)     # apart is stricter than lock-step
 
 
+def _assert_moves_valid(x, need):
+    """Every move of the plan x (T+1, N, 3), sampled independently of lacam's exact rule: flown together each pair
+    keeps min(need, its distance at the start); when both move, also one after the other in some order, or apart."""
+    n = x.shape[1]
+    for k in range(len(x) - 1):
+        for i in range(n):
+            for j in range(i + 1, n):
+                d = _sampled_min(x[k, i], x[k + 1, i], x[k, j], x[k + 1, j])
+                assert d >= min(need[i, j], np.linalg.norm(x[k, i] - x[k, j])) - 1e-9, (k, i, j, d)
+                moving = np.any(x[k, i] != x[k + 1, i]) and np.any(x[k, j] != x[k + 1, j])
+                if moving:           # both move: also safe one after the other in some order, or far apart
+                    seg = min(_point_segment_sampled(p, x[k, i], x[k + 1, i]) for p in
+                              np.linspace(x[k, j], x[k + 1, j], 101))
+                    i_first = (_point_segment_sampled(x[k, j], x[k, i], x[k + 1, i]) >= need[i, j] - 1e-9
+                               and _point_segment_sampled(x[k + 1, i], x[k, j], x[k + 1, j]) >= need[i, j] - 1e-9)
+                    j_first = (_point_segment_sampled(x[k, i], x[k, j], x[k + 1, j]) >= need[i, j] - 1e-9
+                               and _point_segment_sampled(x[k + 1, j], x[k, i], x[k + 1, i]) >= need[i, j] - 1e-9)
+                    assert seg >= need[i, j] - 1e-9 or i_first or j_first, (k, i, j)
+
+
 @pytest.mark.parametrize('n', [4, 6])
 def test_plans_keep_every_pair_apart_between_the_configurations(n):
     sc = load_scenario(CONFIG / f'paper_cube5_n{n}.yaml')
@@ -80,18 +100,14 @@ def test_plans_keep_every_pair_apart_between_the_configurations(n):
     for k in range(len(x) - 1):
         for i in range(n):
             assert conf[k + 1, i] == conf[k, i] or conf[k + 1, i] in rm.neighbours[conf[k, i]]
-            for j in range(i + 1, n):
-                d = _sampled_min(x[k, i], x[k + 1, i], x[k, j], x[k + 1, j])
-                assert d >= min(need[i, j], np.linalg.norm(x[k, i] - x[k, j])) - 1e-9, (k, i, j, d)
-                moving = np.any(x[k, i] != x[k + 1, i]) and np.any(x[k, j] != x[k + 1, j])
-                if moving:           # both move: also safe one after the other in some order, or far apart
-                    seg = min(_point_segment_sampled(p, x[k, i], x[k + 1, i]) for p in
-                              np.linspace(x[k, j], x[k + 1, j], 101))
-                    i_first = (_point_segment_sampled(x[k, j], x[k, i], x[k + 1, i]) >= need[i, j] - 1e-9
-                               and _point_segment_sampled(x[k + 1, i], x[k, j], x[k + 1, j]) >= need[i, j] - 1e-9)
-                    j_first = (_point_segment_sampled(x[k, i], x[k, j], x[k + 1, j]) >= need[i, j] - 1e-9
-                               and _point_segment_sampled(x[k + 1, j], x[k, i], x[k + 1, i]) >= need[i, j] - 1e-9)
-                    assert seg >= need[i, j] - 1e-9 or i_first or j_first, (k, i, j)
+    _assert_moves_valid(x, need)
+    # the shortened plan: a subsequence of the configurations, from the start to the goals, its moves as valid
+    short = shortcut(x, need)
+    assert (len(short) < len(x) if n == 6 else len(short) <= len(x))      # N = 4: the 5 moves are already maximal
+    assert np.array_equal(short[0], x[0]) and np.array_equal(short[-1], x[-1])
+    rows = [next(k for k in range(len(x)) if np.array_equal(x[k], c)) for c in short]
+    assert rows == sorted(rows)
+    _assert_moves_valid(short, need)
 
 
 def test_no_plan_where_geometry_forbids_the_swap():
@@ -163,6 +179,7 @@ def test_without_a_layer_the_controller_is_the_mpc_itself():
     ({'max_successors': 0}, 'coordination.max_successors'),
     ({'track_speed_fraction': 1.5}, 'coordination.track_speed_fraction'),
     ({'planner': 'x'}, 'coordination.planner'),
+    ({'shortcut': 'yes'}, 'coordination.shortcut'),
 ])
 def test_bad_coordination_settings_name_the_field(section, field):
     data = dict(HEAD_ON, coordination=section)

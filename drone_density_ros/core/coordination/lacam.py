@@ -56,7 +56,7 @@ import numpy as np
 from ..segments import origin_distance, segment_distances
 from .roadmap import Roadmap
 
-__all__ = ['MapfResult', 'plan_moves']
+__all__ = ['MapfResult', 'plan_moves', 'joint_moves_valid', 'shortcut']
 
 _TOL_M = 1e-9
 REFINE_FACTOR = 3
@@ -90,6 +90,54 @@ class MapfResult:
 
 class _Budget(Exception):
     pass
+
+
+def joint_moves_valid(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray, need) -> np.ndarray:
+    """The move rule (module docstring) for drones a: a0 -> a1 and b: b0 -> b1 [m], flown straight in the same
+    time; broadcastable (..., 3) arrays and ``need`` (...) [m]; bool (...).
+
+    Valid: min_t |d(t)| >= min(need, |d0|) (exact, :func:`..segments.origin_distance`), and, when both move,
+    also safe one after the other in some order or the two segments that far apart.
+    """
+    a0, a1, b0, b1 = np.broadcast_arrays(*(np.asarray(v, float) for v in (a0, a1, b0, b1)))
+    d0 = a0 - b0
+    need_eff = np.minimum(np.broadcast_to(np.asarray(need, float), a0.shape[:-1]), np.linalg.norm(d0, axis=-1)) - _TOL_M
+    ok = np.asarray(origin_distance(d0, d0 + (a1 - a0) - (b1 - b0)) >= need_eff)
+    both = ok & np.any(a1 != a0, axis=-1) & np.any(b1 != b0, axis=-1)
+    if both.any():
+        x0, x1, y0, y1, nb = a0[both], a1[both], b0[both], b1[both], need_eff[both]
+        apart = segment_distances(x0, x1, y0, y1) >= nb
+        a_first = (segment_distances(x0, x1, y0, y0) >= nb) & (segment_distances(y0, y1, x1, x1) >= nb)
+        b_first = (segment_distances(y0, y1, x0, x0) >= nb) & (segment_distances(x0, x1, y1, y1) >= nb)
+        ok[both] = apart | a_first | b_first
+    return ok
+
+
+def shortcut(positions: np.ndarray, need: np.ndarray) -> np.ndarray:
+    """A plan (T+1, N, 3) [m] with configurations dropped where the direct move stays valid (temporal shortcut).
+
+    From configuration k the move goes on to the farthest m = k+1, k+2, ... such that every move k -> k+1 ...
+    k -> m taken straight is valid for every pair (:func:`joint_moves_valid`, ``need`` (N, N) [m]); the moves
+    of the plan are valid, so m = k+1 always is. A drone then flies straight from its vertex at k to its vertex
+    at m, in step with the others, instead of along the lattice and waiting its turn: fewer, straighter steps
+    (the drones that moved in different steps move together). Every kept move obeys the same rule as the
+    search's, so the guarantee of :mod:`.lacam` holds for the shortened plan; the straight segments stay in
+    the admissible centres when both ends do, the set being convex for the airspaces there are (box, ball).
+    """
+    x = np.asarray(positions, float)
+    steps, n = len(x) - 1, x.shape[1]
+    if steps < 2 or n < 2:
+        return x
+    i, j = np.triu_indices(n, 1)
+    need_ij = np.asarray(need, float)[i, j]
+    keep, k = [0], 0
+    while k < steps:
+        m = k + 1
+        while m < steps and joint_moves_valid(x[k, i], x[m + 1, i], x[k, j], x[m + 1, j], need_ij).all():
+            m += 1
+        keep.append(m)
+        k = m
+    return x[keep]
 
 
 class _Node:
@@ -136,20 +184,8 @@ class _Generator:
         and, when both move, also one after the other in some order or their segments are that far apart.
         """
         x = self.x
-        a0, b0, b1 = x[v], x[frm[others]], x[to[others]]                 # (3,), (M, 3), (M, 3)
-        a1 = x[targets][:, None, :]                                     # (K, 1, 3)
-        d0 = a0 - b0
-        need = np.minimum(self.need[i, others], np.linalg.norm(d0, axis=1))[None, :] - _TOL_M
-        ok = origin_distance(d0[None, :, :], d0[None, :, :] + (a1 - a0) - (b1 - b0)[None, :, :]) >= need
-        moving = np.flatnonzero(to[others] != frm[others])
-        if moving.size and ok[:, moving].any():
-            a0m = np.broadcast_to(a0, a1.shape)
-            b0m, b1m, nm = b0[moving][None], b1[moving][None], need[:, moving]
-            apart = segment_distances(a0m, a1, b0m, b1m) >= nm
-            i_first = (segment_distances(a0m, a1, b0m, b0m) >= nm) & (segment_distances(b0m, b1m, a1, a1) >= nm)
-            o_first = (segment_distances(b0m, b1m, a0m, a0m) >= nm) & (segment_distances(a0m, a1, b1m, b1m) >= nm)
-            ok[:, moving] &= apart | i_first | o_first
-        return ok
+        return joint_moves_valid(x[v], x[targets][:, None, :], x[frm[others]][None], x[to[others]][None],
+                                 self.need[i, others][None, :])
 
     def successor(self, frm: np.ndarray, order: np.ndarray, constraints: list) -> np.ndarray | None:
         """The next configuration from ``frm`` with ``constraints`` [(drone, vertex)], or None."""

@@ -13,7 +13,8 @@ make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, ea
    conflicts than the horizon's budget kappa(H)), plans a joint discrete motion from the
    drones' positions to their goals on a lattice over the admissible centres (:mod:`.roadmap`) with
    LaCAM over PIBT (:mod:`.lacam`), coarse lattice first; pairs keep r_i + r_j + the MPC's separation
-   margin along every move, in continuous time;
+   margin along every move, in continuous time; the plan found is shortened where the direct joint move
+   obeys the same rule (``shortcut``, :func:`.lacam.shortcut`);
 3. flies the plan on one clock (:mod:`.schedule`): each drone's goal handed to the MPC is a point a
    little ahead of the plan clock on its own path, and the clock waits for a drone that falls off its
    path; at the end of the plan the drones are at their goals (the plan's last vertices are the goals
@@ -47,7 +48,7 @@ from .. import bounds as B
 from ..controller import MPCResult
 from ..metrics import ProgressTracker
 from ..segments import origin_distance
-from .lacam import plan_moves
+from .lacam import plan_moves, shortcut
 from .roadmap import Roadmap
 from .schedule import LockstepSchedule
 from .settings import CoordinationSettings
@@ -279,6 +280,9 @@ class CoordinatedController:
                         self.plans += 1
                         self.counters['coordination_plans'] += 1
                         pos = rm.points[np.array(res.configurations)]           # (T+1, N, 3)
+                        if self.settings.shortcut:
+                            pos = shortcut(pos, need)
+                        attempts[-1]['flown_steps'] = len(pos) - 1
                         return PlanOutcome(self._schedule(pos), attempts, time.perf_counter() - t0)
         self.counters['coordination_no_plan'] += 1
         return PlanOutcome(None, attempts, time.perf_counter() - t0)

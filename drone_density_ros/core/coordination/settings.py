@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ..config_checks import ConfigError, expect_choice, expect_int, expect_number, shown
+from ..config_checks import ConfigError, expect_bool, expect_choice, expect_int, expect_number, shown
 
 __all__ = ['CoordinationSettings', 'COORDINATION_METHODS', 'ENGAGE_MODES', 'COORDINATION_CHECKS']
 
@@ -50,6 +50,10 @@ class CoordinationSettings:
         (:mod:`.schedule`).
     track_speed_fraction : float
         The plan's reference moves at most this fraction of v_max.
+    shortcut : bool
+        Shorten every plan found (:func:`.lacam.shortcut`: configurations dropped where the direct joint move
+        obeys the same move rule), so drones fly straight and together instead of along the lattice one
+        after another (the jammed [0,5]^3 N = 6 / 7 / 8 plans: 34 / 61 / 48 steps -> 16 / 33 / 37).
     """
 
     method: str = 'none'
@@ -60,6 +64,7 @@ class CoordinationSettings:
     buffers_m: tuple = (0.25, 0.0)
     track_tolerance_m: float = 0.4
     track_speed_fraction: float = 0.8
+    shortcut: bool = True
 
     @property
     def enabled(self) -> bool:
@@ -87,5 +92,6 @@ COORDINATION_CHECKS = {
     'buffers_m': _list_of('distances [m]', lambda v, f: expect_number(v, f, nonnegative=True, maximum=100.0)),
     'track_tolerance_m': lambda v, f: expect_number(v, f, positive=True, maximum=100.0),
     'track_speed_fraction': lambda v, f: expect_number(v, f, positive=True, maximum=1.0),
+    'shortcut': expect_bool,
 }
 """Field checks of the ``coordination:`` section (one line naming the field on bad input)."""
