@@ -166,7 +166,11 @@ def run(options: ExperimentOptions) -> Path:
             p = spec.params
             return (p['domain'], p['radius_m'], p['n_drones'], p['seed'])
 
-        todo = spread_subset([s for s in sims if placeable[pkey(s)]], options.limit)
+        # --limit: an evenly spread subset of the plan's scenarios, each with every controller (pairs to compare)
+        first = sims[0].params['controller'] if sims else None
+        chosen = {_ident(s.params) for s in spread_subset([s for s in sims if placeable[pkey(s)]
+                                                           and s.params['controller'] == first], options.limit)}
+        todo = [s for s in sims if placeable[pkey(s)] and _ident(s.params) in chosen]
         results = dict(zip((s.key for s in todo), session.runner.run_all(todo)))
         session.notes.update(planned_simulations=sum(1 for s in sims if placeable[pkey(s)]),
                              not_placeable_runs=sum(1 for s in sims if not placeable[pkey(s)]))
@@ -182,6 +186,11 @@ def run(options: ExperimentOptions) -> Path:
     write_csv(out / 'runs.csv', rows, COLUMNS)
     write_report(out, plan)
     return out
+
+
+def _ident(p: dict) -> tuple:
+    """A run's coordinates in the plan without its controller (from its params or its row)."""
+    return (p['domain'], p['radius_m'], p['v_max_mps'], p['u_max_mps2'], p['n_drones'], p['horizon'], p['seed'])
 
 
 def write_report(out: Path, plan: SweepPlan) -> None:
@@ -231,10 +240,8 @@ def controller_comparison(rows: list[dict]) -> str:
                    f'{sum(r["outcome"] == "unreachable" for r in sel)}, violations {sum(r["violations"] or 0 for r in sel)}.')
     names = list(sim)
     if 'mpc' in sim and 'coordinated' in sim:
-        def ident(r):
-            return (r['domain'], r['radius_m'], r['v_max_mps'], r['u_max_mps2'], r['n_drones'], r['horizon'], r['seed'])
-        alone = {ident(r): r for r in sim['mpc']}
-        layer = {ident(r): r for r in sim['coordinated']}
+        alone = {_ident(r): r for r in sim['mpc']}
+        layer = {_ident(r): r for r in sim['coordinated']}
         both = sorted(alone.keys() & layer.keys())
         won = [k for k in both if alone[k]['outcome'] != 'reached' and layer[k]['outcome'] == 'reached']
         lost = [k for k in both if alone[k]['outcome'] == 'reached' and layer[k]['outcome'] != 'reached']
@@ -247,7 +254,7 @@ def controller_comparison(rows: list[dict]) -> str:
                       f'max {fmt(max(slower), 3)}' if slower else '') + '.')
         still = [layer[k] for k in sorted(layer) if layer[k]['outcome'] in FAILED]
         out.append(f'- Still failing under the layer: {len(still)}' + (':' if still else '.'))
-        out += [f'  - {_ident_text(ident(r))}: {r["outcome"]}; layer: {r["coordination_plans"] or 0} plans, '
+        out += [f'  - {_ident_text(_ident(r))}: {r["outcome"]}; layer: {r["coordination_plans"] or 0} plans, '
                 f'{r["coordination_failed_plans"] or 0} failed searches, {r["coordination_stalls"] or 0} stalled flights'
                 + (f'; last reason: {str(r["coordination_reason"])[:200]}' if r.get('coordination_reason') else '')
                 for r in still]
