@@ -102,14 +102,19 @@ def joint_moves_valid(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nda
     a0, a1, b0, b1 = np.broadcast_arrays(*(np.asarray(v, float) for v in (a0, a1, b0, b1)))
     d0 = a0 - b0
     need_eff = np.minimum(np.broadcast_to(np.asarray(need, float), a0.shape[:-1]), np.linalg.norm(d0, axis=-1)) - _TOL_M
-    ok = np.asarray(origin_distance(d0, d0 + (a1 - a0) - (b1 - b0)) >= need_eff)
-    both = ok & np.any(a1 != a0, axis=-1) & np.any(b1 != b0, axis=-1)
-    if both.any():
-        x0, x1, y0, y1, nb = a0[both], a1[both], b0[both], b1[both], need_eff[both]
-        apart = segment_distances(x0, x1, y0, y1) >= nb
-        a_first = (segment_distances(x0, x1, y0, y0) >= nb) & (segment_distances(y0, y1, x1, x1) >= nb)
-        b_first = (segment_distances(y0, y1, x0, x0) >= nb) & (segment_distances(x0, x1, y1, y1) >= nb)
-        ok[both] = apart | a_first | b_first
+    ok = np.array(origin_distance(d0, d0 + (a1 - a0) - (b1 - b0)) >= need_eff)     # a fresh, contiguous array
+    both = np.flatnonzero(ok & np.any(a1 != a0, axis=-1) & np.any(b1 != b0, axis=-1))
+    if both.size:                   # the cheap point-segment tests first, the segment-segment one where they fail
+        x0, x1, y0, y1 = (v.reshape(-1, 3)[both] for v in (a0, a1, b0, b1))
+        nb = need_eff.reshape(-1)[both]
+        # a first: a's segment clear of b at its start, then b's segment clear of a at its end (and b first alike);
+        # the distance of point q to segment [p0, p1] is origin_distance(p0 - q, p1 - q)
+        fine = ((origin_distance(x0 - y0, x1 - y0) >= nb) & (origin_distance(y0 - x1, y1 - x1) >= nb)) | \
+            ((origin_distance(y0 - x0, y1 - x0) >= nb) & (origin_distance(x0 - y1, x1 - y1) >= nb))
+        rest = np.flatnonzero(~fine)
+        if rest.size:
+            fine[rest] = segment_distances(x0[rest], x1[rest], y0[rest], y1[rest]) >= nb[rest]
+        ok.reshape(-1)[both] = fine
     return ok
 
 
