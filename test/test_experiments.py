@@ -351,3 +351,27 @@ def test_horizon_sweep_with_both_controllers_reports_them_side_by_side(tmp_path)
     lost = sum(alone[tuple(r[k] for k in ident)] == 'reached' and r['outcome'] != 'reached' for r in by['coordinated'])
     assert f'the layer resolved {won} runs the MPC alone did not, lost {lost} it resolved' in findings
     assert (out / 'fig2_horizon_sweep_coordinated.png').stat().st_size > 0
+
+
+def test_cached_only_reports_what_is_finished_and_starts_nothing(capacity, tmp_path):
+    """--cached-only on a copy of the quick capacity folder with one run's cache file removed: no run is started,
+    that run's level is left out (a level with a seed missing is no verdict), the rest is reported as before."""
+    import shutil
+
+    src = capacity[0]
+    out = tmp_path / 'cap'
+    shutil.copytree(src, out)
+    rows = load_runs(src / 'runs.csv')
+    top = max((r for r in rows if r['config'] == '[0,5]^3 U3 V2.5' and r['controller'] == 'mpc'),
+              key=lambda r: r['n_drones'])
+    (out / 'cache' / f'{top["key"]}.json').unlink()
+    res = experiment('capacity', '--quick', '--cached-only', '--workers', '1', '--out', str(out), '--no-progress')
+    assert res.returncode == 0, res.stderr
+    s = session(out)
+    same_core(capacity[3], s)
+    assert s['new_runs'] == 0 and s['skipped_uncached'] == 1 and '1 runs not cached were left out' in res.stderr
+    after = load_runs(out / 'runs.csv')
+    gone = {(r['config'], r['controller'], r['n_drones']) for r in rows} - {(r['config'], r['controller'], r['n_drones'])
+                                                                             for r in after}
+    assert gone == {('[0,5]^3 U3 V2.5', 'mpc', top['n_drones'])}
+    assert 'incomplete' in (out / 'summary.md').read_text()

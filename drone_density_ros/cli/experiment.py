@@ -53,6 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--connect-timeout', metavar='SECONDS', type=float, default=10.0,
                    help='how long to try to reach the Dask scheduler (default 10 s)')
     p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
+    p.add_argument('--cached-only', action='store_true',
+                   help='start no run: write the report from the runs already in <out>/cache (a look at a long '
+                        'experiment while it runs, or after an interrupt; a ladder stops at its first level not '
+                        'cached in full)')
     return p
 
 
@@ -97,7 +101,7 @@ def options_from_args(args) -> ExperimentOptions:
     extra = {k: v for k, v in (('n_max', n_max), ('only', args.only), ('controllers', controllers)) if v is not None}
     return ExperimentOptions(name=args.name, out=out, quick=args.quick, workers=args.workers, scheduler=args.scheduler,
                              seeds=args.seeds, limit=args.limit, connect_timeout_s=args.connect_timeout,
-                             progress=not args.no_progress, extra=extra)
+                             progress=not args.no_progress, cached_only=args.cached_only, extra=extra)
 
 
 def _terminate(signum, frame):

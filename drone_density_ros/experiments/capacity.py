@@ -108,10 +108,13 @@ def next_level(rows: list[dict], t: dict) -> dict | None:
             'stalls': sum(int(r.get('coordination_stalls') or 0) for r in sel)}
 
 
-def next_text(nx: dict | None) -> str:
-    """``N = 9: deadlock 2, reached 1 (layer: 3 plans, 2 failed, 1 stalled flight; reason ...)``."""
+def next_text(t: dict) -> str:
+    """What stopped ladder ``t`` above its capacity (``t['next']``, :func:`next_level`):
+    ``N = 9: deadlock 2, reached 1 (layer: 3 plans found, 2 searches failed, 1 flights stalled; last reason ...)``.
+    """
+    nx = t['next']
     if nx is None:
-        return 'not run (cap or generator limit)'
+        return 'not run yet' if t['stop'].startswith('incomplete') else 'not run (cap or generator limit)'
     text = f'N = {nx["n"]}: ' + ', '.join(f'{o} {k}' for o, k in sorted(nx['outcomes'].items()))
     if nx['plans'] or nx['failed_plans'] or nx['stalls']:
         text += (f' (layer: {nx["plans"]} plans found, {nx["failed_plans"]} searches failed, {nx["stalls"]} flights '
@@ -143,7 +146,7 @@ def summary_markdown(rows: list[dict], table: list[dict]) -> str:
         body.append([t['config'], t['controller'], str(t['packing_finite']), _paper_packing(t),
                      fmt(t['n_dyn_jam_tables'], 2), fmt(t['n_dyn_jam_definition2'], 3),
                      '—' if t['paper_resolved'] is None else str(t['paper_resolved']),
-                     str(t['resolved']) + (' (cap)' if t['capped'] else ''), next_text(t['next']), t['stop']])
+                     str(t['resolved']) + (' (cap)' if t['capped'] else ''), next_text(t), t['stop']])
     out += [md_table(['configuration', 'controller', 'finite packing (ours)', 'packing bound (paper)',
                       'N_dyn_jam (delta3)', 'Def. 2 (theta3)', 'paper resolved', 'capacity', 'what stopped the next N',
                       'ladder stopped'], body), '']
@@ -160,7 +163,7 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
            + ' ("+": the ladder reached its cap).']
     if len({t['controller'] for t in table}) > 1:
         out.append(controller_comparison(table))
-    stopped = [f'{t["config"]} ({t["controller"]}): {next_text(t["next"])}' for t in table if not t['capped']]
+    stopped = [f'{t["config"]} ({t["controller"]}): {next_text(t)}' for t in table if not t['capped']]
     out.append('- What stopped the next N: ' + ('; '.join(stopped) if stopped else 'nothing: every ladder reached its cap')
                + '.')
     above = [t for t in table if t['resolved'] > math.floor(t['n_dyn_jam_tables'])]
@@ -201,4 +204,5 @@ def figure(table: list[dict], path: Path) -> None:
         sel = [t for t in table if t['domain'] == dom]
         if sel:
             panels.append(figure_panel(title, sel, {'finite packing': 'packing_finite', 'paper resolved': 'paper_resolved'}))
-    plot_validation(panels, path, title='Capacity: drones every seed resolves (hatched: the ladder reached its cap)')
+    if panels:                          # no runs (e.g. --cached-only before the first finished): no figure
+        plot_validation(panels, path, title='Capacity: drones every seed resolves (hatched: the ladder reached its cap)')

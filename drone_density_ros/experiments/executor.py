@@ -136,6 +136,9 @@ class Runner:
         (``error`` results are not stored, so a rerun retries them).
     progress : Progress, optional
         Updated for every finished run.
+    cached_only : bool
+        Start no tracked run that is not in the cache (``--cached-only``: a report from what is finished); such a
+        run is counted in ``skipped`` and never handed back. Untracked runs (placement probes, seconds) still run.
 
     Attributes
     ----------
@@ -145,12 +148,16 @@ class Runner:
         Summed wall time of the tracked runs computed in this session [s].
     untracked : int
         Finished untracked runs (placement probes).
+    skipped : int
+        Tracked runs not started because they were not cached (``cached_only``).
     """
 
-    def __init__(self, executor: Executor, cache: RunCache, progress: Progress | None = None):
+    def __init__(self, executor: Executor, cache: RunCache, progress: Progress | None = None, cached_only: bool = False):
         self.executor = executor
         self.cache = cache
         self.progress = progress
+        self.cached_only = bool(cached_only)
+        self.skipped = 0
         self._futures: dict = {}
         self._ready: deque = deque()
         self.new_runs = 0
@@ -170,6 +177,11 @@ class Runner:
         hit = self.cache.get(spec)
         if hit is not None:
             self._ready.append((spec, hit, True, track))
+            return
+        if track and self.cached_only:
+            self.skipped += 1
+            if self.progress is not None:
+                self.progress.add(-1)
             return
         self._futures[self.executor.submit(execute, spec)] = (spec, track)
 
@@ -211,8 +223,10 @@ class Runner:
                     'again to resume') from None
             return {'outcome': ERROR, 'error': f'{type(exc).__name__}: {exc}'}
 
-    def run_all(self, specs: Iterable[RunSpec], track: bool = True) -> list[dict]:
-        """Run every spec (cache first) and return the results in the order of ``specs``."""
+    def run_all(self, specs: Iterable[RunSpec], track: bool = True) -> list[dict | None]:
+        """Run every spec (cache first) and return the results in the order of ``specs`` (None for a run skipped by
+        ``cached_only``).
+        """
         specs = list(specs)
         for spec in specs:
             self.start(spec, track)
@@ -220,4 +234,4 @@ class Runner:
         while self.pending:
             spec, result = self.next_done()
             results[spec.key] = result
-        return [results[s.key] for s in specs]
+        return [results.get(s.key) for s in specs]

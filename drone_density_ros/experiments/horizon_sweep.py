@@ -171,7 +171,7 @@ def run(options: ExperimentOptions) -> Path:
         chosen = {_ident(s.params) for s in spread_subset([s for s in sims if placeable[pkey(s)]
                                                            and s.params['controller'] == first], options.limit)}
         todo = [s for s in sims if placeable[pkey(s)] and _ident(s.params) in chosen]
-        results = dict(zip((s.key for s in todo), session.runner.run_all(todo)))
+        results = {s.key: res for s, res in zip(todo, session.runner.run_all(todo)) if res is not None}
         session.notes.update(planned_simulations=sum(1 for s in sims if placeable[pkey(s)]),
                              not_placeable_runs=sum(1 for s in sims if not placeable[pkey(s)]))
     rows = []

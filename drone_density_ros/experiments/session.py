@@ -50,6 +50,8 @@ class ExperimentOptions:
         How long to try to reach the Dask scheduler [s].
     progress : bool
         Draw the progress bar on stderr.
+    cached_only : bool
+        Start no new run: the report from the runs already cached (``--cached-only``).
     extra : dict
         Experiment-specific settings (e.g. ``n_max`` of the validation ladder).
     """
@@ -63,6 +65,7 @@ class ExperimentOptions:
     limit: int | None = None
     connect_timeout_s: float = 10.0
     progress: bool = True
+    cached_only: bool = False
     extra: dict = field(default_factory=dict)
 
 
@@ -87,7 +90,8 @@ class Session:
             'workers': self.info.workers, 'code_version': code_version(), 'host': platform.node(),
             'runs_finished': r.new_runs + r.cache_hits, 'new_runs': r.new_runs, 'cache_hits': r.cache_hits,
             'elapsed_s': elapsed, 'summed_run_wall_s': r.compute_s, 'mean_new_run_wall_s': mean,
-            'limit': self.options.limit, **self.notes,
+            'limit': self.options.limit, 'cached_only': self.options.cached_only,
+            'skipped_uncached': r.skipped, **self.notes,
         }
 
 
@@ -107,7 +111,7 @@ def open_session(options: ExperimentOptions, upper: int | None = None) -> Iterat
     cache = RunCache(out / 'cache')
     progress = Progress(options.name, upper=upper, enabled=options.progress)
     with open_executor(options.workers, options.scheduler, options.connect_timeout_s) as (executor, info):
-        session = Session(options, Runner(executor, cache, progress), info, progress)
+        session = Session(options, Runner(executor, cache, progress, cached_only=options.cached_only), info, progress)
         try:
             yield session
         finally:
@@ -116,5 +120,7 @@ def open_session(options: ExperimentOptions, upper: int | None = None) -> Iterat
     write_atomic(out / 'session.json', json.dumps(stats, indent=2, default=str) + '\n')
     print(f'{options.name}: {stats["runs_finished"]} runs ({stats["new_runs"]} new, {stats["cache_hits"]} cached) on '
           f'{info.describe()} in {format_duration(stats["elapsed_s"])} (summed run wall time '
-          f'{format_duration(stats["summed_run_wall_s"])})', file=progress.stream)
+          f'{format_duration(stats["summed_run_wall_s"])})'
+          + (f'; --cached-only: {stats["skipped_uncached"]} runs not cached were left out' if options.cached_only else ''),
+          file=progress.stream)
 

@@ -334,6 +334,10 @@ def run_ladders(options: ExperimentOptions, plan: LadderPlan, columns=None) -> l
                 else:
                     lad.stop_reason = '--limit reached'
         session.notes.update(ladders={f'{lad.config.label} {lad.controller}': lad.stop_reason for lad in ladders})
+    if options.cached_only:             # a level with seeds not cached is no verdict: it is left out
+        levels = index_levels(visited)
+        visited = [(spec, res) for spec, res in visited if len(levels[(spec.params['config'], spec.params['controller'],
+                                                                       spec.params['n_drones'])]) == len(plan.seeds)]
     order = {c.label: i for i, c in enumerate(plan.configs)}
     ctl_order = {c: i for i, c in enumerate(plan.controllers)}
     visited.sort(key=lambda sr: (order[sr[0].params['config']], ctl_order[sr[0].params['controller']],
@@ -341,6 +345,15 @@ def run_ladders(options: ExperimentOptions, plan: LadderPlan, columns=None) -> l
     rows = [{'key': spec.key, **spec.params, **res} for spec, res in visited]
     write_csv(out / 'runs.csv', rows, columns or COLUMNS)
     return ladders
+
+
+def index_levels(visited: list) -> dict:
+    """(config, controller, N) -> the seeds with a result among ``visited`` [(spec, result)]."""
+    out: dict = {}
+    for spec, _ in visited:
+        p = spec.params
+        out.setdefault((p['config'], p['controller'], p['n_drones']), set()).add(p['seed'])
+    return out
 
 
 def run(options: ExperimentOptions) -> Path:
@@ -409,7 +422,7 @@ def _ladder_row(cfg: Config, controller: str, sel: list[dict]) -> dict:
     elif last >= n_cap:
         stop = f'cap N_max = {n_cap}'
     else:
-        stop = 'incomplete (--limit)'
+        stop = 'incomplete (--limit or --cached-only)'
     exp, res = cfg.paper_counts
     return {'config': cfg.label, 'controller': controller, 'rule': rule, 'domain': cfg.domain,
             'domain_label': cfg.domain_label, 'radius': cfg.radius, 'levels': levels, 'resolved': resolved,
@@ -538,7 +551,8 @@ def figure(table: list[dict], path: Path) -> None:
         sel = [t for t in table if t['domain'] == dom]
         if sel:
             panels.append(figure_panel(title, sel, {'paper expected': 'paper_expected', 'paper resolved': 'paper_resolved'}))
-    plot_validation(panels, path)
+    if panels:                          # no runs (e.g. --cached-only before the first finished): no figure
+        plot_validation(panels, path)
 
 
 def figure_panel(title: str, table: list[dict], extra: dict) -> dict:
