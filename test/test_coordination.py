@@ -328,3 +328,29 @@ def test_a_slow_final_approach_is_no_jam_and_is_flown_as_without_the_layer():
     assert ctl.counters['coordination_stall_without_conflict'] >= 1 and ctl.counters['coordination_plans'] == 0
     assert np.array_equal(run.states, alone.states)
     assert run.summary()['coordination']['plans'] == 0
+
+
+def test_a_buffer_is_cut_where_the_goals_are_closer_so_buffered_plans_exist():
+    """With one buffer for all pairs an antipodal swap of packed drones has no plan (its goals are closer than
+    need + buffer and the move rule lets no pair come closer than its plan distance); the cut gives every pair
+    the buffer its goals allow, and the buffered plan of the [0,5]^3 N = 6 swap is found (within 2000 successors)."""
+    from drone_density_ros.core.coordination.layer import buffered_need
+
+    need = np.full((3, 3), 2.0)
+    gap = np.array([[0.0, 2.1, 5.0], [2.1, 0.0, 1.9], [5.0, 1.9, 0.0]])
+    out = buffered_need(need, 0.25, gap)
+    assert out[0, 1] == pytest.approx(2.1) and out[0, 2] == pytest.approx(2.25) and out[1, 2] == pytest.approx(2.0)
+    sc = load_scenario(CONFIG / 'paper_cube5_n6.yaml')
+    sep, air = resolve_margins(sc.radii, sc.v_max, sc.u_max, sc.dt, sc.mpc)
+    r, n = sc.radii, sc.n
+    base = r[:, None] + r[None, :] + sep
+    rm = Roadmap.build(sc.domain, float(r.max()) + air, float(2 * r.min() + sep) / 2, np.vstack([sc.starts, sc.goals]),
+                       np.concatenate([np.arange(n)] * 2))
+    g0 = len(rm.points) - 2 * n
+    gaps = np.linalg.norm(sc.goals[:, None] - sc.goals[None], axis=-1)
+    uniform = plan_moves(rm, g0 + np.arange(n), g0 + n + np.arange(n), base + 0.25, max_successors=2000)
+    cut = buffered_need(base, 0.25, gaps)
+    res = plan_moves(rm, g0 + np.arange(n), g0 + n + np.arange(n), cut, max_successors=2000)
+    assert uniform.status == 'budget' and res.status == 'found'
+    assert np.any(cut > base + 0.2)                                    # some pairs do keep the whole buffer
+    _assert_moves_valid(rm.points[np.array(res.configurations)], cut)

@@ -53,7 +53,20 @@ from .roadmap import Roadmap
 from .schedule import LockstepSchedule
 from .settings import CoordinationSettings
 
-__all__ = ['CoordinatedController', 'PlanOutcome']
+__all__ = ['CoordinatedController', 'PlanOutcome', 'buffered_need']
+
+
+def buffered_need(need: np.ndarray, buffer_m: float, goal_gap: np.ndarray) -> np.ndarray:
+    """The distance (N, N) [m] a plan keeps between pairs: ``need`` (r_i + r_j + margin) plus ``buffer_m``, cut for a pair
+    whose goals are closer (``goal_gap`` (N, N) [m]) to what its goals allow, never below ``need``.
+
+    Under the move rule (:mod:`.lacam`) a pair may come no closer than min(its plan distance, where it is), so a
+    pair whose goals are closer than its plan distance could never arrive: with one buffer for all pairs, every
+    antipodal swap of drones packed at r_i + r_j + margin had no plan at any buffer > 0, and the search spent its
+    whole budget before saying so (the [0,5]^3 swaps of N = 4 to 7: 25-90 s per attempt; with the cut, plans in
+    0.1-3 s).
+    """
+    return np.minimum(need + float(buffer_m), np.maximum(need, goal_gap))
 
 
 @dataclasses.dataclass
@@ -264,8 +277,9 @@ class CoordinatedController:
             private = np.vstack([positions, goals])
             owners = np.concatenate([np.arange(n), np.arange(n)])
             roadmaps = {}                               # per division: the same lattice for every buffer
+            goal_gap = np.linalg.norm(goals[:, None, :] - goals[None, :, :], axis=-1)
             for buffer in self.settings.buffers_m:
-                need = self.need + buffer
+                need = buffered_need(self.need, buffer, goal_gap)
                 for division in self.settings.lattice_divisions:
                     if division not in roadmaps:
                         roadmaps[division] = Roadmap.build(self.domain, self.clearance_m, pair_min / division,

@@ -44,7 +44,8 @@ class CoordinationSettings:
         Extra distance [m] the plan keeps between pairs beyond r_i + r_j + the MPC's separation margin, tried
         in order (for each, every lattice): room for drones that are not exactly on their vertices (the joint
         MPC moves waiting drones aside a little when others pass) and for the MPC's linearised separation; a
-        tight airspace may only have plans with a small one.
+        tight airspace may only have plans with a small one. A pair whose goals are closer keeps only what
+        its goals allow (:func:`.layer.buffered_need`).
     track_tolerance_m : float
         The plan clock stands still while a drone is farther than this from its path ahead [m]
         (:mod:`.schedule`).
