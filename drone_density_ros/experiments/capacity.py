@@ -126,6 +126,10 @@ def next_text(t: dict) -> str:
     return text
 
 
+def _incomplete(t: dict) -> bool:
+    return t['stop'].startswith('incomplete')
+
+
 def _paper_packing(t: dict) -> str:
     return paper.PACKING_LIMITS.get((t['domain_label'], t['radius']), '—')
 
@@ -159,8 +163,14 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
            '- Definition: capacity = the largest N whose runs reached their goals in every placeable seed (simulated '
            'time limit, never a wall-clock timeout).',
            '- Capacity per configuration: ' + '; '.join(
-               f'{t["config"]} ({t["controller"]}): {t["resolved"]}{"+" if t["capped"] else ""}' for t in table)
-           + ' ("+": the ladder reached its cap).']
+               f'{t["config"]} ({t["controller"]}): {t["resolved"]}{"+" if t["capped"] else ""}'
+               + (' so far' if _incomplete(t) else '') for t in table)
+           + ' ("+": the ladder reached its cap; "so far": the ladder was still climbing).']
+    climbing = [t for t in table if _incomplete(t)]
+    if climbing:
+        out.append(f'- Incomplete: {len(climbing)} of {len(table)} ladders were still climbing when the runs stopped '
+                   '(--limit, an interrupt, --cached-only); they are left out of every comparison below.')
+    table = [t for t in table if not _incomplete(t)]
     if len({t['controller'] for t in table}) > 1:
         out.append(controller_comparison(table))
     stopped = [f'{t["config"]} ({t["controller"]}): {next_text(t)}' for t in table if not t['capped']]
