@@ -57,6 +57,16 @@ def outcome_line(rows):
             f'error {counts["error"]}.')
 
 
+def largest_resolved(rows, rule):
+    """The largest N whose placeable runs satisfy ``rule(reached, placeable)`` (0 when none), from the rows alone."""
+    best = 0
+    for n in sorted({r['n_drones'] for r in rows}):
+        placed = [r for r in rows if r['n_drones'] == n and r['outcome'] != 'not_placeable']
+        if placed and rule(sum(r['outcome'] == 'reached' for r in placed), len(placed)):
+            best = n
+    return best
+
+
 def quick_report(tmp_path_factory, name):
     """Run ``experiment NAME --quick`` once; (folder, process result, file snapshot, session.json)."""
     out = tmp_path_factory.mktemp('exp') / name
@@ -224,11 +234,7 @@ def test_validation_findings_come_from_runs_csv(validation):
     text = line(findings, '- Resolved per configuration:')
     for cfg in sorted({r['config'] for r in rows}):
         sel = [r for r in rows if r['config'] == cfg]
-        resolved = 0
-        for n in sorted({r['n_drones'] for r in sel}):
-            placed = [r for r in sel if r['n_drones'] == n and r['outcome'] != 'not_placeable']
-            if placed and 2 * sum(r['outcome'] == 'reached' for r in placed) > len(placed):
-                resolved = n
+        resolved = largest_resolved(sel, lambda ok, placed: 2 * ok > placed)
         m = re.search(re.escape(cfg) + r': ours (\d+)\+?, paper (\d+)', text)
         assert m and int(m.group(1)) == resolved and int(m.group(2)) == sel[0]['paper_resolved'], (cfg, text)
     single = [r for r in rows if r['config'] == '[0,8]^3 U1 V5' and r['n_drones'] == 1]
@@ -309,11 +315,7 @@ def test_capacity_findings_come_from_runs_csv(capacity):
     text = line(findings, '- Capacity per configuration:')
     for cfg, ctl in sorted({(r['config'], r['controller']) for r in rows}):
         sel = [r for r in rows if (r['config'], r['controller']) == (cfg, ctl)]
-        best = 0
-        for n in sorted({r['n_drones'] for r in sel}):
-            placed = [r for r in sel if r['n_drones'] == n and r['outcome'] != 'not_placeable']
-            if placed and all(r['outcome'] == 'reached' for r in placed):
-                best = n
+        best = largest_resolved(sel, lambda ok, placed: ok == placed)
         m = re.search(re.escape(f'{cfg} ({ctl}): ') + r'(\d+)', text)
         assert m and int(m.group(1)) == best, (cfg, ctl, text)
     assert line(findings, '- Coordination layer against the MPC alone:')
