@@ -14,7 +14,8 @@ import numpy as np
 
 from .report import mean, median
 
-__all__ = ['ENGINE_OUTCOMES', 'simulated', 'reached', 'group_by', 'success', 'grid', 'success_text', 'cell_stat', 'cell_success',
+__all__ = ['ENGINE_OUTCOMES', 'CONTROLLER_FAILURES', 'simulated', 'reached', 'controller_failures', 'group_by',
+           'success', 'grid', 'success_text', 'cell_stat', 'cell_success',
            'cell_count']
 
 ENGINE_OUTCOMES = ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit')
@@ -29,6 +30,15 @@ def simulated(rows: Iterable[dict]) -> list[dict]:
 def reached(rows: Iterable[dict]) -> list[dict]:
     """Rows whose outcome is ``reached`` (all drones at their goals within the time limit)."""
     return [r for r in rows if r['outcome'] == 'reached']
+
+
+CONTROLLER_FAILURES = ('deadlock', 'infeasible', 'time_limit')
+"""Outcomes that count as a failure of the controller (not ``unreachable``: the geometry forbids the swap)."""
+
+
+def controller_failures(rows: Iterable[dict]) -> list[dict]:
+    """Rows whose outcome is a failure of the controller (:data:`CONTROLLER_FAILURES`)."""
+    return [r for r in rows if r['outcome'] in CONTROLLER_FAILURES]
 
 
 def group_by(rows: Iterable[dict], *keys: str) -> dict[tuple, list[dict]]:

@@ -31,7 +31,7 @@ from collections import Counter
 from pathlib import Path
 
 from . import paper
-from .controllers import CONTROLLERS
+from .controllers import CONTROLLERS, layer_text
 from .report import fmt, load_runs, md_table, outcome_sentence, write_text
 from .session import ExperimentOptions
 from .validation import (CONFIGS, COLUMNS, Config, LadderPlan, finite_packing, controller_comparison, figure_panel,
@@ -114,20 +114,12 @@ def next_text(t: dict) -> str:
     """
     nx = t['next']
     if nx is None:
-        return 'not run yet' if t['stop'].startswith('incomplete') else 'not run (cap or generator limit)'
+        return 'not run yet' if t['climbing'] else 'not run (cap or generator limit)'
     text = f'N = {nx["n"]}: ' + ', '.join(f'{o} {k}' for o, k in sorted(nx['outcomes'].items()))
     if nx['plans'] or nx['failed_plans'] or nx['stalls']:
-        text += (f' (layer: {nx["plans"]} plans found, {nx["failed_plans"]} searches failed, {nx["stalls"]} flights '
-                 'stalled')
-        if nx['reasons']:
-            reason, _ = nx['reasons'].most_common(1)[0]
-            text += f'; last reason: {reason[:160]}'
-        text += ')'
+        reason = nx['reasons'].most_common(1)[0][0] if nx['reasons'] else ''
+        text += f' ({layer_text(nx["plans"], nx["failed_plans"], nx["stalls"], reason)})'
     return text
-
-
-def _incomplete(t: dict) -> bool:
-    return t['stop'].startswith('incomplete')
 
 
 def _paper_packing(t: dict) -> str:
@@ -164,13 +156,13 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
            'time limit, never a wall-clock timeout).',
            '- Capacity per configuration: ' + '; '.join(
                f'{t["config"]} ({t["controller"]}): {t["resolved"]}{"+" if t["capped"] else ""}'
-               + (' so far' if _incomplete(t) else '') for t in table)
+               + (' so far' if t['climbing'] else '') for t in table)
            + ' ("+": the ladder reached its cap; "so far": the ladder was still climbing).']
-    climbing = [t for t in table if _incomplete(t)]
+    climbing = [t for t in table if t['climbing']]
     if climbing:
         out.append(f'- Incomplete: {len(climbing)} of {len(table)} ladders were still climbing when the runs stopped '
                    '(--limit, an interrupt, --cached-only); they are left out of every comparison below.')
-    table = [t for t in table if not _incomplete(t)]
+    table = [t for t in table if not t['climbing']]
     if len({t['controller'] for t in table}) > 1:
         out.append(controller_comparison(table))
     stopped = [f'{t["config"]} ({t["controller"]}): {next_text(t)}' for t in table if not t['capped']]

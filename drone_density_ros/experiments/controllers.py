@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from ..core.config_checks import ConfigError
 
-__all__ = ['CONTROLLERS', 'DEFAULT_CONTROLLERS', 'with_controller', 'parse_controllers']
+__all__ = ['CONTROLLERS', 'DEFAULT_CONTROLLERS', 'with_controller', 'parse_controllers', 'layer_text']
 
 CONTROLLERS = {
     'mpc': None,
@@ -39,3 +39,11 @@ def parse_controllers(text: str, flag: str = '--controllers') -> tuple:
     if len(set(names)) != len(names):
         raise ConfigError(flag, f'a controller is named twice in {text!r}')
     return names
+
+
+def layer_text(plans, failed_plans, stalls, reason=None, width: int = 200) -> str:
+    """The layer's account of runs in one phrase (the ``coordination_*`` columns of ``runs.csv``; empty cells 0):
+    ``layer: 3 plans found, 1 searches failed, 0 flights stalled; last reason: ...`` (the reason cut at ``width``).
+    """
+    text = f'layer: {plans or 0} plans found, {failed_plans or 0} searches failed, {stalls or 0} flights stalled'
+    return text + (f'; last reason: {str(reason)[:width]}' if reason else '')

@@ -30,9 +30,9 @@ from pathlib import Path
 from ..core import bounds as B
 from ..core.domain import domain_from_dict
 from . import paper
-from .aggregate import (cell_count, cell_stat, cell_success, grid, group_by, reached, simulated, success,
-                        success_text)
-from .controllers import DEFAULT_CONTROLLERS, with_controller
+from .aggregate import (cell_count, cell_stat, cell_success, controller_failures, grid, group_by, reached, simulated,
+                        success, success_text)
+from .controllers import DEFAULT_CONTROLLERS, layer_text, with_controller
 from .report import fmt, load_runs, md_table, median, outcome_sentence, write_csv, write_text
 from .session import ExperimentOptions, open_session
 from .spec import RunSpec, scenario_spec, spread_subset
@@ -220,10 +220,6 @@ def _section(text: str, controller: str) -> str:
     return '\n'.join(['# ' + head] + [('#' + x if x.startswith('## ') else x) for x in lines[1:]])
 
 
-FAILED = ('deadlock', 'time_limit', 'infeasible')
-"""Outcomes that count as a failure of the controller (not ``unreachable``: the geometry forbids the swap)."""
-
-
 def controller_comparison(rows: list[dict]) -> str:
     """The last section of ``findings.md`` with several controllers: failures per controller, the runs resolved by
     one and not the other (same scenario and seed), and every run the coordination layer still fails with its reason.
@@ -232,7 +228,7 @@ def controller_comparison(rows: list[dict]) -> str:
     out = ['# Controllers compared', '']
     sim = {c: simulated(sel) for (c,), sel in by.items()}
     for c, sel in sim.items():
-        failed = [r for r in sel if r['outcome'] in FAILED]
+        failed = controller_failures(sel)
         kinds = group_by(failed, 'outcome')
         out.append(f'- {c}: {len(failed)} of {len(sel)} simulated runs failed'
                    + (' (' + ', '.join(f'{k[0]} {len(v)}' for k, v in sorted(kinds.items())) + ')' if kinds else '')
@@ -252,11 +248,11 @@ def controller_comparison(rows: list[dict]) -> str:
                    + (' (' + '; '.join(_ident_text(k) + f': {layer[k]["outcome"]}' for k in lost) + ')' if lost else '')
                    + (f'; where both arrived, time to goal with the layer / alone: median {fmt(statistics.median(slower), 3)}, '
                       f'max {fmt(max(slower), 3)}' if slower else '') + '.')
-        still = [layer[k] for k in sorted(layer) if layer[k]['outcome'] in FAILED]
+        still = controller_failures(layer[k] for k in sorted(layer))
         out.append(f'- Still failing under the layer: {len(still)}' + (':' if still else '.'))
-        out += [f'  - {_ident_text(_ident(r))}: {r["outcome"]}; layer: {r["coordination_plans"] or 0} plans, '
-                f'{r["coordination_failed_plans"] or 0} failed searches, {r["coordination_stalls"] or 0} stalled flights'
-                + (f'; last reason: {str(r["coordination_reason"])[:200]}' if r.get('coordination_reason') else '')
+        out += [f'  - {_ident_text(_ident(r))}: {r["outcome"]}; '
+                + layer_text(r['coordination_plans'], r['coordination_failed_plans'], r['coordination_stalls'],
+                             r.get('coordination_reason'))
                 for r in still]
     elif len(names) > 1:
         out.append(f'- Controllers {", ".join(names)}: no pairwise comparison defined.')

@@ -335,9 +335,10 @@ def run_ladders(options: ExperimentOptions, plan: LadderPlan, columns=None) -> l
                     lad.stop_reason = '--limit reached'
         session.notes.update(ladders={f'{lad.config.label} {lad.controller}': lad.stop_reason for lad in ladders})
     if options.cached_only:             # a level with seeds not cached is no verdict: it is left out
-        levels = index_levels(visited)
-        visited = [(spec, res) for spec, res in visited if len(levels[(spec.params['config'], spec.params['controller'],
-                                                                       spec.params['n_drones'])]) == len(plan.seeds)]
+        by = {(lad.config.label, lad.controller): lad for lad in ladders}
+        visited = [(spec, res) for spec, res in visited
+                   if len(by[(spec.params['config'], spec.params['controller'])].outcomes[spec.params['n_drones']])
+                   == len(plan.seeds)]
     order = {c.label: i for i, c in enumerate(plan.configs)}
     ctl_order = {c: i for i, c in enumerate(plan.controllers)}
     visited.sort(key=lambda sr: (order[sr[0].params['config']], ctl_order[sr[0].params['controller']],
@@ -345,15 +346,6 @@ def run_ladders(options: ExperimentOptions, plan: LadderPlan, columns=None) -> l
     rows = [{'key': spec.key, **spec.params, **res} for spec, res in visited]
     write_csv(out / 'runs.csv', rows, columns or COLUMNS)
     return ladders
-
-
-def index_levels(visited: list) -> dict:
-    """(config, controller, N) -> the seeds with a result among ``visited`` [(spec, result)]."""
-    out: dict = {}
-    for spec, _ in visited:
-        p = spec.params
-        out.setdefault((p['config'], p['controller'], p['n_drones']), set()).add(p['seed'])
-    return out
 
 
 def run(options: ExperimentOptions) -> Path:
@@ -382,7 +374,8 @@ def ladder_table(rows: list[dict], configs) -> list[dict]:
 
     Keys: ``config``, ``controller``, ``levels`` (N -> (reached, placeable, verdict)), ``resolved``,
     ``contiguous`` (the largest N with every N' from the ladder's first N up to it resolved),
-    ``first_unresolved``, ``stop``, ``capped``, ``rule``, jamming numbers and the paper's counts.
+    ``first_unresolved``, ``stop``, ``capped``, ``climbing`` (the runs stopped before the ladder did: --limit, an
+    interrupt, --cached-only), ``rule``, jamming numbers and the paper's counts.
     """
     out = []
     groups = group_by(rows, 'config', 'controller')
@@ -422,11 +415,13 @@ def _ladder_row(cfg: Config, controller: str, sel: list[dict]) -> dict:
     elif last >= n_cap:
         stop = f'cap N_max = {n_cap}'
     else:
-        stop = 'incomplete (--limit or --cached-only)'
+        stop = None
+    climbing = stop is None
+    stop = stop or 'incomplete (--limit or --cached-only)'
     exp, res = cfg.paper_counts
     return {'config': cfg.label, 'controller': controller, 'rule': rule, 'domain': cfg.domain,
             'domain_label': cfg.domain_label, 'radius': cfg.radius, 'levels': levels, 'resolved': resolved,
-            'contiguous': contiguous, 'first_unresolved': first_un, 'stop': stop,
+            'contiguous': contiguous, 'first_unresolved': first_un, 'stop': stop, 'climbing': climbing,
             'capped': levels[last][2] == 'resolved' and last >= n_cap, 'n_cap': n_cap,
             'n_dyn_jam_tables': sel[0]['n_dyn_jam_tables'], 'n_dyn_jam_definition2': sel[0]['n_dyn_jam_definition2'],
             'packing_finite': sel[0]['packing_finite'], 'paper_expected': exp, 'paper_resolved': res,

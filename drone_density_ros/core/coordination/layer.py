@@ -255,9 +255,9 @@ class CoordinatedController:
         segment from ``positions`` to ``goals`` (N, 3) [m], all starting and arriving together.
 
         The difference of two such motions moves at constant velocity from p_i - p_j to g_i - g_j, so its least
-        norm is :func:`..segments.origin_distance` (exact). When no pair conflicts, that straight lock-step
-        motion is itself a plan the MPC can follow without help (the planner's own move rule,
-        :mod:`.lacam`), and a stall is the MPC's slow approach, not a jam.
+        norm is :func:`..segments.origin_distance` (exact; the lock-step part of the planner's move rule,
+        :mod:`.lacam`, held to the full r_i + r_j + margin). When no pair conflicts, that straight lock-step
+        motion keeps every pair apart without help, and a stall is the MPC's slow approach, not a jam.
         """
         n = len(positions)
         if n < 2:
@@ -296,7 +296,6 @@ class CoordinatedController:
                         pos = rm.points[np.array(res.configurations)]           # (T+1, N, 3)
                         if self.settings.shortcut:
                             pos = shortcut(pos, need)
-                        attempts[-1]['flown_steps'] = len(pos) - 1
                         return PlanOutcome(self._schedule(pos), attempts, time.perf_counter() - t0)
         self.counters['coordination_no_plan'] += 1
         return PlanOutcome(None, attempts, time.perf_counter() - t0)
