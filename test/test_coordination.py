@@ -295,15 +295,18 @@ def test_failed_plans_back_off_exponentially():
 
 def test_conflicts_are_those_of_the_straight_lockstep_flight_checked_by_sampling():
     """``conflicting`` against an independent sampled check of the straight flights, on random and on crafted pairs:
-    crossing paths at the same time conflict, the same paths crossed at different times do not."""
+    crossing paths at the same time conflict, the same paths crossed at different times do not, and a pair whose goals
+    are closer than need is no conflict for that alone."""
     ctl = make_controller(scenario_from_dict(HEAD_ON).replace(coordination={'method': 'mapf'}))
     need = float(ctl.need[0, 1])
     rng = np.random.default_rng(3)
     for _ in range(300):
         p, g = rng.uniform(0.0, 5.0, (2, 3)), rng.uniform(0.0, 5.0, (2, 3))
         sampled = _sampled_min(p[0], g[0], p[1], g[1], samples=4001)
-        if abs(sampled - need) > 1e-3:
-            assert ctl.conflicting(p, g) == (sampled < need)
+        # a pair that starts or ends closer than need is held to that distance (as by the planner's move rule)
+        allowed = min(need, float(np.linalg.norm(p[0] - p[1])), float(np.linalg.norm(g[0] - g[1])))
+        if abs(sampled - allowed) > 1e-3:
+            assert ctl.conflicting(p, g) == (sampled < allowed)
     head_on = np.array([[1.2, 2.5, 2.5], [3.8, 2.5, 2.5]])
     assert ctl.conflicting(head_on, head_on[::-1])
     cross = np.array([[0.0, 2.5, 2.5], [2.5, 0.0, 2.5]]), np.array([[5.0, 2.5, 2.5], [2.5, 5.0, 2.5]])
@@ -311,6 +314,9 @@ def test_conflicts_are_those_of_the_straight_lockstep_flight_checked_by_sampling
     late = np.array([[0.0, 2.5, 2.5], [2.5, -7.5, 2.5]]), np.array([[5.0, 2.5, 2.5], [2.5, 2.5, 2.5]])
     assert need < 2.236 and not ctl.conflicting(*late)   # the second reaches the crossing as the first is 2.5 m past
     assert not ctl.conflicting(head_on, head_on)                       # at the goals
+    close = np.array([[1.0, 2.5, 2.5], [1.0 + need - 0.05, 2.5, 2.5]])
+    assert not ctl.conflicting(close + [0.0, 1.0, 0.0], close)         # goals closer than need, approached in parallel
+    assert ctl.conflicting(close + [0.0, 1.0, 0.0], close[::-1])       # ... but swapped they cross
 
 
 def test_a_slow_final_approach_is_no_jam_and_is_flown_as_without_the_layer():
@@ -339,7 +345,8 @@ def test_a_buffer_is_cut_where_the_goals_are_closer_so_buffered_plans_exist():
     need = np.full((3, 3), 2.0)
     gap = np.array([[0.0, 2.1, 5.0], [2.1, 0.0, 1.9], [5.0, 1.9, 0.0]])
     out = buffered_need(need, 0.25, gap)
-    assert out[0, 1] == pytest.approx(2.1) and out[0, 2] == pytest.approx(2.25) and out[1, 2] == pytest.approx(2.0)
+    assert out[0, 1] == pytest.approx(2.1) and out[0, 2] == pytest.approx(2.25)
+    assert out[1, 2] == pytest.approx(1.9)      # goals closer than need itself (a controller's larger margin): the goals
     sc = load_scenario(CONFIG / 'paper_cube5_n6.yaml')
     sep, air = resolve_margins(sc.radii, sc.v_max, sc.u_max, sc.dt, sc.mpc)
     r, n = sc.radii, sc.n

@@ -17,13 +17,16 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from .pairs import PairGeometry
 from .problem import MPCProblem
 from .safety import PlanCheck, check_plan
+
+if TYPE_CHECKING:
+    from .safety_filter import SafetyFilter
 
 __all__ = ['Controller', 'MPCResult', 'Tick', 'STATUSES', 'FALLBACKS', 'make_controller']
 
@@ -119,6 +122,8 @@ class Controller(Protocol):
     """Events since the last :meth:`reset` (statuses, fallbacks, certification kinds, deadline skips)."""
     infeasible_streak: int
     """Consecutive calls without a nominal solution."""
+    safety_filter: SafetyFilter
+    """What certifies every applied input (:mod:`.safety_filter`; the coordinator configures a setpoint one)."""
 
     def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None,
               deadline_s: float | None = None) -> MPCResult:

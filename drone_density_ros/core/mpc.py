@@ -155,10 +155,21 @@ class JointMPC:
         # may leave it there): the problem then stays feasible from here; the checks hold it to ``required``.
         planning = self.pairs.need + self.problem.separation_margin_m
         planning = np.where(dist < planning, np.maximum(required, dist - 2 * SEPARATION_TOL_M), planning)
-        # The same for the airspace: a ball already inside the margin band keeps the clearance it has.
+        # Near the goals, never farther apart than the goals allow: a controller may plan with more margin than the
+        # goals were validated with (the setpoint contract's room for its certificates), and a pair whose goals are
+        # closer could then never arrive. The cut is the goal distance plus both drones' distances to their goals,
+        # an upper bound of the pair's distance once both are there, so it acts only on the final approach (and
+        # never where the goals leave the planning distance, as they always do under the scenario's own margins).
+        to_goal = np.linalg.norm(x[:, :3] - g, axis=1)
+        allowed = np.linalg.norm(g[i] - g[j], axis=1) + to_goal[i] + to_goal[j]
+        planning = np.minimum(planning, np.maximum(required, allowed))
+        # The same for the airspace: a ball already inside the margin band keeps the clearance it has, and one near
+        # its goal is kept no farther from the boundary than the goal's clearance plus its distance to the goal
+        # (clearance is 1-Lipschitz).
         p = self.problem
         clear = p.domain.clearance(x[:, :3]) - 2 * SEPARATION_TOL_M
         radii = np.where(clear < p.planning_radii, np.maximum(p.radii, clear), p.planning_radii)
+        radii = np.minimum(radii, np.maximum(p.radii, p.domain.clearance(g) + to_goal))
         return Tick(p, self.pairs, x, g, frz, relaxed, planning, radii, self.kept_pairs(x), deadline_s, self.counters)
 
     # -- the tick ------------------------------------------------------------------------------------

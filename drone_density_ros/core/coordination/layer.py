@@ -31,15 +31,14 @@ buffer farther apart than the MPC does); when it does not, the execution stalls 
 ``counters`` (``coordination_plans``, ``coordination_no_plan``, ``coordination_stalled``) and reported
 per tick in ``MPCResult.coordination``. Deterministic for a given scenario and ``mpc.seed`` in lock-step
 (no deadline: the plan is made inside the tick). In real time (a deadline given) the search runs in a
-thread beside the ticks (mode ``planning``, the MPC steering to the true goals meanwhile) and its plan is
-flown from where the drones are when it arrives; it competes with the MPC for the interpreter, so ticks
-are slower while it runs.
+process of its own beside the ticks (mode ``planning``, the MPC steering to the true goals meanwhile; the
+same search with the same seed, so the same plan) and its plan is flown from where the drones are when it
+arrives.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import threading
 import time
 
 import numpy as np
@@ -58,32 +57,115 @@ __all__ = ['CoordinatedController', 'PlanOutcome', 'buffered_need']
 
 def buffered_need(need: np.ndarray, buffer_m: float, goal_gap: np.ndarray) -> np.ndarray:
     """The distance (N, N) [m] a plan keeps between pairs: ``need`` (r_i + r_j + margin) plus ``buffer_m``, cut for a pair
-    whose goals are closer (``goal_gap`` (N, N) [m]) to what its goals allow, never below ``need``.
+    whose goals are closer (``goal_gap`` (N, N) [m]) to what its goals allow: min(need + buffer, goal gap).
 
     Under the move rule (:mod:`.lacam`) a pair may come no closer than min(its plan distance, where it is), so a
     pair whose goals are closer than its plan distance could never arrive: with one buffer for all pairs, every
     antipodal swap of drones packed at r_i + r_j + margin had no plan at any buffer > 0, and the search spent its
     whole budget before saying so (the [0,5]^3 swaps of N = 4 to 7: 25-90 s per attempt; with the cut, plans in
-    0.1-3 s).
+    0.1-3 s). The cut goes below ``need`` too: goals are validated at r_i + r_j + the scenario's margin, and a
+    controller may plan with a larger one (the setpoint contract's room for its certificates, 0.22 m at the
+    default scenario's numbers, more than the 2.206 m its closest goals are apart); the pair then keeps its goal
+    distance (>= r_i + r_j) in the plan, and the MPC, planning at need, stops that pair a few mm from its goals.
     """
-    return np.minimum(need + float(buffer_m), np.maximum(need, goal_gap))
+    return np.minimum(need + float(buffer_m), goal_gap)
 
 
 @dataclasses.dataclass
 class PlanOutcome:
-    """One planning attempt: the schedule (None when no plan), what each lattice gave, and its wall time [s]."""
+    """One planning attempt: the plan's configurations (T+1, N, 3) [m] (None when no plan), what each lattice gave,
+    and its wall time [s]."""
 
-    schedule: LockstepSchedule | None
+    positions: np.ndarray | None
     attempts: list
     wall_s: float
 
     @property
     def reason(self) -> str:
         """Why there is no plan (empty when there is one)."""
-        if self.schedule is not None:
+        if self.positions is not None:
             return ''
         return '; '.join(f'buffer {a["buffer_m"]:g} m, lattice {a["step_m"]:.3f} m: {a["status"]} ({a["reason"]})'
                          for a in self.attempts)
+
+
+@dataclasses.dataclass(frozen=True)
+class JointPlanner:
+    """The search of one plan (module docstring, step 2): plain data and a call, so that it can run in another
+    process (the real-time path, :class:`_PlanningProcess`) and give there what it gives inline.
+
+    Attributes
+    ----------
+    domain : Domain
+        The airspace.
+    clearance_m : float
+        Lattice points keep r_max + the MPC's airspace margin [m] from the boundary.
+    need : array (N, N)
+        r_i + r_j + the MPC's separation margin [m], before the buffer.
+    settings : CoordinationSettings
+        Lattices, buffers, budget, shortcut.
+    """
+
+    domain: object
+    clearance_m: float
+    need: np.ndarray
+    settings: CoordinationSettings
+
+    def __call__(self, positions: np.ndarray, goals: np.ndarray, seed: int) -> PlanOutcome:
+        """A joint discrete plan from ``positions`` (N, 3) to ``goals`` (N, 3) [m], coarse lattice first."""
+        t0 = time.perf_counter()
+        n = len(positions)
+        attempts = []
+        if n > 1:
+            pair_min = float(self.need[np.triu_indices(n, 1)].min())
+            private = np.vstack([positions, goals])
+            owners = np.concatenate([np.arange(n), np.arange(n)])
+            roadmaps = {}                               # per division: the same lattice for every buffer
+            goal_gap = np.linalg.norm(goals[:, None, :] - goals[None, :, :], axis=-1)
+            for buffer in self.settings.buffers_m:
+                need = buffered_need(self.need, buffer, goal_gap)
+                for division in self.settings.lattice_divisions:
+                    if division not in roadmaps:
+                        roadmaps[division] = Roadmap.build(self.domain, self.clearance_m, pair_min / division,
+                                                           private, owners)
+                    rm = roadmaps[division]
+                    g0 = len(rm.points) - 2 * n
+                    res = plan_moves(rm, g0 + np.arange(n), g0 + n + np.arange(n), need,
+                                     seed=seed, max_successors=self.settings.max_successors)
+                    attempts.append({'buffer_m': buffer, 'step_m': rm.step_m, 'status': res.status,
+                                     'reason': res.reason, 'steps': res.steps, 'nodes': res.nodes})
+                    if res.configurations is not None:
+                        pos = rm.points[np.array(res.configurations)]           # (T+1, N, 3)
+                        if self.settings.shortcut:
+                            pos = shortcut(pos, need)
+                        return PlanOutcome(pos, attempts, time.perf_counter() - t0)
+        return PlanOutcome(None, attempts, time.perf_counter() - t0)
+
+
+class _PlanningProcess:
+    """Real time: one search at a time in a process of its own, so that it neither takes the interpreter from the
+    ticks (searched in a thread of the coordinator, the default [0,5]^3 swap took 19 s instead of 1-2 s, and a
+    fifth of the ticks were too late to publish) nor waits for them; the second core does the search. The process
+    is started at the first search (``spawn``: nothing of the parent's threads or DDS state is copied) and kept.
+    """
+
+    def __init__(self):
+        self._pool = None
+
+    def submit(self, planner: JointPlanner, positions: np.ndarray, goals: np.ndarray, seed: int):
+        """A future of ``planner(positions, goals, seed)``."""
+        if self._pool is None:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context('spawn'))
+        return self._pool.submit(planner, positions, goals, seed)
+
+    def close(self) -> None:
+        """Stop the process (a search under way is abandoned)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
 
 
 class CoordinatedController:
@@ -111,6 +193,8 @@ class CoordinatedController:
         self.dt = float(p.dt)
         self.need = self.radii[:, None] + self.radii[None, :] + float(p.separation_margin_m)   # before the buffer
         self.clearance_m = float(self.radii.max()) + float(p.airspace_margin_m) if self.radii.size else 0.0
+        self.planner = JointPlanner(self.domain, self.clearance_m, self.need, settings)
+        self._process = _PlanningProcess()
         self._stall_run = dataclasses.replace(run, deadlock_window_s=settings.stall_window_s)
         self.stall_ticks = max(1, int(round(settings.stall_window_s / self.dt)))
         self.reset()
@@ -131,13 +215,18 @@ class CoordinatedController:
         """The inner controller's problem."""
         return self.inner.problem
 
+    @property
+    def safety_filter(self):
+        """The inner controller's safety filter (it certifies every input; the coordinator configures it)."""
+        return self.inner.safety_filter
+
     def reset(self) -> None:
         """Forget the plan, the progress and the inner controller's state."""
         self.inner.reset()
         self.goals: np.ndarray | None = None
         self.tracker: ProgressTracker | None = None
         self.schedule: LockstepSchedule | None = None
-        self._pending = None                            # real time: (planning thread, its result, the goals then)
+        self._pending = None                            # real time: (the search's future, the goals then)
         self.exec_tracker: ProgressTracker | None = None
         self.calls = 0
         self.plans = 0
@@ -179,11 +268,12 @@ class CoordinatedController:
                     plan_s = self._take(self.plan(pos, g))
                 else:                                   # real time: plan beside the ticks, the MPC steering meanwhile
                     self._plan_in_background(pos, g)
-            if self._pending is not None and not self._pending[0].is_alive():
-                thread, holder, goals_then = self._pending
+            if self._pending is not None and self._pending[0].done():
+                future, goals_then = self._pending
                 self._pending = None
-                if np.array_equal(goals_then, g) and 'outcome' in holder:
-                    plan_s = self._take(holder['outcome'])
+                outcome = self._outcome_of(future)
+                if np.array_equal(goals_then, g):
+                    plan_s = self._take(outcome)
         elif any_frozen and self.schedule is not None:
             self.schedule = None                        # a drone held as an obstacle: its plan no longer holds
             self.counters['coordination_dropped_frozen'] += 1
@@ -222,23 +312,40 @@ class CoordinatedController:
 
     def _take(self, outcome: PlanOutcome) -> float:
         """Fly ``outcome``'s plan (or go on without one); returns its planning wall time [s]."""
-        if outcome.schedule is None:
+        if outcome.positions is None:
+            self.counters['coordination_no_plan'] += 1
             self._back_off()
-        self.schedule = outcome.schedule
+            self.schedule = None
+        else:
+            self.plans += 1
+            self.counters['coordination_plans'] += 1
+            s = self.settings
+            self.schedule = LockstepSchedule(outcome.positions, s.track_tolerance_m,
+                                             s.track_speed_fraction * self.inner.problem.v_max, self.dt)
         self.last_reason = outcome.reason
         self.exec_tracker = None
         self.tracker.reset(self.goals)
         return outcome.wall_s
 
+    def plan(self, positions: np.ndarray, goals: np.ndarray) -> PlanOutcome:
+        """The next plan's search from ``positions`` to ``goals`` (N, 3) [m], here and now (:class:`JointPlanner`)."""
+        return self.planner(positions, goals, self.seed + self.plans)
+
     def _plan_in_background(self, positions: np.ndarray, goals: np.ndarray) -> None:
-        """Real time: :meth:`plan` in a thread, so a tick never waits for the search (seconds for 8 drones)."""
-        holder: dict = {}
-        pos, g = positions.copy(), goals.copy()
-        thread = threading.Thread(target=lambda: holder.__setitem__('outcome', self.plan(pos, g)),
-                                  name='coordination-plan', daemon=True)
-        self._pending = (thread, holder, g)
+        """Real time: the search in the planning process (:class:`_PlanningProcess`), so a tick never waits for it."""
+        future = self._process.submit(self.planner, positions.copy(), goals.copy(), self.seed + self.plans)
+        self._pending = (future, goals.copy())
         self.schedule = None
-        thread.start()
+
+    def _outcome_of(self, future) -> PlanOutcome:
+        """A finished search's outcome; a planning process that failed (killed, out of memory) is a failed plan with
+        its reason, and the next search starts a new process."""
+        try:
+            return future.result()
+        except Exception as exc:                       # noqa: BLE001 -- any failure of the search process
+            self._process.close()
+            return PlanOutcome(None, [{'buffer_m': 0.0, 'step_m': 0.0, 'status': 'error',
+                                       'reason': f'the planning process failed: {type(exc).__name__}: {exc}'}], 0.0)
 
     def _engage_at_start(self, states: np.ndarray, goals: np.ndarray) -> bool:
         """``engage``: plan at the first tick (``start``; ``auto`` when Delta(G) > kappa(H), Theorem 5)."""
@@ -263,44 +370,7 @@ class CoordinatedController:
         if n < 2:
             return False
         i, j = np.triu_indices(n, 1)
-        d = origin_distance(positions[i] - positions[j], goals[i] - goals[j])
-        return bool(np.any(d < self.need[i, j]))
-
-    # -- planning --------------------------------------------------------------------------------------
-    def plan(self, positions: np.ndarray, goals: np.ndarray) -> PlanOutcome:
-        """A joint discrete plan from ``positions`` (N, 3) to ``goals`` (N, 3) [m], coarse lattice first."""
-        t0 = time.perf_counter()
-        n = len(positions)
-        attempts = []
-        if n > 1:
-            pair_min = float(self.need[np.triu_indices(n, 1)].min())
-            private = np.vstack([positions, goals])
-            owners = np.concatenate([np.arange(n), np.arange(n)])
-            roadmaps = {}                               # per division: the same lattice for every buffer
-            goal_gap = np.linalg.norm(goals[:, None, :] - goals[None, :, :], axis=-1)
-            for buffer in self.settings.buffers_m:
-                need = buffered_need(self.need, buffer, goal_gap)
-                for division in self.settings.lattice_divisions:
-                    if division not in roadmaps:
-                        roadmaps[division] = Roadmap.build(self.domain, self.clearance_m, pair_min / division,
-                                                           private, owners)
-                    rm = roadmaps[division]
-                    g0 = len(rm.points) - 2 * n
-                    res = plan_moves(rm, g0 + np.arange(n), g0 + n + np.arange(n), need,
-                                     seed=self.seed + self.plans, max_successors=self.settings.max_successors)
-                    attempts.append({'buffer_m': buffer, 'step_m': rm.step_m, 'status': res.status,
-                                     'reason': res.reason, 'steps': res.steps, 'nodes': res.nodes})
-                    if res.configurations is not None:
-                        self.plans += 1
-                        self.counters['coordination_plans'] += 1
-                        pos = rm.points[np.array(res.configurations)]           # (T+1, N, 3)
-                        if self.settings.shortcut:
-                            pos = shortcut(pos, need)
-                        return PlanOutcome(self._schedule(pos), attempts, time.perf_counter() - t0)
-        self.counters['coordination_no_plan'] += 1
-        return PlanOutcome(None, attempts, time.perf_counter() - t0)
-
-    def _schedule(self, positions: np.ndarray) -> LockstepSchedule:
-        s = self.settings
-        return LockstepSchedule(positions, s.track_tolerance_m, s.track_speed_fraction * self.inner.problem.v_max,
-                                self.dt)
+        d0, d1 = positions[i] - positions[j], goals[i] - goals[j]
+        # a pair whose goals (or current places) are closer than need is held to that distance, as by the planner
+        allowed = np.minimum(self.need[i, j], np.minimum(np.linalg.norm(d0, axis=1), np.linalg.norm(d1, axis=1)))
+        return bool(np.any(origin_distance(d0, d1) < allowed - 1e-9))
