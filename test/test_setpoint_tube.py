@@ -200,24 +200,23 @@ def fleet_step(p, v, a, h):
     return p + v * h + 0.5 * a * h * h, v + a * h
 
 
-def closed_loop(die_at=None, seed=3, safety_filter='setpoint'):
-    """The joint MPC with the setpoint filter drives independent setpoint drones (commands computed from a
-    state measured one period before they are due, predicted along what was sent, then applied delta early,
-    delta late or in between, at random per command); with ``die_at`` the coordinator sends nothing from that
-    tick on and the drones hold the last command for the failsafe timeout, then brake at full deceleration
-    to rest. Returns (least separation margin, least airspace clearance margin [m], reached), in 0.5 ms steps."""
-    from drone_density_ros.core.mpc import JointMPC
-    from drone_density_ros.core.problem import resolve_margins
+def closed_loop(die_at=None, seed=3, scenario='config/paper_cube5_n4.yaml', ticks=400):
+    """The scenario's controller with the setpoint filter (what the coordinator runs for setpoint drones: its
+    planning room, and the coordination layer when the scenario has one) drives independent setpoint drones
+    (commands computed from a state measured one period before they are due, predicted along what was sent, then
+    applied delta early, delta late or in between, at random per command); with ``die_at`` the coordinator sends
+    nothing from that tick on and the drones hold the last command for the failsafe timeout, then brake at full
+    deceleration to rest. Returns (least separation margin, least airspace clearance margin [m], reached), in
+    0.5 ms steps."""
+    from drone_density_ros.core.controller import make_controller
     from drone_density_ros.core.scenario import load_scenario
+    from drone_density_ros.core.setpoint import setpoint_settings
 
-    sc = load_scenario('config/paper_cube5_n4.yaml')
+    sc = load_scenario(scenario)
     c = SetpointContract()
     delta = c.switch_offset_max_s()
-    sep, air = resolve_margins(sc.radii, sc.v_max, sc.u_max, sc.dt, sc.mpc)
-    probe = JointMPC.from_scenario(sc.replace(mpc={'safety_filter': 'setpoint'}))
-    room = probe.safety_filter.planning_tube_m() if safety_filter == 'setpoint' else 0.0
-    mpc = JointMPC.from_scenario(sc.replace(mpc={'safety_filter': safety_filter, 'separation_margin_m': sep + 2 * room,
-                                                 'airspace_margin_m': air + room}))
+    mpc = make_controller(sc, **setpoint_settings(sc, c))
+    mpc.safety_filter.configure(c)
     rng = np.random.default_rng(seed)
     n, r = sc.n, sc.radii
     p, v = sc.initial_state[:, :3].copy(), np.zeros((n, 3))
@@ -227,15 +226,14 @@ def closed_loop(die_at=None, seed=3, safety_filter='setpoint'):
     eps_prev = 0.0                               # when it takes effect, relative to t_k [s]
     worst_sep, worst_air, reached = np.inf, np.inf, False
     sub = int(round(DT / STEP))
-    for k in range(400):
+    for k in range(ticks):
         if die_at is not None and k >= die_at:
             break
         # measured at t_k: predict to t_e = t_k + dt under the last command sent, nominally switched at t_k
         x_meas = np.concatenate([p, v], axis=1)
         x_eff = rollout(x_meas, sent_prev[:, None, :], DT)[:, 1]
         jump = np.linalg.norm(sent_prev - applied, axis=1)        # that switch may still be ahead (late)
-        if safety_filter == 'setpoint':
-            mpc.safety_filter.set_context(sent_prev, jump * delta * (DT + 0.5 * delta), jump * delta)
+        mpc.safety_filter.set_context(sent_prev, jump * delta * (DT + 0.5 * delta), jump * delta)
         cmd = mpc.solve(x_eff, sc.goals).u0
         # this command takes effect at t_k + dt + eps: early ones within [t_k, t_k + dt], late ones in the next
         eps = float(rng.choice([-delta, delta, rng.uniform(-delta, delta)]))
@@ -277,6 +275,15 @@ def closed_loop(die_at=None, seed=3, safety_filter='setpoint'):
 
 def test_closed_loop_with_setpoint_drones_late_or_early_by_up_to_delta_keeps_separation_and_arrives():
     worst_sep, worst_air, reached = closed_loop()
+    assert worst_sep >= -1e-9 and worst_air >= -1e-9, (worst_sep, worst_air)
+    assert reached
+
+
+def test_the_default_swap_arrives_with_setpoint_drones_through_the_coordination_layer():
+    """Issue 15's missed case: the default N = 6 swap, whose closest goals (2.206 m) are nearer than a setpoint plan
+    keeps pairs (2.217 m), jammed under the MPC alone and every plan of the layer ran out of budget; with plans cut
+    to the goals' distances the layer's plan brings the independent setpoint drones home within 60 s."""
+    worst_sep, worst_air, reached = closed_loop(scenario='config/default.yaml', ticks=600, seed=5)
     assert worst_sep >= -1e-9 and worst_air >= -1e-9, (worst_sep, worst_air)
     assert reached
 

@@ -44,7 +44,13 @@ from .registry import BACKENDS, SAFETY_FILTERS
 from .safety import SEPARATION_TOL_M, min_separation, pairwise_distances
 from .scenario import MPCSettings, Scenario
 
-__all__ = ['JointMPC', 'MPCResult', 'STATUSES', 'FALLBACKS']
+__all__ = ['JointMPC', 'MPCResult', 'STATUSES', 'FALLBACKS', 'FUNNEL_FRACTION']
+
+FUNNEL_FRACTION = 0.5
+"""The goal funnel of :meth:`JointMPC.tick_for`: a pair is planned no farther apart than its goal distance plus this
+fraction of its drones' distances to their goals (a ball no farther from the boundary than its goal's clearance
+plus this fraction of its distance to the goal). Below 1, so that it is below the distance the pair can have there
+(the triangle inequality's bound, fraction 1) and pulls it in."""
 
 
 class JointMPC:
@@ -154,22 +160,24 @@ class JointMPC:
         # Plan every pair at r_k + r_l + margin, or at its current distance when it is already closer (a fallback
         # may leave it there): the problem then stays feasible from here; the checks hold it to ``required``.
         planning = self.pairs.need + self.problem.separation_margin_m
-        planning = np.where(dist < planning, np.maximum(required, dist - 2 * SEPARATION_TOL_M), planning)
-        # Near the goals, never farther apart than the goals allow: a controller may plan with more margin than the
-        # goals were validated with (the setpoint contract's room for its certificates), and a pair whose goals are
-        # closer could then never arrive. The cut is the goal distance plus both drones' distances to their goals,
-        # an upper bound of the pair's distance once both are there, so it acts only on the final approach (and
-        # never where the goals leave the planning distance, as they always do under the scenario's own margins).
+        # A funnel onto goals that leave less than the planning margins (a controller may plan with more margin than
+        # the goals were validated with: the setpoint contract's room for its certificates; the default scenario's
+        # closest goals are 2.206 m apart against 2.217 m planned, one goal 3.75 mm from a wall against 0.1 m): a
+        # pair is planned no farther apart than its goal distance plus half the drones' distances to their goals,
+        # a ball no farther from the boundary than its goal's clearance plus half its distance to the goal. Both
+        # upper bounds of the distance and clearance near the goals exceed the present ones by the other half, so
+        # the cut lets the drones close in where the margins and the ratchet (a pair already closer is held at its
+        # present distance) would hold them off. Where goals leave the margins, as under the scenario's own, it
+        # never acts.
         to_goal = np.linalg.norm(x[:, :3] - g, axis=1)
-        allowed = np.linalg.norm(g[i] - g[j], axis=1) + to_goal[i] + to_goal[j]
-        planning = np.minimum(planning, np.maximum(required, allowed))
-        # The same for the airspace: a ball already inside the margin band keeps the clearance it has, and one near
-        # its goal is kept no farther from the boundary than the goal's clearance plus its distance to the goal
-        # (clearance is 1-Lipschitz).
+        funnel = np.linalg.norm(g[i] - g[j], axis=1) + FUNNEL_FRACTION * (to_goal[i] + to_goal[j])
+        planning = np.minimum(planning, np.maximum(self.pairs.need, funnel))
+        planning = np.where(dist < planning, np.maximum(required, dist - 2 * SEPARATION_TOL_M), planning)
+        # The same for the airspace: a ball already inside the margin band keeps the clearance it has.
         p = self.problem
         clear = p.domain.clearance(x[:, :3]) - 2 * SEPARATION_TOL_M
-        radii = np.where(clear < p.planning_radii, np.maximum(p.radii, clear), p.planning_radii)
-        radii = np.minimum(radii, np.maximum(p.radii, p.domain.clearance(g) + to_goal))
+        radii = np.minimum(p.planning_radii, np.maximum(p.radii, p.domain.clearance(g) + FUNNEL_FRACTION * to_goal))
+        radii = np.where(clear < radii, np.maximum(p.radii, clear), radii)
         return Tick(p, self.pairs, x, g, frz, relaxed, planning, radii, self.kept_pairs(x), deadline_s, self.counters)
 
     # -- the tick ------------------------------------------------------------------------------------

@@ -48,7 +48,11 @@ class CoordinationSettings:
         its goals allow (:func:`.layer.buffered_need`).
     track_tolerance_m : float
         The plan clock stands still while a drone is farther than this from its path ahead [m]
-        (:mod:`.schedule`).
+        (:mod:`.schedule`). 0.8 m: the MPC steering to a point one plan step ahead lags the clock, and with
+        0.4 m the clock stood still most of the time (headless, seed 0: the [0,5]^3 N = 8 swap at H = 10
+        arrived at 31.6 s with 0.4, 28.8 s with 0.8, 28.3 s with 1.2; the default N = 6 swap under the setpoint
+        contract (with the goal funnel of :data:`..mpc.FUNNEL_FRACTION`) 47.4 / 45.4 / 44.4 s; N = 7 at H = 10
+        18.6 / 17.9 / 17.9 s).
     track_speed_fraction : float
         The plan's reference moves at most this fraction of v_max.
     shortcut : bool
@@ -63,7 +67,7 @@ class CoordinationSettings:
     lattice_divisions: tuple = (2, 3)
     max_successors: int = 20000
     buffers_m: tuple = (0.25, 0.0)
-    track_tolerance_m: float = 0.4
+    track_tolerance_m: float = 0.8
     track_speed_fraction: float = 0.8
     shortcut: bool = True
 
