@@ -165,6 +165,7 @@ def test_the_graph_runs_a_backend_named_by_reference_and_equals_the_engine(tmp_p
 
 def test_shipped_default_still_uses_the_builtin_backend_and_filter():
     sc = load_scenario(CONFIG / 'default.yaml')
-    ctrl = make_controller(sc)
-    assert type(ctrl.backend).__name__ == 'SQPBackend' and type(ctrl.safety_filter).__name__ == 'BrakingFilter'
+    ctrl = make_controller(sc)                      # the coordination layer over the MPC
+    assert type(ctrl).__name__ == 'CoordinatedController' and type(ctrl.inner).__name__ == 'JointMPC'
+    assert type(ctrl.inner.backend).__name__ == 'SQPBackend' and type(ctrl.safety_filter).__name__ == 'BrakingFilter'
     assert sys.modules['drone_density_ros.core.backends.sqp'] is not None

@@ -162,7 +162,7 @@ def test_layer_turns_the_head_on_deadlock_into_an_arrival():
 
 
 def test_without_a_layer_the_controller_is_the_mpc_itself():
-    sc = load_scenario(CONFIG / 'default.yaml')
+    sc = load_scenario(CONFIG / 'paper_cube5_n6.yaml')
     assert type(make_controller(sc)) is JointMPC
     assert 'coordination' not in sc.to_dict()
     back = scenario_from_dict(sc.replace(coordination={'method': 'mapf', 'lattice_divisions': [3]}).to_dict())

@@ -130,7 +130,7 @@ class PairGeometry:
         return gap.min(axis=1, initial=np.inf)
 
     def normals(self, plan_positions: np.ndarray, pair_idx: np.ndarray, symmetry_break: float,
-                need: np.ndarray | None = None) -> np.ndarray:
+                need: np.ndarray | None = None, goals: np.ndarray | None = None) -> np.ndarray:
         """Unit separation normals (P, H, 3) around planned positions (N, H, 3) [m], tilted for the symmetry break.
 
         n = (p_hat_k - p_hat_l) / ||.||, rotated toward the pair's fixed seeded direction
@@ -139,6 +139,14 @@ class PairGeometry:
         so the linearisation point stays feasible. Any unit normal keeps the half-space
         n . (p_k - p_l) >= d inside the true separation constraint ||p_k - p_l|| >= d
         (Cauchy-Schwarz).
+
+        With ``goals`` (N, 3) [m] the tilt never shuts the goals out where the untilted normal lets them in:
+        with D = g_k - g_l, a = n . D >= d and b = e . D, the tilted normal's n(alpha) . D = a cos(alpha) +
+        b sin(alpha) = R cos(alpha - phi) (R = ||(a, b)||, phi = atan2(b, a)) stays >= d for alpha <= phi +
+        acos(d / R), which is >= 0 because alpha = 0 admits D. Without this cap a tilt of 0.6 rad held pairs of
+        the default swap off their goals (n . D 1.75-2.00 m against d = 2.02 m at goals 2.21-2.40 m apart): the
+        swarm stopped short and the run ended in deadlock. Where the untilted normal already excludes the goals
+        (a swap, before the pair has passed) the tilt is left as it is: it is what breaks the symmetry there.
         """
         pr = self.index[pair_idx]
         dp = plan_positions[pr[:, 0]] - plan_positions[pr[:, 1]]            # (P, H, 3)
@@ -151,6 +159,14 @@ class PairGeometry:
             e = np.where(e_norm > 1e-9, e / np.maximum(e_norm, 1e-12), 0.0)
             need = (self.need[pair_idx] if need is None else np.asarray(need, float))[:, None, None]
             alpha = np.minimum(symmetry_break, np.arccos(np.clip(need / np.maximum(dist, 1e-12), 0.0, 1.0)))
+            if goals is not None:
+                g = np.asarray(goals, float)
+                dg = (g[pr[:, 0]] - g[pr[:, 1]])[:, None, :]                       # (P, 1, 3)
+                a = np.sum(n * dg, axis=-1, keepdims=True)
+                b = np.sum(e * dg, axis=-1, keepdims=True)
+                big_r = np.hypot(a, b)
+                cap = np.arctan2(b, a) + np.arccos(np.clip(need / np.maximum(big_r, 1e-12), -1.0, 1.0))
+                alpha = np.where(a >= need, np.minimum(alpha, np.maximum(cap, 0.0)), alpha)
             n = np.cos(alpha) * n + np.sin(alpha) * e
             n /= np.linalg.norm(n, axis=-1, keepdims=True)
         return n

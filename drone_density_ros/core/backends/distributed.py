@@ -57,12 +57,12 @@ class DistributedBackend:
         """Forget the QP's warm start."""
         self.qp.reset()
 
-    def planes(self, lin: np.ndarray, kept: np.ndarray, need: np.ndarray):
+    def planes(self, lin: np.ndarray, kept: np.ndarray, need: np.ndarray, goals: np.ndarray | None = None):
         """One-drone rows (drone, normal (H, 3), bound (H,)) of the kept pairs around the plans ``lin`` (N, H, 3) [m]:
         two rows per pair, each drone on its side of the plane through the midpoint (module docstring).
         """
         pr = self.pairs.index[kept]
-        n = self.pairs.normals(lin, kept, self.settings.symmetry_break, need)          # (P, H, 3), from l to k
+        n = self.pairs.normals(lin, kept, self.settings.symmetry_break, need, goals)   # (P, H, 3), from l to k
         mid = 0.5 * (lin[pr[:, 0]] + lin[pr[:, 1]])
         nm = np.sum(n * mid, axis=-1)                                                    # (P, H)
         # half the pair's distance, or half what the last plans keep along n where that is less: each drone's
@@ -82,6 +82,6 @@ class DistributedBackend:
 
         def solve(lin):
             return self.qp.solve(tick.states, tick.goals, no_pairs, no_normals, None, frozen,
-                                 obstacles=self.planes(lin, tick.kept, need), airspace_radii=tick.planning_radii)
+                                 obstacles=self.planes(lin, tick.kept, need, tick.goals), airspace_radii=tick.planning_radii)
 
         return convexified_rounds(tick, guess, self.settings, self.problem.dt, solve)

@@ -51,7 +51,7 @@ class SQPBackend:
         pairs = self.pairs.index[tick.kept]
 
         def solve(lin):
-            normals = self.pairs.normals(lin, tick.kept, self.settings.symmetry_break, need)
+            normals = self.pairs.normals(lin, tick.kept, self.settings.symmetry_break, need, tick.goals)
             return self.qp.solve(tick.states, tick.goals, pairs, normals, need, frozen,
                                  airspace_radii=tick.planning_radii)
 

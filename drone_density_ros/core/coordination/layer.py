@@ -5,7 +5,7 @@ the others and the swarm stalls, though the airspace has room (the paper's Secti
 make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, each tick:
 
 1. watches progress with the run's own deadlock definition (:class:`..metrics.ProgressTracker`) on the
-   shorter ``coordination.stall_window_s``;
+   shorter ``coordination.stall_window_s`` and its own threshold ``coordination.stall_progress_m``;
 2. when the swarm stalls and its conflicts are real (:meth:`CoordinatedController.conflicting`: some pair
    would come closer than r_i + r_j + margin if every drone flew straight to its goal, all arriving
    together -- a slow final approach is no coordination problem, and a plan there only adds its clock's
@@ -195,7 +195,8 @@ class CoordinatedController:
         self.clearance_m = float(self.radii.max()) + float(p.airspace_margin_m) if self.radii.size else 0.0
         self.planner = JointPlanner(self.domain, self.clearance_m, self.need, settings)
         self._process = _PlanningProcess()
-        self._stall_run = dataclasses.replace(run, deadlock_window_s=settings.stall_window_s)
+        self._stall_run = dataclasses.replace(run, deadlock_window_s=settings.stall_window_s,
+                                              deadlock_progress_m=settings.stall_progress_m)
         self.stall_ticks = max(1, int(round(settings.stall_window_s / self.dt)))
         self.reset()
 

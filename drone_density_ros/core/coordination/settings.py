@@ -34,6 +34,15 @@ class CoordinationSettings:
     stall_window_s : float
         The stall window [s] (shorter than ``run.deadlock_window_s``, so the layer acts before the
         run would be a deadlock); a plan whose execution completes no move for this long is replanned.
+    stall_progress_m : float
+        The swarm stalls when its progress toward the goals over the stall window (the deadlock
+        definition's sum of best-approach gains) is below this [m]. 0.3 m rather than the run's 0.1 m:
+        a jammed swarm creeps (the default swap under the setpoint contract jams at 12 s and crept
+        until 26 s before 0.1 m said so; with 0.3 m the layer planned at 13 s and the swarm arrived at
+        30.0 s instead of 45.4 s). Measured headless, seed 0: the [0,5]^3 N = 8 swap at H = 10 27.9 s
+        instead of 28.8, N = 7 at H = 10 17.5 instead of 17.9; the default swap under the plan contract
+        at symmetry_break 0.1 (the default) never stalls either way (the MPC alone's run), at 0 it
+        planned and arrived at 29.9 s instead of the MPC's 26.9, at 0.3 at 27.9 instead of 30.6.
     lattice_divisions : tuple of int
         Lattice spacings tried, coarse first: the smallest pair distance divided by each (a coarse
         lattice is a small search space, a fine one has room where the coarse one has none).
@@ -64,6 +73,7 @@ class CoordinationSettings:
     method: str = 'none'
     engage: str = 'stall'
     stall_window_s: float = 3.0
+    stall_progress_m: float = 0.3
     lattice_divisions: tuple = (2, 3)
     max_successors: int = 20000
     buffers_m: tuple = (0.25, 0.0)
@@ -92,6 +102,7 @@ COORDINATION_CHECKS = {
     'method': lambda v, f: expect_choice(v, f, COORDINATION_METHODS),
     'engage': lambda v, f: expect_choice(v, f, ENGAGE_MODES),
     'stall_window_s': lambda v, f: expect_number(v, f, positive=True, maximum=1000.0),
+    'stall_progress_m': lambda v, f: expect_number(v, f, positive=True, maximum=1e6),
     'lattice_divisions': _list_of('integers from 1 to 8', lambda v, f: expect_int(v, f, minimum=1, maximum=8)),
     'max_successors': lambda v, f: expect_int(v, f, minimum=1, maximum=10_000_000),
     'buffers_m': _list_of('distances [m]', lambda v, f: expect_number(v, f, nonnegative=True, maximum=100.0)),
