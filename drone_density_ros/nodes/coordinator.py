@@ -124,6 +124,8 @@ class Coordinator(GraphNode):
         self.dt_ns = self.timing.dt_ns                        # the control grid [ns]
         self.sent: list[list] = [[] for _ in range(sc.n)]   # (t_effective [ns], inputs (K, 3), dt [ns]) per drone
         self.late_ticks = 0
+        self.coordination_mode = None                 # the layer's last mode and failed searches (log lines)
+        self.coordination_failed_logged = 0
         self.load = None if self.lockstep else LoadMonitor(self.dt)   # real time: is this node keeping up? (core/load.py)
         self.deadlines_seen = 0
         self.contract_warned: set[str] = set()        # drones named for declaring a contract we do not run
@@ -520,6 +522,27 @@ class Coordinator(GraphNode):
                 path.poses.append(ps)
             self.plan_pubs[i].publish(path)
 
+    def _log_coordination(self, c: dict) -> None:
+        """One log line per change of the coordination layer's mode: a search begun (real time), a plan taken (its
+        steps and search time), a plan flown, a search without a plan (with the layer's reason).
+        """
+        mode, last = c['mode'], self.coordination_mode
+        failed = c['failed_plans']
+        self.coordination_mode = mode
+        log = self.get_logger()
+        if failed > self.coordination_failed_logged:
+            self.coordination_failed_logged = failed
+            log.warning(f"coordination: no joint plan ({failed} so far): {c['reason']}")
+        if mode == last:
+            return
+        if mode == 'planning':
+            log.info('coordination: the swarm stalled; searching a joint plan (the MPC steers to the goals meanwhile)')
+        elif mode == 'executing':
+            log.info(f"coordination: flying a joint plan of {c['steps']} steps (plan {c['plans']}, searched in "
+                     f"{c['plan_s']:.2f} s)")
+        elif mode == 'released':
+            log.info('coordination: the plan is flown; the MPC alone takes the drones to their goals')
+
     def _publish_stats(self, res, tick: Tick, stale, published: bool = True) -> None:
         if self.t_start_ns is None:
             self.t_start_ns = tick.stamp_ns
@@ -542,6 +565,8 @@ class Coordinator(GraphNode):
                  'coordination': res.coordination,       # the layer's mode, plan clock, goals (None without one)
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))
+        if res.coordination is not None:
+            self._log_coordination(res.coordination)
         if res.coordination is not None and heard(self.intermediate_pub):
             self.intermediate_pub.publish(_pose_array(res.coordination['targets'], tick.stamp_ns))
         if heard(self.status_pub):

@@ -74,7 +74,8 @@ def buffered_need(need: np.ndarray, buffer_m: float, goal_gap: np.ndarray) -> np
 @dataclasses.dataclass
 class PlanOutcome:
     """One planning attempt: the plan's configurations (T+1, N, 3) [m] (None when no plan), what each lattice gave,
-    and its wall time [s]."""
+    and its wall time [s].
+    """
 
     positions: np.ndarray | None
     attempts: list
@@ -340,7 +341,8 @@ class CoordinatedController:
 
     def _outcome_of(self, future) -> PlanOutcome:
         """A finished search's outcome; a planning process that failed (killed, out of memory) is a failed plan with
-        its reason, and the next search starts a new process."""
+        its reason, and the next search starts a new process.
+        """
         try:
             return future.result()
         except Exception as exc:                       # noqa: BLE001 -- any failure of the search process
