@@ -276,6 +276,51 @@ def test_in_real_time_the_search_runs_beside_the_ticks_and_yields_the_same_plan(
     assert np.array_equal(live.schedule.positions, inline.schedule.positions)
 
 
+def test_a_killed_planning_process_is_a_failed_plan_and_the_next_search_starts_another():
+    import os
+    import signal
+    import time
+
+    sc = scenario_from_dict(dict(HEAD_ON, coordination={'method': 'mapf', 'engage': 'start'}))
+    live = make_controller(sc)
+    res = live.solve(sc.initial_state, sc.goals, deadline_s=time.perf_counter() + 0.1)
+    assert res.coordination['mode'] == 'planning'
+    proc = live._process._proc
+    os.kill(proc.pid, signal.SIGKILL)                              # the search dies under way
+    proc.join(10)
+    res = live.solve(sc.initial_state, sc.goals, deadline_s=time.perf_counter() + 0.1)
+    assert res.coordination['mode'] == 'mpc' and res.coordination['failed_plans'] == 1
+    assert 'the planning process failed' in live.last_reason and 'exit code -9' in live.last_reason
+    live.next_plan_call = 0                                        # skip the back-off: search again at once
+    res = live.solve(sc.initial_state, sc.goals, deadline_s=time.perf_counter() + 0.1)
+    for _ in range(200):
+        if res.coordination['mode'] == 'executing':
+            break
+        time.sleep(0.05)
+        res = live.solve(sc.initial_state, sc.goals, deadline_s=time.perf_counter() + 0.1)
+    assert res.coordination['mode'] == 'executing' and live._process._proc.pid != proc.pid
+    live._process.close()
+
+
+def test_a_process_with_a_search_under_way_exits_at_once():
+    """The planning process is daemonic: a coordinator that exits does not wait for the search (a search of the
+    jammed [0,5]^3 N = 8 swap at H = 10 takes 10-40 s)."""
+    import subprocess
+    import sys
+    import time
+
+    code = (f"import time; from drone_density_ros.core.scenario import load_scenario; "
+            f"from drone_density_ros.core.controller import make_controller; "
+            f"sc = load_scenario({str(CONFIG / 'paper_cube5_n8_coordinated.yaml')!r}).replace("
+            f"coordination={{'method': 'mapf', 'engage': 'start', 'max_successors': 10000000}}); "
+            f"c = make_controller(sc); r = c.solve(sc.initial_state, sc.goals, deadline_s=time.perf_counter() + 1); "
+            f"assert r.coordination['mode'] == 'planning'; time.sleep(2); print('leaving', flush=True)")
+    t0 = time.monotonic()
+    run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0 and 'leaving' in run.stdout, run.stderr[-2000:]
+    assert time.monotonic() - t0 < 20, time.monotonic() - t0
+
+
 def test_failed_plans_back_off_exponentially():
     # two r = 1.5 m drones whose swap geometry forbids: every attempt ends without a plan, and the attempts thin out
     sc = scenario_from_dict({'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0,

@@ -143,30 +143,91 @@ class JointPlanner:
         return PlanOutcome(None, attempts, time.perf_counter() - t0)
 
 
+def _serve_searches(conn) -> None:
+    """The planning process's loop: (job id, planner, positions, goals, seed) in, (job id, outcome or the exception)
+    out, until the pipe closes."""
+    while True:
+        try:
+            job, planner, positions, goals, seed = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            out = planner(positions, goals, seed)
+        except Exception as exc:                       # noqa: BLE001 -- reported to the layer as a failed search
+            out = exc
+        conn.send((job, out))
+
+
+class _Search:
+    """A search submitted to the planning process: :meth:`done` without waiting, then :meth:`result`."""
+
+    def __init__(self, process: _PlanningProcess, job: int):
+        self.process, self.job, self._out = process, job, None
+
+    def done(self) -> bool:
+        """Whether the outcome is here (or the process died: then the outcome is that error)."""
+        if self._out is None:
+            self._out = self.process.collect(self.job)
+        return self._out is not None
+
+    def result(self) -> PlanOutcome:
+        """The outcome; raises what the search raised, or RuntimeError when the process died."""
+        if isinstance(self._out, BaseException):
+            raise self._out
+        return self._out
+
+
 class _PlanningProcess:
     """Real time: one search at a time in a process of its own, so that it neither takes the interpreter from the
-    ticks (searched in a thread of the coordinator, the default [0,5]^3 swap took 19 s instead of 1-2 s, and a
-    fifth of the ticks were too late to publish) nor waits for them; the second core does the search. The process
-    is started at the first search (``spawn``: nothing of the parent's threads or DDS state is copied) and kept.
+    ticks nor waits for them; the second core does the search. (In a thread of the coordinator the default
+    [0,5]^3 swap under the setpoint contract had its ticks late for 19 s while the search ran, 88 of 593 withheld;
+    in the process, 0-1 of about 500.) The process is ``spawn``ed at the first search (nothing of the parent's
+    threads or DDS state is copied), kept for the next ones, and daemonic: a coordinator that exits does not wait
+    for a search under way (a ``concurrent.futures`` pool would, up to a minute).
     """
 
     def __init__(self):
-        self._pool = None
+        self._proc = None
+        self._conn = None
+        self._job = 0
 
-    def submit(self, planner: JointPlanner, positions: np.ndarray, goals: np.ndarray, seed: int):
-        """A future of ``planner(positions, goals, seed)``."""
-        if self._pool is None:
+    def submit(self, planner: JointPlanner, positions: np.ndarray, goals: np.ndarray, seed: int) -> _Search:
+        """Start ``planner(positions, goals, seed)`` in the planning process (started now if it is not running)."""
+        if self._proc is None or not self._proc.is_alive():
             import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
 
-            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context('spawn'))
-        return self._pool.submit(planner, positions, goals, seed)
+            ctx = multiprocessing.get_context('spawn')
+            self._conn, child = ctx.Pipe()
+            self._proc = ctx.Process(target=_serve_searches, args=(child,), name='coordination-planner', daemon=True)
+            self._proc.start()
+            child.close()
+        self._job += 1
+        self._conn.send((self._job, planner, positions, goals, seed))
+        return _Search(self, self._job)
+
+    def collect(self, job: int):
+        """The outcome of ``job`` if it has arrived (older jobs' outcomes are dropped), the error if the process
+        died, else None."""
+        try:
+            while self._conn.poll():
+                got, out = self._conn.recv()
+                if got == job:
+                    return out
+        except (EOFError, OSError):
+            pass
+        if not self._proc.is_alive():
+            code = self._proc.exitcode
+            self.close()
+            return RuntimeError(f'the planning process ended (exit code {code})')
+        return None
 
     def close(self) -> None:
         """Stop the process (a search under way is abandoned)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = None
+        if self._proc is not None:
+            if self._proc.is_alive():
+                self._proc.terminate()
+            self._conn.close()
+        self._proc, self._conn = None, None
 
 
 class CoordinatedController:
@@ -228,7 +289,7 @@ class CoordinatedController:
         self.goals: np.ndarray | None = None
         self.tracker: ProgressTracker | None = None
         self.schedule: LockstepSchedule | None = None
-        self._pending = None                            # real time: (the search's future, the goals then)
+        self._pending = None                            # real time: (the search under way, the goals then)
         self.exec_tracker: ProgressTracker | None = None
         self.calls = 0
         self.plans = 0
@@ -271,9 +332,9 @@ class CoordinatedController:
                 else:                                   # real time: plan beside the ticks, the MPC steering meanwhile
                     self._plan_in_background(pos, g)
             if self._pending is not None and self._pending[0].done():
-                future, goals_then = self._pending
+                search, goals_then = self._pending
                 self._pending = None
-                outcome = self._outcome_of(future)
+                outcome = self._outcome_of(search)
                 if np.array_equal(goals_then, g):
                     plan_s = self._take(outcome)
         elif any_frozen and self.schedule is not None:
@@ -335,18 +396,17 @@ class CoordinatedController:
 
     def _plan_in_background(self, positions: np.ndarray, goals: np.ndarray) -> None:
         """Real time: the search in the planning process (:class:`_PlanningProcess`), so a tick never waits for it."""
-        future = self._process.submit(self.planner, positions.copy(), goals.copy(), self.seed + self.plans)
-        self._pending = (future, goals.copy())
+        search = self._process.submit(self.planner, positions.copy(), goals.copy(), self.seed + self.plans)
+        self._pending = (search, goals.copy())
         self.schedule = None
 
-    def _outcome_of(self, future) -> PlanOutcome:
+    def _outcome_of(self, search: _Search) -> PlanOutcome:
         """A finished search's outcome; a planning process that failed (killed, out of memory) is a failed plan with
         its reason, and the next search starts a new process.
         """
         try:
-            return future.result()
+            return search.result()
         except Exception as exc:                       # noqa: BLE001 -- any failure of the search process
-            self._process.close()
             return PlanOutcome(None, [{'buffer_m': 0.0, 'step_m': 0.0, 'status': 'error',
                                        'reason': f'the planning process failed: {type(exc).__name__}: {exc}'}], 0.0)
 
