@@ -145,7 +145,8 @@ class JointPlanner:
 
 def _serve_searches(conn) -> None:
     """The planning process's loop: (job id, planner, positions, goals, seed) in, (job id, outcome or the exception)
-    out, until the pipe closes."""
+    out, until the pipe closes.
+    """
     while True:
         try:
             job, planner, positions, goals, seed = conn.recv()
@@ -207,7 +208,8 @@ class _PlanningProcess:
 
     def collect(self, job: int):
         """The outcome of ``job`` if it has arrived (older jobs' outcomes are dropped), the error if the process
-        died, else None."""
+        died, else None.
+        """
         try:
             while self._conn.poll():
                 got, out = self._conn.recv()
