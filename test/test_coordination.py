@@ -406,3 +406,29 @@ def test_a_buffer_is_cut_where_the_goals_are_closer_so_buffered_plans_exist():
     assert uniform.status == 'budget' and res.status == 'found'
     assert np.any(cut > base + 0.2)                                    # some pairs do keep the whole buffer
     _assert_moves_valid(rm.points[np.array(res.configurations)], cut)
+
+
+def test_two_drones_filling_a_sphere_have_a_plan_along_its_shell():
+    """Two r = 1.5 m drones in the 3.1 m sphere can swap only by turning about the centre on the boundary of the
+    admissible centres (a ball of radius 1.6 m, the pair >= 3 m apart); the lattice's points stay inside it and the
+    search proved no plan on them. With the shell vertices a plan exists, and checked from outside (sampled
+    lock-step flight, clearance of every vertex and of the segments' midpoints) it keeps both constraints."""
+    from drone_density_ros.core.coordination.roadmap import lattice_points, shell_points
+
+    sc = scenario_from_dict({'domain': {'type': 'sphere', 'radius': 3.1, 'centre': [0, 0, 0]}, 'v_max': 2.5,
+                             'u_max': 3.0, 'drones': {'count': 2, 'radius': 1.5, 'generator': 'antipodal', 'seed': 1},
+                             'mpc': {'horizon': 2}, 'coordination': {'method': 'mapf'}})
+    ctl = make_controller(sc)
+    grid, _, _, step = lattice_points(sc.domain, ctl.clearance_m, float(ctl.need[0, 1]) / 2, 4000)
+    assert len(shell_points(sc.domain, ctl.clearance_m, step, grid)) > 0
+    assert len(shell_points(load_scenario(CONFIG / 'default.yaml').domain, 1.02, 1.0,
+                            lattice_points(load_scenario(CONFIG / 'default.yaml').domain, 1.02, 1.0, 4000)[0])) == 0
+    out = ctl.plan(sc.starts, sc.goals)
+    assert out.positions is not None, out.reason
+    pos = out.positions
+    assert np.allclose(pos[0], sc.starts) and np.allclose(pos[-1], sc.goals)
+    need = float(ctl.need[0, 1])
+    for a, b in zip(pos[:-1], pos[1:]):
+        assert _sampled_min(a[0], b[0], a[1], b[1], samples=2001) >= min(need, np.linalg.norm(a[0] - a[1])) - 1e-6
+        mid = 0.5 * (a + b)
+        assert np.all(np.linalg.norm(np.vstack([a, mid]), axis=1) <= 3.1 - 1.5 + 1e-9)

@@ -4,9 +4,13 @@ Vertices are the points of an axis-aligned lattice of spacing h (per axis: the a
 divided into equal steps, so the lattice reaches the faces of a box) whose balls of the largest
 radius r_max plus the controller's airspace margin lie inside the airspace, plus one private
 vertex per drone for its current position and one for its goal (those only that drone may
-use: they are admissible for its own radius). Edges join lattice points that differ by at most one
-step on every axis (26 neighbours) and each private vertex to the lattice points within one
-lattice diagonal h sqrt(3) (its 8 nearest when none is that close). Every airspace the package
+use: they are admissible for its own radius), plus *shell* vertices on the boundary of the admissible
+centres where the lattice leaves it uncovered (:func:`shell_points`: in a sphere the lattice's points
+stay inside, and two drones that fill it can only swap by turning about its centre along that
+boundary; in a box the lattice reaches the faces and no shell vertex is added). Edges join lattice
+points that differ by at most one step on every axis (26 neighbours), each shell vertex to the lattice
+and shell vertices within one lattice diagonal h sqrt(3), and each private vertex to the lattice and
+shell vertices within that distance (its 8 nearest when none is that close). Every airspace the package
 knows is convex, so every edge's segment is admissible when its ends are.
 
 The lattice is *finer* than the drones: h is about a third of the smallest pair distance, so
@@ -26,7 +30,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-__all__ = ['Roadmap', 'lattice_points']
+__all__ = ['Roadmap', 'lattice_points', 'shell_points']
 
 _NEAREST_FALLBACK = 8
 
@@ -54,6 +58,38 @@ def lattice_points(domain, clearance_m: float, step_m: float,
     steps = np.array([ax[1] - ax[0] if len(ax) > 1 else 1.0 for ax in axes])
     keep = domain.clearance(grid) >= clearance_m - 1e-9
     return grid[keep], index[keep], steps, step
+
+
+def shell_points(domain, clearance_m: float, step_m: float, lattice: np.ndarray) -> np.ndarray:
+    """Points (S, 3) [m] on the boundary of the admissible centres {p : clearance(p) >= ``clearance_m``}, about
+    ``step_m`` apart, farther than ``step_m`` / 2 from every ``lattice`` point (P, 3).
+
+    Directions of a Fibonacci sphere and their opposites (so the set is symmetric about the centre: two drones
+    that fill a sphere stay opposite each other when they move), sent far out from the domain's centre and
+    projected onto the admissible region (``domain.project_inside``). Enough directions that neighbours on the
+    largest enclosed sphere are about ``step_m`` apart. In a box the projections land on corners and edges,
+    which the lattice holds, so none is kept.
+    """
+    lo, hi = (np.asarray(b, float) for b in domain.bounding_box)
+    half = 0.5 * float(np.max(hi - lo)) - clearance_m
+    if half <= 0 or step_m <= 0:
+        return np.zeros((0, 3))
+    count = int(min(2000, max(6, math.ceil(4.0 * math.pi * half * half / (step_m * step_m)))))
+    k = np.arange(count) + 0.5
+    z = 1.0 - 2.0 * k / (2 * count)                              # the upper hemisphere's Fibonacci points ...
+    phi = math.pi * (3.0 - math.sqrt(5.0)) * k
+    ring = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    dirs = np.stack([ring * np.cos(phi), ring * np.sin(phi), z], axis=1)
+    dirs = np.vstack([dirs, -dirs])                              # ... and their opposites
+    far = np.asarray(domain.center, float) + 4.0 * (half + clearance_m + 1.0) * dirs
+    pts = domain.project_inside(far, clearance_m)
+    pts = pts[domain.clearance(pts) >= clearance_m - 1e-9]
+    if len(lattice) and len(pts):
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree(lattice).query(pts)
+        pts = pts[d > 0.5 * step_m]
+    return pts
 
 
 @dataclass
@@ -84,9 +120,13 @@ class Roadmap:
         ``owners[p]`` only.
         """
         grid, index, ax_step, step = lattice_points(domain, clearance_m, step_m, max_points)
-        g = len(grid)
+        reach = float(np.linalg.norm(ax_step)) * (1 + 1e-6)
+        shell = shell_points(domain, clearance_m, step, grid)
+        lattice_count = len(grid)
+        shared = np.vstack([grid, shell])
+        g = len(shared)
         private = np.asarray(private, float).reshape(-1, 3)
-        points = np.vstack([grid, private])
+        points = np.vstack([shared, private])
         owner = np.concatenate([np.full(g, -1), np.asarray(owners, int).reshape(-1)])
         # lattice edges: index offsets on the integer lattice
         lookup = {tuple(k): n for n, k in enumerate(index)}
@@ -99,9 +139,14 @@ class Roadmap:
                 if m is not None:
                     rows.append(n)
                     cols.append(m)
-        reach = float(np.linalg.norm(ax_step)) * (1 + 1e-6)
+        for q, x in enumerate(shell):                   # shell vertices: to the shared vertices within reach
+            n = lattice_count + q
+            near = np.flatnonzero(np.linalg.norm(shared - x, axis=1) <= reach)
+            for m in near[near != n]:
+                rows += [n, int(m)]
+                cols += [int(m), n]
         for p, x in enumerate(private):
-            d = np.linalg.norm(grid - x, axis=1) if g else np.zeros(0)
+            d = np.linalg.norm(shared - x, axis=1) if g else np.zeros(0)
             near = np.flatnonzero(d <= reach)
             if near.size == 0 and g:
                 near = np.argsort(d)[:_NEAREST_FALLBACK]
