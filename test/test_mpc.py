@@ -287,3 +287,33 @@ def test_every_tick_carries_a_certified_way_to_rest(name):
             assert chk.ok
             assert np.abs(rollout(eng.state, b, sc.dt)[:, -1, 3:]).max() <= 1e-9, 'the backup does not end at rest'
         eng.plant_step(res.u0)
+
+
+@pytest.mark.parametrize('funnel', [True, False])
+def test_goals_closer_than_the_planning_margins_are_reached_through_the_funnel(funnel, monkeypatch):
+    """Two drones whose goals are 2.05 m apart (valid for the scenario's margin), a third whose goal is 1 cm from a wall, flown by a
+    controller planning with 0.4 m more margin per pair and 0.3 m more from the boundary (as the setpoint contract
+    does): with the goal funnel both arrive, measured by the engine's own distances; with the funnel switched off
+    (fraction 1, the triangle inequality's bound) the margins keep them 0.17 m off their goals."""
+    import drone_density_ros.core.mpc as mpc_module
+    from drone_density_ros.core.controller import make_controller
+
+    if not funnel:
+        monkeypatch.setattr(mpc_module, 'FUNNEL_FRACTION', 1.0)
+    sc = scenario_from_dict({'domain': {'type': 'cube', 'side': 10.0}, 'v_max': 2.5, 'u_max': 3.0,
+                             'drones': [{'radius': 1.0, 'start': [4.0, 3.0, 5.0], 'goal': [4.0, 7.0, 5.0]},
+                                        {'radius': 1.0, 'start': [6.6, 3.0, 5.0], 'goal': [6.05, 7.0, 5.0]},
+                                        {'radius': 1.0, 'start': [8.8, 3.0, 5.0], 'goal': [8.99, 7.0, 5.0]}],
+                             'run': {'time_limit_s': 20.0}})
+    from drone_density_ros.core.problem import resolve_margins
+
+    sep, air = resolve_margins(sc.radii, sc.v_max, sc.u_max, sc.dt, sc.mpc)
+    ctl = make_controller(sc, separation_margin_m=sep + 0.4, airspace_margin_m=air + 0.3)
+    run = simulate(sc, controller=ctl)
+    s = run.summary()
+    assert s['violations'] == 0 and s['min_separation_margin_ct_m'] >= 0 and s['min_clearance_margin_ct_m'] >= 0
+    off = np.linalg.norm(run.states[-1][:, :3] - sc.goals, axis=1)
+    if funnel:
+        assert s['outcome'] == 'reached', (s['outcome'], off)
+    else:                                       # held off by the pair's margin and by the wall's
+        assert s['outcome'] != 'reached' and min(off[0], off[1]) > 0.15 and off[2] > 0.15, (s['outcome'], off)

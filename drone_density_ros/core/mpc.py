@@ -48,9 +48,14 @@ __all__ = ['JointMPC', 'MPCResult', 'STATUSES', 'FALLBACKS', 'FUNNEL_FRACTION']
 
 FUNNEL_FRACTION = 0.5
 """The goal funnel of :meth:`JointMPC.tick_for`: a pair is planned no farther apart than its goal distance plus this
-fraction of its drones' distances to their goals (a ball no farther from the boundary than its goal's clearance
-plus this fraction of its distance to the goal). Below 1, so that it is below the distance the pair can have there
-(the triangle inequality's bound, fraction 1) and pulls it in."""
+fraction of its drones' distances to their goals, a ball no farther from the boundary than its goal's clearance plus
+this fraction of its distance to the goal. A controller may plan with more margin than the goals were validated
+with (the setpoint contract's room for its certificates: the default scenario's closest goals are 2.206 m apart
+against 2.217 m planned, one goal is 3.75 mm from a wall against 0.1 m); the margins, and the ratchet that holds a
+pair already closer at its present distance, would then keep the drones off such goals. With the fraction 1 the
+bounds are the triangle inequality's, never below the present distance, so they would never act; below 1 they pull
+the drones in (the default swap under the setpoint contract: its final approach 3.3 s shorter). Where goals leave
+the margins, as under the scenario's own, the funnel never acts (the stored runs are unchanged)."""
 
 
 class JointMPC:
@@ -160,20 +165,15 @@ class JointMPC:
         # Plan every pair at r_k + r_l + margin, or at its current distance when it is already closer (a fallback
         # may leave it there): the problem then stays feasible from here; the checks hold it to ``required``.
         planning = self.pairs.need + self.problem.separation_margin_m
-        # A funnel onto goals that leave less than the planning margins (a controller may plan with more margin than
-        # the goals were validated with: the setpoint contract's room for its certificates; the default scenario's
-        # closest goals are 2.206 m apart against 2.217 m planned, one goal 3.75 mm from a wall against 0.1 m): a
-        # pair is planned no farther apart than its goal distance plus half the drones' distances to their goals,
-        # a ball no farther from the boundary than its goal's clearance plus half its distance to the goal. Both
-        # upper bounds of the distance and clearance near the goals exceed the present ones by the other half, so
-        # the cut lets the drones close in where the margins and the ratchet (a pair already closer is held at its
-        # present distance) would hold them off. Where goals leave the margins, as under the scenario's own, it
-        # never acts.
+        # The goal funnel (FUNNEL_FRACTION): near goals that leave less than the planning margins, the pair is planned
+        # no farther apart than its goal distance plus half its drones' distances to their goals (never below
+        # r_k + r_l); where goals leave the margins, as under the scenario's own, it never acts.
         to_goal = np.linalg.norm(x[:, :3] - g, axis=1)
         funnel = np.linalg.norm(g[i] - g[j], axis=1) + FUNNEL_FRACTION * (to_goal[i] + to_goal[j])
         planning = np.minimum(planning, np.maximum(self.pairs.need, funnel))
         planning = np.where(dist < planning, np.maximum(required, dist - 2 * SEPARATION_TOL_M), planning)
-        # The same for the airspace: a ball already inside the margin band keeps the clearance it has.
+        # The same for the airspace (the funnel onto a goal near the boundary; a ball already inside the margin band
+        # keeps the clearance it has).
         p = self.problem
         clear = p.domain.clearance(x[:, :3]) - 2 * SEPARATION_TOL_M
         radii = np.minimum(p.planning_radii, np.maximum(p.radii, p.domain.clearance(g) + FUNNEL_FRACTION * to_goal))
