@@ -291,10 +291,11 @@ def test_every_tick_carries_a_certified_way_to_rest(name):
 
 @pytest.mark.parametrize('funnel', [True, False])
 def test_goals_closer_than_the_planning_margins_are_reached_through_the_funnel(funnel, monkeypatch):
-    """Two drones whose goals are 2.05 m apart (valid for the scenario's margin), a third whose goal is 1 cm from a wall, flown by a
-    controller planning with 0.4 m more margin per pair and 0.3 m more from the boundary (as the setpoint contract
-    does): with the goal funnel both arrive, measured by the engine's own distances; with the funnel switched off
-    (fraction 1, the triangle inequality's bound) the margins keep them 0.17 m off their goals."""
+    """Two drones whose goals are 2.05 m apart (valid for the scenario's margin) and a third whose goal is 1 cm from a
+    wall, flown by a controller planning with 0.4 m more margin per pair and 0.3 m more from the boundary (as the
+    setpoint contract does): with the goal funnel all arrive (the engine's own continuous-time distances: no
+    violation); with the funnel switched off (fraction 1, the triangle inequality's bound) the margins hold them
+    about 0.2 m off their goals."""
     import drone_density_ros.core.mpc as mpc_module
     from drone_density_ros.core.controller import make_controller
 
