@@ -127,8 +127,11 @@ def test_drones_and_coordinator_on_the_wall_clock_reach_the_goals_with_every_sta
     # Every command is the coordinator's and well formed. On a loaded machine a few may reach a drone after their
     # stamp (dropped and counted there; the drone flies its certified plan on): a few, not a stream.
     assert all(c['foreign_commands'] == 0 and c['rejected_commands'] == 0 for c in counts.values()), counts
-    assert sum(c['late_commands'] for c in counts.values()) <= 0.05 * len(cmds) * sc.n, counts
-    assert stats[-1]['command_lead_s'] == 0.2                                   # the lead never had to grow
+    late_total = sum(c['late_commands'] for c in counts.values())
+    assert late_total <= 0.05 * len(cmds) * sc.n, counts
+    # the lead stays two periods unless the drones counted late commands; then it grew by at most what they explain
+    assert stats[-1]['command_lead_s'] <= 0.2 + 0.1 * late_total + 1e-9 and (late_total or
+                                                                         stats[-1]['command_lead_s'] == 0.2), counts
     # cmd_plan carries the planned states (for drones with their own position controller): point 0 is the state the
     # coordinator predicted for the stamp, which the drone really had then (the odometry of that stamp), to 1 um
     at = {stamp_to_ns(m.header.stamp): np.array([m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z,
