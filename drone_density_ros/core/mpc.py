@@ -167,10 +167,16 @@ class JointMPC:
         planning = self.pairs.need + self.problem.separation_margin_m
         # The goal funnel (FUNNEL_FRACTION): near goals that leave less than the planning margins, the pair is planned
         # no farther apart than its goal distance plus half its drones' distances to their goals (never below
-        # r_k + r_l); where goals leave the margins, as under the scenario's own, it never acts.
+        # r_k + r_l); where goals leave the margins, as under the scenario's own, it never acts. The funnel is at least
+        # the goal distance, so it can act only on the pairs whose goals are within r_k + r_l + margin: found with a
+        # KD-tree (candidate_pairs), not over all N (N - 1) / 2 pairs (0.05 s per tick at N = 1000).
         to_goal = np.linalg.norm(x[:, :3] - g, axis=1)
-        funnel = np.linalg.norm(g[i] - g[j], axis=1) + FUNNEL_FRACTION * (to_goal[i] + to_goal[j])
-        planning = np.minimum(planning, np.maximum(self.pairs.need, funnel))
+        near = candidate_pairs(g, self.pairs.radii, np.zeros(self.n), self.problem.separation_margin_m)
+        if len(near):
+            k, m = near[:, 0], near[:, 1]
+            pos = pair_positions(k, m, self.n)
+            funnel = np.linalg.norm(g[k] - g[m], axis=1) + FUNNEL_FRACTION * (to_goal[k] + to_goal[m])
+            planning[pos] = np.minimum(planning[pos], np.maximum(self.pairs.need[pos], funnel))
         planning = np.where(dist < planning, np.maximum(required, dist - 2 * SEPARATION_TOL_M), planning)
         # The same for the airspace (the funnel onto a goal near the boundary; a ball already inside the margin band
         # keeps the clearance it has).

@@ -66,7 +66,7 @@ def buffered_need(need: np.ndarray, buffer_m: float, goal_gap: np.ndarray) -> np
     0.1-3 s). The cut goes below ``need`` too: goals are validated at r_i + r_j + the scenario's margin, and a
     controller may plan with a larger one (the setpoint contract's room for its certificates, 0.22 m at the
     default scenario's numbers, more than the 2.206 m its closest goals are apart); the pair then keeps its goal
-    distance (>= r_i + r_j) in the plan, and the MPC, planning at need, stops that pair a few mm from its goals.
+    distance (>= r_i + r_j) in the plan, and the MPC's goal funnel (:data:`..mpc.FUNNEL_FRACTION`) lets it close in.
     """
     return np.minimum(need + float(buffer_m), goal_gap)
 
