@@ -229,10 +229,17 @@ class Tick:
 def make_controller(scenario, **mpc_changes) -> Controller:
     """The scenario's controller: :class:`.mpc.JointMPC` with its named back-end and safety filter
     (``mpc_changes`` override MPC settings, e.g. ``solver='exact'``), under the coordination layer
-    (:class:`.coordination.layer.CoordinatedController`) when the scenario's ``coordination.method`` names one.
+    (:class:`.coordination.layer.CoordinatedController`) when the scenario's ``coordination.method`` names one,
+    and that under the robust controller (:class:`.uncertainty.robust.RobustController`, planning the nominal
+    scenario) when its ``uncertainty:`` section declares bounds with ``robust: true``.
     """
     from .mpc import JointMPC
 
+    if scenario.uncertainty.enabled and scenario.uncertainty.robust:
+        from .uncertainty.robust import RobustController, nominal_scenario, tube_for
+
+        tube = tube_for(scenario)
+        return RobustController(make_controller(nominal_scenario(scenario, tube), **mpc_changes), tube, scenario.dt)
     mpc = JointMPC.from_scenario(scenario, **mpc_changes)
     if not scenario.coordination.enabled:
         return mpc

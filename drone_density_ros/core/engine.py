@@ -1,10 +1,12 @@
 """Headless lock-step closed loop: the same step the ROS graph runs, without ROS.
 
-Each tick: classify the state (:func:`.metrics.classify`), call the controller (any
+Each tick: classify the true state (:func:`.metrics.classify`), call the controller (any
 :class:`.controller.Controller`; by default the scenario's, :func:`.controller.make_controller`)
-on the true states, apply the first input to the plant (the exact
-double integrator with its physical limits, :class:`.dynamics.DoubleIntegrator`), advance
-the simulated clock by dt. Deterministic for a given scenario and MPC seed.
+on what the plant lets it observe, apply the first input to the plant, advance the simulated clock
+by dt. The plant is the seam for the world the drones fly in (:func:`make_plant`): the exact double
+integrator with its physical limits (:class:`ExactPlant`, observed exactly), or under the scenario's
+``uncertainty:`` section gusts on the drones and noisy, late, lost odometry
+(:class:`.uncertainty.world.UncertainPlant`). Deterministic for a given scenario and seeds.
 """
 
 from __future__ import annotations
@@ -21,8 +23,10 @@ from .controller import Controller, MPCResult, make_controller
 from .reachability import unreachable_reason
 from .safety import min_separation
 from .scenario import Scenario
+from .uncertainty.robust import judged_run
+from .uncertainty.world import UncertainPlant
 
-__all__ = ['Engine', 'RunResult', 'simulate', 'SUMMARY_KEYS']
+__all__ = ['Engine', 'ExactPlant', 'RunResult', 'make_plant', 'simulate', 'SUMMARY_KEYS']
 
 SUMMARY_KEYS = ('outcome', 'steps', 'sim_time_s', 'min_separation_m', 'min_separation_margin_m', 'fallbacks',
                 'step_ms_median', 'step_ms_p95')
@@ -66,6 +70,10 @@ class RunResult:
     coordination : dict or None
         With a coordination layer (the scenario's ``coordination`` section): its account of the run
         (:func:`coordination_record`), also in the summary as ``coordination``; None without one.
+    uncertainty : dict or None
+        Under an ``uncertainty:`` section (:func:`uncertainty_record`): the tube, the judged tolerances, the
+        largest estimate errors, disturbance and deviation from the nominal plan that occurred; also in the
+        summary as ``uncertainty``; None without one.
     """
 
     scenario: Scenario
@@ -87,6 +95,7 @@ class RunResult:
     plans: list = field(default_factory=list)
     margins: ClosedLoopMargins | None = None
     coordination: dict | None = None
+    uncertainty: dict | None = None
 
     def _min(self, name: str):
         values = getattr(self.margins, name) if self.margins is not None else np.zeros(0)
@@ -127,6 +136,7 @@ class RunResult:
             'unreachable_reason': (unreachable_reason(sc.domain, sc.radii, self.states[-1][:, :3], sc.goals)
                                    if self.outcome == 'unreachable' else None),
             **({'coordination': dict(self.coordination)} if self.coordination is not None else {}),
+            **({'uncertainty': dict(self.uncertainty)} if self.uncertainty is not None else {}),
         }
 
     def save_npz(self, path) -> None:
@@ -142,6 +152,33 @@ class RunResult:
                             radii=self.scenario.radii, goals=self.scenario.goals)
 
 
+class ExactPlant:
+    """The paper's plant: the exact double integrator with its physical limits (:class:`.dynamics.DoubleIntegrator`),
+    observed exactly. ``state`` is the true (N, 6) state, ``observe()`` what the controller is given, ``step(u)``
+    one period (returns the clamp flags), ``applied`` the accelerations applied over every period [m/s^2]."""
+
+    def __init__(self, state: np.ndarray, v_max: float, u_max: float, dt: float):
+        self.plant = DoubleIntegrator(v_max, u_max, dt)
+        self.state = np.array(state, dtype=float)
+        self.applied: list[np.ndarray] = []
+
+    def observe(self) -> np.ndarray:
+        return self.state
+
+    def step(self, u: np.ndarray):
+        self.applied.append(np.asarray(u, dtype=float))
+        self.state, u_over, v_over = self.plant.step(self.state, u)
+        return u_over, v_over
+
+
+def make_plant(scenario: Scenario):
+    """The plant of ``scenario``: :class:`ExactPlant`, or :class:`.uncertainty.world.UncertainPlant` when its
+    ``uncertainty:`` section declares any uncertainty."""
+    if scenario.uncertainty.enabled:
+        return UncertainPlant(scenario.initial_state, scenario.v_max, scenario.u_max, scenario.dt, scenario.uncertainty)
+    return ExactPlant(scenario.initial_state, scenario.v_max, scenario.u_max, scenario.dt)
+
+
 class Engine:
     """Step-by-step closed loop of one scenario; :func:`simulate` runs it to the end.
 
@@ -152,23 +189,30 @@ class Engine:
     def __init__(self, scenario: Scenario, controller: Controller | None = None):
         self.scenario = scenario
         self.controller = controller if controller is not None else make_controller(scenario)
-        self.plant = DoubleIntegrator(scenario.v_max, scenario.u_max, scenario.dt)
+        self.plant = make_plant(scenario)
         self.goals = scenario.goals.copy()
-        self.tracker = ProgressTracker(self.goals, scenario.run, scenario.dt)
-        self.state = scenario.initial_state.copy()
+        self.run = judged_run(scenario)
+        self.tracker = ProgressTracker(self.goals, self.run, scenario.dt)
+        self.state = self.plant.state.copy()
         self.t = 0.0
         self.tick = 0
         self.no_plan_streak = 0
-        self.tracker.update(self.state)
+        self.tracker.update(self.judged_states())
+
+    def judged_states(self) -> np.ndarray:
+        """(N, 6): the states the run is judged on: the true ones, or the nominal swarm's of a controller that
+        flies one (:class:`.uncertainty.robust.RobustController`: the true drones are within its tube)."""
+        nominal = getattr(self.controller, 'judged_states', None)
+        return self.state if nominal is None else nominal
 
     def outcome(self) -> str | None:
         """The outcome decided now, or None."""
-        return classify(self.state, self.goals, self.t, self.scenario.run, self.tracker, self.no_plan_streak,
+        return classify(self.judged_states(), self.goals, self.t, self.run, self.tracker, self.no_plan_streak,
                         self.scenario.domain, self.scenario.radii)
 
     def control(self) -> MPCResult:
-        """Call the controller for the current state."""
-        res = self.controller.solve(self.state, self.goals)
+        """Call the controller for what the plant lets it observe of the current state."""
+        res = self.controller.solve(self.plant.observe(), self.goals)
         self.no_plan_streak = 0 if res.verified else self.no_plan_streak + 1
         if res.coordination is not None:
             self.tracker.credit(res.coordination['moves_completed'])
@@ -176,10 +220,11 @@ class Engine:
 
     def plant_step(self, u: np.ndarray):
         """Apply inputs (N, 3) for one period; returns the clamp flags (accel, speed)."""
-        self.state, u_over, v_over = self.plant.step(self.state, u)
+        u_over, v_over = self.plant.step(u)
+        self.state = self.plant.state
         self.tick += 1
         self.t = self.tick * self.scenario.dt
-        self.tracker.update(self.state)
+        self.tracker.update(self.judged_states())
         return u_over, v_over
 
 
@@ -196,8 +241,12 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
     t_start = time.perf_counter()
     outcome = eng.outcome()
     layer = None
+    deviation = np.zeros(2)       # largest true ||p - p_nom||, ||v - v_nom|| at the ticks (robust controller)
     while outcome is None:
         res = eng.control()
+        if sc.uncertainty.enabled:
+            gap = eng.state - res.plan_states[:, 0]
+            deviation = np.maximum(deviation, [np.linalg.norm(gap[:, :3], axis=1).max(), np.linalg.norm(gap[:, 3:], axis=1).max()])
         if res.coordination is not None:
             layer = coordination_record(res.coordination, layer)
         u_over, v_over = eng.plant_step(res.u0)
@@ -218,7 +267,9 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
     st = np.array(states)
     u = np.array(inputs).reshape(-1, sc.n, 3)
     seps = [min_separation(s[:, :3], sc.radii) for s in st]
-    margins = closed_loop_margins(st, u, sc.radii, sc.domain, sc.dt, u_max=sc.u_max)
+    applied = np.array(eng.plant.applied).reshape(-1, sc.n, 3)
+    margins = closed_loop_margins(st, applied, sc.radii, sc.domain, sc.dt,
+                                  u_max=None if sc.uncertainty.enabled else sc.u_max)
     return RunResult(
         scenario=sc, outcome=outcome, times=np.arange(len(st)) * sc.dt, states=st,
         inputs=u, step_s=np.array(step_s), statuses=statuses, fallbacks=fallbacks,
@@ -226,7 +277,31 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
         min_separation_m=np.array([s[0] for s in seps]), min_margin_m=np.array([s[1] for s in seps]),
         goal_distance_m=goal_distances(st[:, :, :3], sc.goals), violations=margins.pair_violations,
         clamps=dict(clamps), wall_time_s=time.perf_counter() - t_start, plans=plans, margins=margins,
-        coordination=layer)
+        coordination=layer, uncertainty=uncertainty_record(eng, deviation) if sc.uncertainty.enabled else None)
+
+
+def uncertainty_record(eng: Engine, deviation: np.ndarray) -> dict:
+    """A run's account of its uncertainty: whether the controller was robust, its tube (:mod:`.uncertainty.tube`),
+    the tolerances the run was judged by, the largest estimate errors and disturbance that occurred, the largest
+    true deviation from the plan at the ticks (for the robust controller: from the nominal swarm, <= z_p, z_v)
+    and the ticks whose estimates left the bounds (``tube_exceeded``)."""
+    from .uncertainty.robust import tube_for
+
+    sc, plant = eng.scenario, eng.plant
+    try:
+        tube = tube_for(sc).to_dict()
+    except ValueError:
+        tube = None
+    applied, commanded = np.array(plant.applied), np.array(plant.commanded)
+    return {
+        'robust': bool(sc.uncertainty.robust), 'tube': tube,
+        'goal_tolerance_m': float(eng.run.goal_tolerance_m), 'rest_speed_mps': float(eng.run.rest_speed_mps),
+        'estimate_error_max_m': float(plant.estimate_error[:, :, 0].max(initial=0.0)),
+        'estimate_error_max_mps': float(plant.estimate_error[:, :, 1].max(initial=0.0)),
+        'disturbance_max_mps2': float(np.linalg.norm(applied - commanded, axis=-1).max(initial=0.0)) if applied.size else 0.0,
+        'deviation_max_m': float(deviation[0]), 'deviation_max_mps': float(deviation[1]),
+        'tube_exceeded': int(eng.controller.counters.get('tube_exceeded', 0)),
+    }
 
 
 def coordination_record(tick: dict, so_far: dict | None) -> dict:

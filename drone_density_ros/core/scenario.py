@@ -38,6 +38,7 @@ from .domain import Domain, domain_from_dict
 from .problem import resolve_margins
 from .registry import BACKENDS, SAFETY_FILTERS
 from .coordination.settings import COORDINATION_CHECKS, CoordinationSettings
+from .uncertainty.settings import UNCERTAINTY_CHECKS, UncertaintySettings
 from .config_checks import (ConfigError, clip, expect_choice, expect_int, expect_mapping,
                          expect_number, expect_str, expect_vector, reject_unknown)
 from .limits import MAX_LENGTH_M, MAX_TIME_S, MAX_WEIGHT, check_braking, check_coupling, check_sizes, expect_horizon
@@ -176,6 +177,7 @@ class Scenario:
     run: RunSettings = field(default_factory=RunSettings)
     description: str = ''
     coordination: CoordinationSettings = field(default_factory=CoordinationSettings)
+    uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
 
     @property
     def n(self) -> int:
@@ -206,7 +208,8 @@ class Scenario:
         """A copy with fields changed. ``mpc`` and ``run`` may be given as dicts of changes, which are
         validated by the same field checks as the file (so ``ConfigError`` names e.g. ``mpc.horizon``).
         """
-        for key, checks in (('mpc', _MPC_CHECKS), ('run', _RUN_CHECKS), ('coordination', COORDINATION_CHECKS)):
+        for key, checks in (('mpc', _MPC_CHECKS), ('run', _RUN_CHECKS), ('coordination', COORDINATION_CHECKS),
+                            ('uncertainty', UNCERTAINTY_CHECKS)):
             if isinstance(changes.get(key), Mapping):
                 spec = changes[key]
                 reject_unknown(spec, checks, key)
@@ -227,6 +230,10 @@ class Scenario:
             **({'coordination': {**dataclasses.asdict(self.coordination),
                                  'lattice_divisions': list(self.coordination.lattice_divisions)}}
                if self.coordination.enabled else {}),
+            **({'uncertainty': {**dataclasses.asdict(self.uncertainty),
+                                'feedback_gains': (self.uncertainty.feedback_gains if self.uncertainty.feedback_gains == 'auto'
+                                                   else list(self.uncertainty.feedback_gains))}}
+               if self.uncertainty.enabled else {}),
         }
 
 
@@ -254,7 +261,8 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ConfigError(f'{clip(p.name, 200)}: {exc.field}', exc.problem) from None
 
 
-_TOP_KEYS = {'name', 'description', 'domain', 'drones', 'v_max', 'u_max', 'dt', 'mpc', 'run', 'coordination'}
+_TOP_KEYS = {'name', 'description', 'domain', 'drones', 'v_max', 'u_max', 'dt', 'mpc', 'run', 'coordination',
+             'uncertainty'}
 
 
 def _dataclass_from(spec: Any, cls, field_name: str, checks: dict):
@@ -317,24 +325,36 @@ def scenario_from_dict(data: Any) -> Scenario:
     mpc = _dataclass_from(data.get('mpc'), MPCSettings, 'mpc', _MPC_CHECKS)
     run = _dataclass_from(data.get('run'), RunSettings, 'run', _RUN_CHECKS)
     coordination = _dataclass_from(data.get('coordination'), CoordinationSettings, 'coordination', COORDINATION_CHECKS)
+    uncertainty = _dataclass_from(data.get('uncertainty'), UncertaintySettings, 'uncertainty', UNCERTAINTY_CHECKS)
     check_sizes(data['drones'], domain, dt, run.time_limit_s,   # before anything is allocated per drone or step
                 horizon=mpc.horizon, v_max=v_max, u_max=u_max)
 
+    tube = None
+    if uncertainty.enabled and uncertainty.robust:      # the robust tube grows what starts and goals must keep
+        from .uncertainty.robust import robust_margins, tube_of
+
+        tube = tube_of(uncertainty, dt, v_max, u_max)
+
     def margins(radii) -> tuple[float, float]:          # what the controller keeps at the steps (MPCSettings)
+        if tube is not None:
+            return robust_margins(radii, v_max, u_max, dt, mpc, tube)
         return resolve_margins(radii, v_max, u_max, dt, mpc)
 
-    drones = _parse_drones(data['drones'], domain, margins)
+    # a generated population is pulled inward by the clearance margin after placing, which can take up to twice it
+    # from a pair: under a robust tube (centimetres, not millimetres) placing leaves room for that
+    drones = _parse_drones(data['drones'], domain, margins, pull_room=tube is not None)
     validate_drones(domain, drones, *margins([d.radius for d in drones]))
     return Scenario(name=name, domain=domain, drones=drones, v_max=v_max, u_max=u_max, dt=dt,
-                    mpc=mpc, run=run, description=description, coordination=coordination)
+                    mpc=mpc, run=run, description=description, coordination=coordination, uncertainty=uncertainty)
 
 
 _GEN_KEYS = {'count', 'radius', 'radii', 'generator', 'seed', 'margin_m', 'min_travel_m'}
 
 
-def _parse_drones(spec: Any, domain: Domain, margins) -> tuple[DroneSpec, ...]:
+def _parse_drones(spec: Any, domain: Domain, margins, pull_room: bool = False) -> tuple[DroneSpec, ...]:
     """The drones of ``spec`` (a list, or a generator's settings); ``margins(radii) -> (separation, clearance)``
-    [m] are the controller's margins a generated population is placed with.
+    [m] are the controller's margins a generated population is placed with (``pull_room``: pairs placed twice the
+    clearance margin farther apart, which the pull inward of :func:`generate_drones` may take).
     """
     if isinstance(spec, list):
         if not spec:
@@ -372,7 +392,8 @@ def _parse_drones(spec: Any, domain: Domain, margins) -> tuple[DroneSpec, ...]:
     min_travel = expect_number(spec.get('min_travel_m', 1.0), 'drones.min_travel_m', nonnegative=True)
     check_packing_bound(domain, radii, 'drones.count')
     sep, clear = margins(radii)
-    starts, goals = generate_drones(generator, domain, radii, seed, margin_m=max(margin, sep), min_travel_m=min_travel,
+    starts, goals = generate_drones(generator, domain, radii, seed, margin_m=max(margin, sep + (2 * clear if pull_room else 0.0)),
+                                    min_travel_m=min_travel,
                                     clearance_margin_m=clear)
     return tuple(DroneSpec(float(r), tuple(map(float, s)), tuple(map(float, g))) for r, s, g in zip(radii, starts, goals))
 
