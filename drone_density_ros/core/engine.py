@@ -155,7 +155,8 @@ class RunResult:
 class ExactPlant:
     """The paper's plant: the exact double integrator with its physical limits (:class:`.dynamics.DoubleIntegrator`),
     observed exactly. ``state`` is the true (N, 6) state, ``observe()`` what the controller is given, ``step(u)``
-    one period (returns the clamp flags), ``applied`` the accelerations applied over every period [m/s^2]."""
+    one period (returns the clamp flags), ``applied`` the accelerations applied over every period [m/s^2].
+    """
 
     def __init__(self, state: np.ndarray, v_max: float, u_max: float, dt: float):
         self.plant = DoubleIntegrator(v_max, u_max, dt)
@@ -163,9 +164,11 @@ class ExactPlant:
         self.applied: list[np.ndarray] = []
 
     def observe(self) -> np.ndarray:
+        """The true (N, 6) state: observed exactly."""
         return self.state
 
     def step(self, u: np.ndarray):
+        """Apply inputs (N, 3) [m/s^2] for one period; returns the clamp flags (accel, speed)."""
         self.applied.append(np.asarray(u, dtype=float))
         self.state, u_over, v_over = self.plant.step(self.state, u)
         return u_over, v_over
@@ -173,7 +176,8 @@ class ExactPlant:
 
 def make_plant(scenario: Scenario):
     """The plant of ``scenario``: :class:`ExactPlant`, or :class:`.uncertainty.world.UncertainPlant` when its
-    ``uncertainty:`` section declares any uncertainty."""
+    ``uncertainty:`` section declares any uncertainty.
+    """
     if scenario.uncertainty.enabled:
         return UncertainPlant(scenario.initial_state, scenario.v_max, scenario.u_max, scenario.dt, scenario.uncertainty)
     return ExactPlant(scenario.initial_state, scenario.v_max, scenario.u_max, scenario.dt)
@@ -186,10 +190,10 @@ class Engine:
     :meth:`control`, each drone simulator applies :meth:`plant_step` to its own state.
     """
 
-    def __init__(self, scenario: Scenario, controller: Controller | None = None):
+    def __init__(self, scenario: Scenario, controller: Controller | None = None, plant=None):
         self.scenario = scenario
         self.controller = controller if controller is not None else make_controller(scenario)
-        self.plant = make_plant(scenario)
+        self.plant = plant if plant is not None else make_plant(scenario)
         self.goals = scenario.goals.copy()
         self.run = judged_run(scenario)
         self.tracker = ProgressTracker(self.goals, self.run, scenario.dt)
@@ -201,7 +205,8 @@ class Engine:
 
     def judged_states(self) -> np.ndarray:
         """(N, 6): the states the run is judged on: the true ones, or the nominal swarm's of a controller that
-        flies one (:class:`.uncertainty.robust.RobustController`: the true drones are within its tube)."""
+        flies one (:class:`.uncertainty.robust.RobustController`: the true drones are within its tube).
+        """
         nominal = getattr(self.controller, 'judged_states', None)
         return self.state if nominal is None else nominal
 
@@ -228,13 +233,15 @@ class Engine:
         return u_over, v_over
 
 
-def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, controller: Controller | None = None) -> RunResult:
+def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, controller: Controller | None = None,
+             plant=None) -> RunResult:
     """Run ``scenario`` in lock-step until its outcome is decided (simulated time only).
 
     ``on_tick(engine, result)`` is called after every controller call (progress display);
-    ``controller`` replaces the scenario's own (:func:`.controller.make_controller`).
+    ``controller`` replaces the scenario's own (:func:`.controller.make_controller`), ``plant`` the
+    scenario's plant (:func:`make_plant`; e.g. one whose disturbances an adversary chooses).
     """
-    eng = Engine(scenario, controller)
+    eng = Engine(scenario, controller, plant)
     sc = scenario
     states, inputs, step_s, statuses, fallbacks, iters, kept, plans = [eng.state.copy()], [], [], [], [], [], [], []
     clamps = Counter(accel=0, speed=0)
@@ -246,7 +253,8 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
         res = eng.control()
         if sc.uncertainty.enabled:
             gap = eng.state - res.plan_states[:, 0]
-            deviation = np.maximum(deviation, [np.linalg.norm(gap[:, :3], axis=1).max(), np.linalg.norm(gap[:, 3:], axis=1).max()])
+            deviation = np.maximum(deviation, [np.linalg.norm(gap[:, :3], axis=1).max(),
+                                               np.linalg.norm(gap[:, 3:], axis=1).max()])
         if res.coordination is not None:
             layer = coordination_record(res.coordination, layer)
         u_over, v_over = eng.plant_step(res.u0)
@@ -284,7 +292,8 @@ def uncertainty_record(eng: Engine, deviation: np.ndarray) -> dict:
     """A run's account of its uncertainty: whether the controller was robust, its tube (:mod:`.uncertainty.tube`),
     the tolerances the run was judged by, the largest estimate errors and disturbance that occurred, the largest
     true deviation from the plan at the ticks (for the robust controller: from the nominal swarm, <= z_p, z_v)
-    and the ticks whose estimates left the bounds (``tube_exceeded``)."""
+    and the ticks whose estimates left the bounds (``tube_exceeded``).
+    """
     from .uncertainty.robust import tube_for
 
     sc, plant = eng.scenario, eng.plant

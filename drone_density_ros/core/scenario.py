@@ -343,7 +343,9 @@ def scenario_from_dict(data: Any) -> Scenario:
     # a generated population is pulled inward by the clearance margin after placing, which can take up to twice it
     # from a pair: under a robust tube (centimetres, not millimetres) placing leaves room for that
     drones = _parse_drones(data['drones'], domain, margins, pull_room=tube is not None)
-    validate_drones(domain, drones, *margins([d.radius for d in drones]))
+    validate_drones(domain, drones, *margins([d.radius for d in drones]),
+                    margins_from=None if tube is None else 'uncertainty: the robust tube, the nominal plan\'s margins and the '
+                                                          'first estimate\'s error (core/uncertainty/robust.py)')
     return Scenario(name=name, domain=domain, drones=drones, v_max=v_max, u_max=u_max, dt=dt,
                     mpc=mpc, run=run, description=description, coordination=coordination, uncertainty=uncertainty)
 
@@ -412,10 +414,11 @@ def check_packing_bound(domain: Domain, radii: np.ndarray, field_name: str) -> N
 
 
 def validate_drones(domain: Domain, drones: tuple[DroneSpec, ...], separation_margin_m: float = 0.0,
-                    clearance_margin_m: float = 0.0) -> None:
+                    clearance_margin_m: float = 0.0, margins_from: str | None = None) -> None:
     """Every start and goal ball inside the domain with ``clearance_margin_m`` to spare, starts (and goals)
     pairwise >= r_i + r_j + ``separation_margin_m``: what the controller keeps at every step (its
     continuous-time margins, :class:`MPCSettings`), so it can plan from the first tick and stop at the goals.
+    ``margins_from`` says where the margins come from when not from the ``mpc`` section (the robust tube).
     """
     if not drones:
         raise ConfigError('drones', 'at least one drone is required')
@@ -424,12 +427,19 @@ def validate_drones(domain: Domain, drones: tuple[DroneSpec, ...], separation_ma
     for with_margin in (False, True):                  # the true constraints first, for both starts and goals
         for key in ('start', 'goal'):
             pts = np.array([getattr(d, key) for d in drones], float)
-            _check_points(domain, key, pts, radii, sep if with_margin else 0.0, extra if with_margin else 0.0)
+            _check_points(domain, key, pts, radii, sep if with_margin else 0.0, extra if with_margin else 0.0,
+                          margins_from)
     check_packing_bound(domain, radii, 'drones')
 
 
-def _check_points(domain: Domain, key: str, pts: np.ndarray, radii: np.ndarray, sep: float, extra: float) -> None:
+def _check_points(domain: Domain, key: str, pts: np.ndarray, radii: np.ndarray, sep: float, extra: float,
+                  margins_from: str | None = None) -> None:
     """Starts or goals (``key``): balls inside with ``extra`` [m] to spare, pairwise >= r_i + r_j + ``sep`` [m]."""
+    def why(name: str, what: str, move: str) -> str:
+        if margins_from:
+            return f'({margins_from}): {move} or lower the uncertainty bounds'
+        return f'(mpc.{name}, the margin that keeps {what} between the steps): {move} or set mpc.{name}: 0'
+
     clear = domain.clearance(pts)
     for i in np.flatnonzero(clear < radii + extra - 1e-9):
         if not extra or clear[i] < radii[i] - 1e-9:
@@ -438,8 +448,8 @@ def _check_points(domain: Domain, key: str, pts: np.ndarray, radii: np.ndarray, 
                 f'(boundary clearance {clear[i]:.3f} m < r = {radii[i]:g} m)'))
         raise ConfigError(f'drones[{i}].{key}', (
             f'{np.round(pts[i], 4).tolist()} has boundary clearance {clear[i]:.4f} m; the controller keeps '
-            f'r + {extra:.4g} m = {radii[i] + extra:.4f} m at every step (mpc.airspace_margin_m, the margin '
-            'that keeps the ball inside between the steps): move it inward or set mpc.airspace_margin_m: 0'))
+            f'r + {extra:.4g} m = {radii[i] + extra:.4f} m at every step '
+            + why('airspace_margin_m', 'the ball inside', 'move it inward')))
     if len(pts) < 2:
         return
     d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
@@ -454,8 +464,7 @@ def _check_points(domain: Domain, key: str, pts: np.ndarray, radii: np.ndarray, 
     raise ConfigError(f'drones[{i}].{key}', (
         f'{key}s of drones {i} and {j} are {d[i, j]:.4f} m apart; the controller keeps pairs '
         f'r_{i} + r_{j} + {sep:.4g} m = {need[i, j] + sep:.4f} m apart at every step '
-        '(mpc.separation_margin_m, the margin that keeps them separated between the steps): move '
-        'them apart or set mpc.separation_margin_m: 0'))
+        + why('separation_margin_m', 'them separated', 'move them apart')))
 
 
 # ---------------------------------------------------------------------------------------

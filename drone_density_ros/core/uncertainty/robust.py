@@ -40,7 +40,8 @@ def tube_of(u, dt: float, v_max: float, u_max: float) -> Tube:
     """The tube of the uncertainty settings ``u`` for a control period ``dt`` [s] and limits ``v_max`` [m/s],
     ``u_max`` [m/s^2]: its gains, or the automatic choice (:func:`.tube.choose_gains`). Raises
     :class:`ConfigError` naming the field when the bounds leave no room (no stable gains, or the tube takes the
-    whole speed or input limit)."""
+    whole speed or input limit).
+    """
     age = u.max_age_s(dt)
     args = (dt, u.accel_disturbance_max, u.position_noise_m, u.velocity_noise_mps, age)
     if u.feedback_gains == 'auto':
@@ -66,7 +67,8 @@ def tube_of(u, dt: float, v_max: float, u_max: float) -> Tube:
 def nominal_scenario(scenario, tube: Tube):
     """The scenario the nominal swarm is planned in: radii r_i + z_p, v_max - z_v, u_max - c_max, no
     uncertainty. Raises :class:`ConfigError` (field ``uncertainty``) when its starts or goals do not keep the
-    grown radii apart and inside the airspace, with the loader's reason."""
+    grown radii apart and inside the airspace, with the loader's reason.
+    """
     from ..problem import resolve_margins
     from ..scenario import validate_drones
 
@@ -91,7 +93,8 @@ def judged_run(scenario):
     uncertainty, or for the robust controller, its own: the robust run is judged on the nominal swarm
     (:attr:`RobustController.judged_states`; the true drones are within the tube of it, z_p and z_v). The
     scenario's controller flown on estimates (``robust: false``) is judged on the true states with the goal
-    tolerance grown by the estimate error bound eps_p and the rest speed by eps_v (it cannot tell closer)."""
+    tolerance grown by the estimate error bound eps_p and the rest speed by eps_v (it cannot tell closer).
+    """
     u = scenario.uncertainty
     if not u.enabled or u.robust:
         return scenario.run
@@ -107,7 +110,8 @@ def robust_margins(radii, v_max: float, u_max: float, dt: float, mpc, tube: Tube
     """(separation, clearance) margins [m] beyond r_i + r_j and r_i that starts and goals need under the tube: the
     nominal scenario's own margins (:func:`..problem.resolve_margins` with grown radii and reduced limits) plus
     2 (z_p + eps_p) and z_p + eps_p (what the loader places and validates drones with): the nominal swarm
-    starts at the first estimate, up to eps_p from where the drones are, and must keep its own margins there."""
+    starts at the first estimate, up to eps_p from where the drones are, and must keep its own margins there.
+    """
     from ..problem import resolve_margins
 
     sep, air = resolve_margins(np.asarray(radii, float) + tube.z_p, v_max - tube.z_v, u_max - tube.c_max, dt, mpc)
@@ -130,26 +134,31 @@ class RobustController:
 
     @property
     def safety_filter(self):
+        """The inner controller's safety filter (it certifies the nominal plans)."""
         return self.inner.safety_filter
 
     @property
     def infeasible_streak(self) -> int:
+        """The inner controller's streak of ticks without a nominal solution."""
         return self.inner.infeasible_streak
 
     @property
     def judged_states(self) -> np.ndarray | None:
         """(N, 6): the nominal swarm's state now (after the last tick's period), which the run is judged on
-        (:func:`judged_run`); None before the first tick."""
+        (:func:`judged_run`); None before the first tick.
+        """
         return self.nominal
 
     def reset(self) -> None:
+        """Forget the nominal swarm, the inner controller's plan and its counters."""
         self.inner.reset()
         self.nominal = None
         self.max_deviation = np.zeros(2)
 
     def solve(self, states, goals, frozen=None, deadline_s=None):
         """One tick from the estimates ``states`` (N, 6) [m, m/s] toward ``goals`` (N, 3) [m]: the inner
-        controller's plan for the nominal swarm, its first input plus the deviation feedback."""
+        controller's plan for the nominal swarm, its first input plus the deviation feedback.
+        """
         estimate = np.asarray(states, dtype=float)
         if self.nominal is None:
             self.nominal = estimate.copy()

@@ -101,12 +101,14 @@ class Tube:
     spectral_radius: float
 
     def to_dict(self) -> dict:
+        """The fields as plain floats (summary.json)."""
         return {k: float(v) for k, v in self.__dict__.items()}
 
 
 def estimate_error_bounds(w_max: float, e_p: float, e_v: float, age_s: float) -> tuple[float, float]:
     """(eps_p [m], eps_v [m/s]): the error of an estimate propagated over ``age_s`` from a measurement with
-    errors ``e_p``, ``e_v``, under disturbances ``w_max`` [m/s^2]: E_p + E_v A + W A^2 / 2 and E_v + W A."""
+    errors ``e_p``, ``e_v``, under disturbances ``w_max`` [m/s^2]: E_p + E_v A + W A^2 / 2 and E_v + W A.
+    """
     return e_p + e_v * age_s + 0.5 * w_max * age_s * age_s, e_v + w_max * age_s
 
 
