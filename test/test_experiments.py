@@ -377,3 +377,53 @@ def test_cached_only_reports_what_is_finished_and_starts_nothing(capacity, tmp_p
                                                                              for r in after}
     assert gone == {('[0,5]^3 U3 V2.5', 'mpc', top['n_drones'])}
     assert 'incomplete' in (out / 'summary.md').read_text()
+
+
+# --- disturbance (issue 18) ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope='module')
+def disturbance(tmp_path_factory):
+    return quick_report(tmp_path_factory, 'disturbance')
+
+
+def test_disturbance_quick_robust_is_safe_the_trusting_controller_is_not_and_the_report_says_so(disturbance):
+    """Recomputed from runs.csv here: unsafe = any violation or a negative continuous-time margin."""
+    out = disturbance[0]
+    for name in REPORT + ('disturbance.png',):
+        assert (out / name).stat().st_size > 0, name
+    rows = load_runs(out / 'runs.csv')
+    findings = (out / 'findings.md').read_text()
+    assert line(findings, '- Outcomes:') == outcome_line(rows)
+
+    def unsafe(r):
+        margin = min(r['min_separation_margin_ct_m'], r['min_clearance_margin_ct_m'])
+        return bool(r['violations'] or r['airspace_violations'] or margin < -1e-9)
+
+    sims = [r for r in rows if r['kind'] == 'simulate' and r['outcome'] != 'not_placeable']
+    for controller in ('robust', 'trusting', 'exact'):
+        sel = [r for r in sims if r['controller'] == controller]
+        assert sel, controller
+        text = line(findings, f'- {controller}: ')
+        assert text.startswith(f'- {controller}: {sum(map(unsafe, sel))} of {len(sel)} runs with a'), text
+    assert not any(unsafe(r) for r in rows if r['controller'] in ('robust', 'exact'))
+    assert any(unsafe(r) for r in sims if r['controller'] == 'trusting')      # the need, in the quick mode already
+    # every configuration flew the same drones three ways (one placement, listed in each run's scenario)
+    cells = {}
+    for r in sims:
+        cells.setdefault((r['n_drones'], r['w_max_mps2'], r['noise'], r['seed']), set()).add(r['controller'])
+    assert all(c in ({'exact'}, {'robust', 'trusting', 'exact'}) for c in cells.values()), cells
+    waves = [r for r in rows if r['kind'] == 'wave']
+    assert {r['controller'] for r in waves} == {'robust', 'trusting'}
+    for r in waves:
+        hops, onset = json.loads(r['wave_hops']), json.loads(r['wave_onset_s'])
+        assert hops[0] == 0 and len(hops) == len(onset) == r['n_drones'] and r['wave_unperturbed_outcome']
+
+
+def test_disturbance_resumes_from_its_cache(disturbance, tmp_path):
+    out, _, files, first = disturbance
+    res = experiment('disturbance', '--quick', '--workers', '1', '--out', str(out))
+    assert res.returncode == 0, res.stderr
+    second = session(out)
+    same_core(first, second)
+    assert second['new_runs'] == 0 and snapshot(out) == files

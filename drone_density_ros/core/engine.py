@@ -179,7 +179,8 @@ def make_plant(scenario: Scenario):
     ``uncertainty:`` section declares any uncertainty.
     """
     if scenario.uncertainty.enabled:
-        return UncertainPlant(scenario.initial_state, scenario.v_max, scenario.u_max, scenario.dt, scenario.uncertainty)
+        return UncertainPlant(scenario.initial_state, scenario.v_max, scenario.u_max, scenario.dt, scenario.uncertainty,
+                              travel=scenario.goals - scenario.starts)
     return ExactPlant(scenario.initial_state, scenario.v_max, scenario.u_max, scenario.dt)
 
 
@@ -296,12 +297,20 @@ def uncertainty_record(eng: Engine, deviation: np.ndarray) -> dict:
     """
     from .uncertainty.robust import tube_for
 
-    sc, plant = eng.scenario, eng.plant
+    from .uncertainty.tube import estimate_error_bounds
+    from .uncertainty.wave import drone_arrivals
+
+    sc, plant, u = eng.scenario, eng.plant, eng.scenario.uncertainty
     try:
         tube = tube_for(sc).to_dict()
     except ValueError:
         tube = None
     applied, commanded = np.array(plant.applied), np.array(plant.commanded)
+    # how far from its goal a true drone may be when the run counts it arrived: the tube of the robust
+    # controller's nominal swarm, or the estimate error of the trusting one
+    slack = (tube or {}).get('z_p', 0.0) if u.robust else estimate_error_bounds(
+        u.accel_disturbance_max, u.position_noise_m, u.velocity_noise_mps, u.max_age_s(sc.dt))[0]
+    distances = goal_distances(np.array(plant.history)[:, :, :3], eng.goals)
     return {
         'robust': bool(sc.uncertainty.robust), 'tube': tube,
         'goal_tolerance_m': float(eng.run.goal_tolerance_m), 'rest_speed_mps': float(eng.run.rest_speed_mps),
@@ -310,6 +319,8 @@ def uncertainty_record(eng: Engine, deviation: np.ndarray) -> dict:
         'disturbance_max_mps2': float(np.linalg.norm(applied - commanded, axis=-1).max(initial=0.0)) if applied.size else 0.0,
         'deviation_max_m': float(deviation[0]), 'deviation_max_mps': float(deviation[1]),
         'tube_exceeded': int(eng.controller.counters.get('tube_exceeded', 0)),
+        'arrival_tolerance_m': float(sc.run.goal_tolerance_m + slack),
+        'drone_arrival_s': drone_arrivals(distances, sc.run.goal_tolerance_m + slack, sc.dt),
     }
 
 

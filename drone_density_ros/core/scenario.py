@@ -343,6 +343,9 @@ def scenario_from_dict(data: Any) -> Scenario:
     # a generated population is pulled inward by the clearance margin after placing, which can take up to twice it
     # from a pair: under a robust tube (centimetres, not millimetres) placing leaves room for that
     drones = _parse_drones(data['drones'], domain, margins, pull_room=tube is not None)
+    if uncertainty.disturbance == 'pulse' and uncertainty.pulse_drone >= len(drones):
+        raise ConfigError('uncertainty.pulse_drone', f'must name one of the {len(drones)} drones (0 to {len(drones) - 1}), '
+                                                     f'got {uncertainty.pulse_drone}')
     validate_drones(domain, drones, *margins([d.radius for d in drones]),
                     margins_from=None if tube is None else 'uncertainty: the robust tube, the nominal plan\'s margins and the '
                                                           'first estimate\'s error (core/uncertainty/robust.py)')

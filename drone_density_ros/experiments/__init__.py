@@ -5,7 +5,7 @@ disk), :mod:`.worker` (what a worker process runs), :mod:`.executor` (local proc
 Dask cluster behind one ``concurrent.futures`` interface), :mod:`.progress` (the progress
 bar), :mod:`.session` (options and one invocation), :mod:`.paper` (the printed numbers),
 :mod:`.aggregate`, :mod:`.report` and :mod:`.figures` (the report folder), and one module per experiment:
-:mod:`.tables`, :mod:`.horizon_sweep`, :mod:`.validation`, :mod:`.capacity`; :mod:`.controllers` names the
+:mod:`.tables`, :mod:`.horizon_sweep`, :mod:`.validation`, :mod:`.capacity`, :mod:`.disturbance`; :mod:`.controllers` names the
 controllers an experiment compares (the MPC alone, under the coordination layer).
 """
 
@@ -20,6 +20,7 @@ EXPERIMENTS = {
     'horizon-sweep': 'horizon_sweep',
     'validation': 'validation',
     'capacity': 'capacity',
+    'disturbance': 'disturbance',
 }
 """Experiment name (command line) -> module of this package."""
 

@@ -67,7 +67,8 @@ def parse_cell(text: str):
 
 TEXT_COLUMNS = frozenset({'key', 'experiment', 'domain', 'domain_type', 'config', 'controller', 'rule', 'outcome', 'error',
                           'code_version', 'quantity', 'source', 'printed', 'computed_text', 'coordination_reason',
-                          'unreachable_reason'})
+                          'unreachable_reason', 'uncertainty_drone_arrival_s', 'wave_hops', 'wave_onset_s',
+                          'wave_delay_s', 'wave_unperturbed_outcome', 'noise', 'generator'})
 """Columns always read back as text (hex keys such as ``12e4...`` would otherwise parse as numbers)."""
 
 

@@ -20,8 +20,9 @@ from typing import Any
 
 __all__ = ['RunSpec', 'KINDS', 'code_version', 'canonical_json', 'run_key', 'scenario_spec', 'spread_subset']
 
-KINDS = ('simulate', 'probe')
-"""``simulate``: a closed-loop run; ``probe``: only the drone generator (placeable or not)."""
+KINDS = ('simulate', 'probe', 'wave')
+"""``simulate``: a closed-loop run; ``probe``: only the drone generator (placeable or not); ``wave``: a run with one
+drone's pulse and the same without it (:func:`..core.uncertainty.wave.perturbation_response`)."""
 
 _CORE = Path(__file__).resolve().parents[1] / 'core'
 

@@ -16,6 +16,7 @@ stalled flights, planning wall time [s] and last reason.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 import traceback
@@ -36,9 +37,15 @@ RESULT_FIELDS = (
     'violations', 'accel_clamps', 'speed_clamps', 'final_goal_distance_max_m', 'conflict_degree_t0',
     'coordination_plans', 'coordination_failed_plans', 'coordination_stalls', 'coordination_plan_s',
     'coordination_reason', 'unreachable_reason', 'error',
+    'min_separation_margin_ct_m', 'min_clearance_margin_ct_m', 'airspace_violations',
+    'uncertainty_z_p', 'uncertainty_z_v', 'uncertainty_c_max', 'uncertainty_deviation_max_m',
+    'uncertainty_estimate_error_max_m', 'uncertainty_disturbance_max_mps2', 'uncertainty_tube_exceeded',
+    'uncertainty_drone_arrival_s', 'wave_hops', 'wave_onset_s', 'wave_delay_s', 'wave_unperturbed_outcome',
 )
 """Columns of a run result, in ``runs.csv`` order (``coordination_*``: the layer's account of the run,
-:func:`..core.engine.coordination_record`, empty without a layer)."""
+:func:`..core.engine.coordination_record`, empty without a layer; ``uncertainty_*``: under an ``uncertainty:``
+section, :func:`..core.engine.uncertainty_record`, lists as JSON text; ``wave_*``: a ``wave`` run's per-drone hops,
+onset and delay (JSON) and its unperturbed twin's outcome)."""
 
 
 def _clean(value):
@@ -81,19 +88,37 @@ def execute(spec: RunSpec) -> dict:
                     'error': str(exc)}
         if spec.kind == 'probe':
             return {'outcome': 'placeable', 'n_placed': sc.n, 'wall_time_s': time.perf_counter() - t0}
+        if spec.kind == 'wave':
+            return _wave(sc)
         return _simulate(sc)
     except Exception as exc:  # a crash of the core: reported, never cached
         last = traceback.format_exception_only(type(exc), exc)[-1].strip()
         return {'outcome': ERROR, 'wall_time_s': time.perf_counter() - t0, 'error': last}
 
 
-def _simulate(sc) -> dict:
+def _simulate(sc, result=None) -> dict:
     from ..core import bounds as B
     from ..core.engine import simulate
 
     degree = B.max_degree(B.conflict_graph(sc.starts, sc.goals, sc.radii, sc.v_max, sc.mpc.horizon, sc.dt))
-    summary = simulate(sc).summary()
+    summary = (result if result is not None else simulate(sc)).summary()
     summary.update({f'coordination_{k}': v for k, v in (summary.get('coordination') or {}).items()})
+    unc = summary.get('uncertainty') or {}
+    summary.update({f'uncertainty_{k}': v for k, v in (unc.get('tube') or {}).items()})
+    summary.update({f'uncertainty_{k}': v for k, v in unc.items() if k != 'tube'})
+    if 'uncertainty_drone_arrival_s' in summary:
+        summary['uncertainty_drone_arrival_s'] = json.dumps(summary['uncertainty_drone_arrival_s'])
     out = {k: _clean(summary.get(k)) for k in RESULT_FIELDS if k in summary}
     out.update(n_placed=sc.n, conflict_degree_t0=int(degree), error=None)
+    return out
+
+
+def _wave(sc) -> dict:
+    from ..core.uncertainty.wave import perturbation_response
+
+    r = perturbation_response(sc)
+    out = _simulate(sc, r['pulsed'])
+    out.update(wave_hops=json.dumps(r['hops']), wave_onset_s=json.dumps(r['onset_s']),
+               wave_delay_s=json.dumps(r['delay_s']), wave_unperturbed_outcome=r['unperturbed'].outcome,
+               wall_time_s=out.get('wall_time_s', 0.0) + r['unperturbed'].wall_time_s)
     return out

@@ -5,9 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ..config_checks import ConfigError, expect_bool, expect_int, expect_number, shown
+from ..config_checks import ConfigError, expect_bool, expect_choice, expect_int, expect_number, shown
 
-__all__ = ['UncertaintySettings', 'UNCERTAINTY_CHECKS']
+__all__ = ['UncertaintySettings', 'UNCERTAINTY_CHECKS', 'DISTURBANCES']
+
+DISTURBANCES = ('gusts', 'pulse', 'none')
 
 
 @dataclass(frozen=True)
@@ -25,6 +27,16 @@ class UncertaintySettings:
         ``gust_hold_s``, direction uniform on the sphere, magnitude uniform in [0, W].
     gust_hold_s : float
         How long one gust lasts [s], rounded up to whole control periods.
+    disturbance : str
+        What the simulated wind does within the bound W: ``gusts`` (default, above); ``pulse``: only drone
+        ``pulse_drone`` is hit, at full strength W against its direction of travel (start to goal) from
+        ``pulse_start_s`` for ``pulse_duration_s`` (whole periods): how one drone's perturbation spreads
+        through the swarm; ``none``: no wind at all, the bounds still declared (the robust controller's
+        margins without their use: the undisturbed reference of the same controller).
+    pulse_drone : int
+        The drone a ``pulse`` hits (index in scenario order).
+    pulse_start_s, pulse_duration_s : float
+        When the pulse begins and how long it lasts [s].
     position_noise_m, velocity_noise_mps : float
         E_p [m], E_v [m/s]: the odometry's position and velocity errors (uniform in the ball of that
         radius, independent per message).
@@ -60,6 +72,10 @@ class UncertaintySettings:
 
     accel_disturbance_max: float = 0.0
     gust_hold_s: float = 1.0
+    disturbance: str = 'gusts'
+    pulse_drone: int = 0
+    pulse_start_s: float = 1.0
+    pulse_duration_s: float = 1.0
     position_noise_m: float = 0.0
     velocity_noise_mps: float = 0.0
     odom_latency_max_s: float = 0.0
@@ -95,6 +111,10 @@ def _gains(value: Any, field: str):
 UNCERTAINTY_CHECKS = {
     'accel_disturbance_max': lambda v, f: expect_number(v, f, nonnegative=True, maximum=100.0),
     'gust_hold_s': lambda v, f: expect_number(v, f, positive=True, maximum=1e4),
+    'disturbance': lambda v, f: expect_choice(v, f, DISTURBANCES),
+    'pulse_drone': lambda v, f: expect_int(v, f, minimum=0),
+    'pulse_start_s': lambda v, f: expect_number(v, f, nonnegative=True, maximum=1e4),
+    'pulse_duration_s': lambda v, f: expect_number(v, f, positive=True, maximum=1e4),
     'position_noise_m': lambda v, f: expect_number(v, f, nonnegative=True, maximum=100.0),
     'velocity_noise_mps': lambda v, f: expect_number(v, f, nonnegative=True, maximum=100.0),
     'odom_latency_max_s': lambda v, f: expect_number(v, f, nonnegative=True, maximum=10.0),

@@ -8,7 +8,8 @@ order: the disturbance of drone i over period k is ``GustProcess.at(k)[i]``.
 - Disturbance (:class:`GustProcess`): piecewise-constant gusts; gust g covers the periods
   [g n, (g + 1) n) with n = ceil(gust_hold_s / dt); per drone a direction uniform on the sphere and a
   magnitude uniform in [0, W]. Held over whole periods, so a drone's motion stays a parabola per
-  period and the continuous-time checks stay exact.
+  period and the continuous-time checks stay exact. ``disturbance: pulse``: W on one drone against its
+  direction of travel over whole periods; ``none``: no wind.
 - Odometry (:class:`OdometryProcess`): at tick k each drone's newest message describes its true
   state at k dt - a, a uniform in [0, L_o + L_c] (drawn in integer nanoseconds), with errors uniform
   in the balls of radius E_p and E_v; with probability ``drop_fraction`` the message is lost (at most
@@ -41,16 +42,29 @@ def uniform_in_ball(rng: np.random.Generator, n: int, radius: float) -> np.ndarr
 
 
 class GustProcess:
-    """Piecewise-constant gusts: the disturbance of every drone over a control period [m/s^2; world]."""
+    """The wind of ``settings.disturbance``: the disturbance of every drone over a control period [m/s^2; world].
 
-    def __init__(self, settings: UncertaintySettings, n: int, dt: float):
+    ``travel`` (N, 3): each drone's goal minus its start (the ``pulse`` pushes against it).
+    """
+
+    def __init__(self, settings: UncertaintySettings, n: int, dt: float, travel: np.ndarray | None = None):
         self.w_max = float(settings.accel_disturbance_max)
         self.seed, self.n = int(settings.seed), int(n)
+        self.kind = settings.disturbance
         self.hold_periods = max(1, math.ceil(settings.gust_hold_s / dt - 1e-9))
+        self.pulse = np.zeros((self.n, 3))
+        if self.kind == 'pulse' and settings.pulse_drone < self.n:
+            d = np.zeros(3) if travel is None else np.asarray(travel, float)[settings.pulse_drone]
+            norm = float(np.linalg.norm(d))
+            self.pulse[settings.pulse_drone] = -self.w_max * d / norm if norm > 0 else 0.0
+        self.pulse_periods = (round(settings.pulse_start_s / dt),
+                              round(settings.pulse_start_s / dt) + max(1, math.ceil(settings.pulse_duration_s / dt - 1e-9)))
 
     def at(self, k: int) -> np.ndarray:
         """(N, 3): the disturbances over period k (||w|| <= W)."""
-        if self.w_max <= 0:
+        if self.kind == 'pulse':
+            return self.pulse.copy() if self.pulse_periods[0] <= k < self.pulse_periods[1] else np.zeros((self.n, 3))
+        if self.w_max <= 0 or self.kind == 'none':
             return np.zeros((self.n, 3))
         rng = np.random.default_rng([self.seed, _GUST, int(k) // self.hold_periods])
         d = rng.standard_normal((self.n, 3))
@@ -88,17 +102,19 @@ class OdometryProcess:
 class UncertainPlant:
     """The plant of :class:`..engine.Engine` under an ``uncertainty:`` section: true states, gusts, estimates.
 
-    The same interface as :class:`..engine.ExactPlant`: ``state`` (the true (N, 6) state), ``observe()``
+    ``travel`` (N, 3): goals minus starts (for ``disturbance: pulse``). The same interface as
+    :class:`..engine.ExactPlant`: ``state`` (the true (N, 6) state), ``observe()``
     (what the controller is given), ``step(u)`` (one period), ``applied`` (the accelerations the drones
     had over every period, input plus disturbance: what the continuous-time checks integrate).
     """
 
-    def __init__(self, state: np.ndarray, v_max: float, u_max: float, dt: float, settings: UncertaintySettings):
+    def __init__(self, state: np.ndarray, v_max: float, u_max: float, dt: float, settings: UncertaintySettings,
+                 travel: np.ndarray | None = None):
         self.plant = DoubleIntegrator(v_max, u_max, dt)
         self.settings, self.dt = settings, float(dt)
         self.dt_ns = seconds_to_ns(dt)
         n = len(state)
-        self.gusts = GustProcess(settings, n, dt)
+        self.gusts = GustProcess(settings, n, dt, travel)
         self.odometry = OdometryProcess(settings, n, dt)
         self.state = np.array(state, dtype=float)
         self.k = 0
