@@ -20,7 +20,6 @@ import pytest
 from drone_density_ros.core.config_checks import ConfigError
 from drone_density_ros.core.engine import simulate
 from drone_density_ros.core.scenario import scenario_from_dict
-from drone_density_ros.core.uncertainty.robust import tube_for
 from drone_density_ros.core.uncertainty.settings import UncertaintySettings
 from drone_density_ros.core.uncertainty.tube import tube_bounds
 from drone_density_ros.core.uncertainty.world import GustProcess, UncertainPlant

@@ -1,4 +1,4 @@
-"""Experiment ``disturbance``: the closed loop under wind and imperfect odometry, robust and not (issue 18, the paper's Section 6).
+"""Experiment ``disturbance``: the closed loop under wind and imperfect odometry, robust and not (Section 6 of the paper).
 
 For two families -- the [0,5]^3 example (r = 1 m, antipodal swaps, the paper's jam) and [0,8]^3 with r = 1 m
 (random starts and goals, sparse to dense) -- at disturbance bounds W in :data:`LEVELS` and two odometry levels
@@ -69,9 +69,10 @@ COLUMNS = PARAM_COLUMNS + tuple(c for c in RESULT_FIELDS if c not in PARAM_COLUM
 
 
 def _scenarios(family: str, n: int, w: float, noise: str, seed: int, pulse: bool = False) -> dict:
-    """controller -> the YAML-form scenario of one configuration, the same drones in each (module docstring):
+    """Controller -> the YAML-form scenario of one configuration, the same drones in each (module docstring):
     generated for the robust controller's tube, then listed; left to the generator when they cannot be placed
-    (the runs are then ``not_placeable`` with the loader's reason)."""
+    (the runs are then ``not_placeable`` with the loader's reason).
+    """
     from ..core.config_checks import ConfigError
     from ..core.scenario import scenario_from_dict
 

@@ -33,7 +33,8 @@ ONSET_M = 0.01
 
 def drone_arrivals(goal_distance_m: np.ndarray, tolerance_m: float, dt: float) -> list:
     """Per drone the time [s] from which its distance to the goal (``goal_distance_m`` (T+1, N), one row per
-    tick) stays within ``tolerance_m`` to the end of the run; None for a drone outside at the end."""
+    tick) stays within ``tolerance_m`` to the end of the run; None for a drone outside at the end.
+    """
     d = np.asarray(goal_distance_m, float)
     out = []
     for j in range(d.shape[1]):
@@ -66,7 +67,8 @@ def hop_distances(scenario, source: int) -> list:
 def perturbation_response(scenario, onset_m: float = ONSET_M) -> dict:
     """The pulsed and the unperturbed run of ``scenario`` (its ``uncertainty.disturbance`` must be ``pulse``) and
     the wave per drone (module docstring): ``{'pulsed': RunResult, 'unperturbed': RunResult, 'hops', 'onset_s',
-    'delay_s'}``."""
+    'delay_s'}``.
+    """
     from ..engine import simulate
 
     u = scenario.uncertainty
