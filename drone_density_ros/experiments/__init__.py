@@ -5,8 +5,8 @@ disk), :mod:`.worker` (what a worker process runs), :mod:`.executor` (local proc
 Dask cluster behind one ``concurrent.futures`` interface), :mod:`.progress` (the progress
 bar), :mod:`.session` (options and one invocation), :mod:`.paper` (the printed numbers),
 :mod:`.aggregate`, :mod:`.report` and :mod:`.figures` (the report folder), and one module per experiment:
-:mod:`.tables`, :mod:`.horizon_sweep`, :mod:`.validation`, :mod:`.capacity`, :mod:`.disturbance`; :mod:`.controllers` names the
-controllers an experiment compares (the MPC alone, under the coordination layer).
+:mod:`.tables`, :mod:`.horizon_sweep`, :mod:`.validation`, :mod:`.capacity`, :mod:`.disturbance`,
+:mod:`.robustness`; :mod:`.controllers` names the controllers an experiment compares (the MPC alone, under the coordination layer).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ EXPERIMENTS = {
     'validation': 'validation',
     'capacity': 'capacity',
     'disturbance': 'disturbance',
+    'robustness': 'robustness',
 }
 """Experiment name (command line) -> module of this package."""
 
