@@ -71,7 +71,8 @@ def make_specs(quick: bool, count: int | None = None) -> list[RunSpec]:
 
 def run(options: ExperimentOptions) -> Path:
     """Run (or resume) the runs and write the report folder (``--seeds K``: K indices instead of 1000, at most
-    100; ``--limit K``: K indices spread over the plan, each with both controllers)."""
+    100; ``--limit K``: K indices spread over the plan, each with both controllers).
+    """
     specs = make_specs(options.quick, options.seeds)
     chosen = set(spread_subset(sorted({s.params['index'] for s in specs}), options.limit))
     todo = [s for s in specs if s.params['index'] in chosen]
