@@ -70,7 +70,19 @@ def format_summary(s: dict) -> str:
         f"fallbacks {s['fallbacks']} {s['fallback_kinds'] or ''}; statuses {s['statuses']}",
         f"trajectory  mean pairwise {s['mean_pairwise_distance_m']:.3f} m, mean step {s['mean_step_distance_m']:.4f} m, "
         f"jerk integral {s['jerk_integral_m2ps5']:.1f} m^2/s^5",
+        *([_uncertainty_line(s['uncertainty'])] if s.get('uncertainty') else []),
     ])
+
+
+def _uncertainty_line(u: dict) -> str:
+    """The uncertainty block of a summary (:func:`..core.engine.uncertainty_record`) in one line."""
+    t = u.get('tube') or {}
+    tube = (f"tube {t['z_p']:.4f} m / {t['z_v']:.4f} m/s, correction <= {t['c_max']:.3f} m/s^2 (k_p {t['k_p']:.3g}, "
+            f"k_v {t['k_v']:.3g})" if t else 'no tube')
+    return (f"uncertainty {'robust' if u['robust'] else 'trusting the estimates (robust: false)'}: {tube}; occurred: "
+            f"disturbance <= {u['disturbance_max_mps2']:.3f} m/s^2, estimate error <= {u['estimate_error_max_m']:.4f} m / "
+            f"{u['estimate_error_max_mps']:.4f} m/s, deviation from the nominal <= {u['deviation_max_m']:.4f} m; "
+            f"{u['tube_exceeded']} ticks beyond the bounds")
 
 
 @cli_main

@@ -29,7 +29,8 @@ from ..dynamics import DoubleIntegrator, clamp_norm, step
 from ..prediction import NS_PER_S, propagate, seconds_to_ns
 from .settings import UncertaintySettings
 
-__all__ = ['GustProcess', 'OdometryProcess', 'UncertainPlant', 'uniform_in_ball']
+__all__ = ['GustProcess', 'OdometryProcess', 'OdometryChannel', 'UncertainPlant', 'disturbed_step', 'state_at',
+           'uniform_in_ball']
 
 _GUST, _NOISE, _AGE, _DROP = 1, 2, 3, 4
 
@@ -99,6 +100,59 @@ class OdometryProcess:
         return np.random.default_rng([self.seed, _DROP, int(k)]).random(self.n) < self.settings.drop_fraction
 
 
+def disturbed_step(plant: DoubleIntegrator, state: np.ndarray, u: np.ndarray, w: np.ndarray):
+    """One period of drones under wind: the commanded inputs ``u`` [m/s^2] clamped to u_max (the actuators' limit),
+    the disturbance ``w`` added (the wind is not clamped), integrated exactly over ``plant.dt``, the speed clamped to
+    v_max. Returns ``(next_state, commanded, total acceleration, accel_clamped, speed_clamped)``; any leading shape."""
+    commanded, u_over = clamp_norm(u, plant.u_max * (1.0 + 1e-9))
+    total = commanded + w
+    nxt = step(state, total, plant.dt)
+    v, v_over = clamp_norm(nxt[..., 3:], plant.v_max * (1.0 + 1e-9))
+    nxt[..., 3:] = v
+    return nxt, commanded, total, u_over, v_over
+
+
+def state_at(history: list, applied: list, t_ns: int, dt_ns: int) -> np.ndarray:
+    """The true state at ROS time ``t_ns`` [ns] from the states at the ticks (``history``, one per period start) and
+    the accelerations applied over each period (``applied``): exact, the acceleration is constant over a period
+    (at rest at the start before 0)."""
+    if t_ns <= 0:
+        return np.array(history[0], dtype=float)
+    k = min(t_ns // dt_ns, len(history) - 1)
+    if k >= len(applied):
+        return np.array(history[k], dtype=float)
+    return step(history[k], applied[k], (t_ns - k * dt_ns) / NS_PER_S)
+
+
+class OdometryChannel:
+    """One drone's odometry as the controller sees it: the newest message kept, lost ones counted (module docstring)."""
+
+    def __init__(self, max_consecutive_drops: int):
+        self.max_drops = int(max_consecutive_drops)
+        self.message = None                           # (stamp [ns], measured state (6,))
+        self.streak = 0
+
+    def estimate(self, t_ns: int, dt_ns: int, dropped: bool, age_ns: int, noise_p: np.ndarray, noise_v: np.ndarray,
+                 true_at, command_at, u_max: float) -> np.ndarray:
+        """The estimate (6,) at the tick ``t_ns`` [ns]: the new message (the true state ``true_at(stamp)`` at
+        ``t_ns - age_ns`` with the errors added) unless it is lost (``dropped``, at most ``max_consecutive_drops`` in a
+        row), then the newest message propagated to the tick with the input ``command_at(j)`` commanded over each
+        period j since (:func:`..prediction.propagate`)."""
+        if dropped and self.message is not None and self.streak < self.max_drops:
+            self.streak += 1
+        else:
+            self.streak = 0
+            stamp = t_ns - int(age_ns)
+            true = true_at(stamp)
+            self.message = (stamp, np.concatenate([true[:3] + noise_p, true[3:] + noise_v]))
+        stamp, measured = self.message
+        if stamp >= t_ns:
+            return measured.copy()
+        schedule = [(j * dt_ns, np.asarray(command_at(j), float)[None, :], dt_ns)
+                    for j in range(max(0, stamp // dt_ns), t_ns // dt_ns)]
+        return propagate(measured, stamp, t_ns, schedule, dt_ns, u_max)
+
+
 class UncertainPlant:
     """The plant of :class:`..engine.Engine` under an ``uncertainty:`` section: true states, gusts, estimates.
 
@@ -121,42 +175,23 @@ class UncertainPlant:
         self.history = [self.state.copy()]          # true states at the ticks
         self.applied: list[np.ndarray] = []          # input + disturbance per period
         self.commanded: list[np.ndarray] = []        # the inputs the drones were commanded (clamped)
-        self.message = [None] * n                    # per drone: (stamp [ns], measured state (6,))
-        self.drop_streak = np.zeros(n, dtype=int)
+        self.channels = [OdometryChannel(settings.max_consecutive_drops) for _ in range(n)]
         self.estimate_error = np.zeros((0, n, 2))   # per tick: ||p_hat - p||, ||v_hat - v||
 
     def true_state_at(self, t_ns: int) -> np.ndarray:
-        """(N, 6): the true states at ROS time ``t_ns`` [ns] (at rest at the starts before 0)."""
-        if t_ns <= 0:
-            return self.history[0].copy()
-        k = min(t_ns // self.dt_ns, len(self.history) - 1)
-        s = (t_ns - k * self.dt_ns) / NS_PER_S
-        if k >= len(self.applied):
-            return self.history[k].copy()
-        return step(self.history[k], self.applied[k], s)
+        """(N, 6): the true states at ROS time ``t_ns`` [ns] (:func:`state_at`)."""
+        return state_at(self.history, self.applied, t_ns, self.dt_ns)
 
     def observe(self) -> np.ndarray:
-        """(N, 6): the estimate of every drone's state at the tick (module docstring)."""
+        """(N, 6): the estimate of every drone's state at the tick (:class:`OdometryChannel`)."""
         t_ns = self.k * self.dt_ns
-        dropped = self.odometry.dropped(self.k)
-        age = self.odometry.age_ns(self.k)
+        dropped, age = self.odometry.dropped(self.k), self.odometry.age_ns(self.k)
         noise_p, noise_v = self.odometry.noise(self.k)
         out = np.empty_like(self.state)
-        for i in range(len(self.state)):
-            lose = bool(dropped[i]) and self.message[i] is not None \
-                and self.drop_streak[i] < self.settings.max_consecutive_drops
-            if lose:
-                self.drop_streak[i] += 1
-            else:
-                self.drop_streak[i] = 0
-                stamp = t_ns - int(age[i])
-                true = self.true_state_at(stamp)[i]
-                self.message[i] = (stamp, np.concatenate([true[:3] + noise_p[i], true[3:] + noise_v[i]]))
-            stamp, measured = self.message[i]
-            schedule = [(j * self.dt_ns, self.commanded[j][i][None, :], self.dt_ns)
-                        for j in range(max(0, stamp // self.dt_ns), self.k)]
-            out[i] = measured if stamp >= t_ns else propagate(measured, stamp, t_ns, schedule, self.dt_ns,
-                                                              self.plant.u_max)
+        for i, channel in enumerate(self.channels):
+            out[i] = channel.estimate(t_ns, self.dt_ns, bool(dropped[i]), int(age[i]), noise_p[i], noise_v[i],
+                                      lambda stamp, i=i: self.true_state_at(stamp)[i],
+                                      lambda j, i=i: self.commanded[j][i], self.plant.u_max)
         err = np.stack([np.linalg.norm(out[:, :3] - self.state[:, :3], axis=1),
                         np.linalg.norm(out[:, 3:] - self.state[:, 3:], axis=1)], axis=1)
         self.estimate_error = np.concatenate([self.estimate_error, err[None]])
@@ -164,11 +199,7 @@ class UncertainPlant:
 
     def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Apply inputs (N, 3) [m/s^2] plus the period's gusts; returns the clamp flags (accel, speed)."""
-        commanded, u_over = clamp_norm(u, self.plant.u_max * (1.0 + 1e-9))
-        total = commanded + self.gusts.at(self.k)
-        nxt = step(self.state, total, self.dt)
-        v, v_over = clamp_norm(nxt[:, 3:], self.plant.v_max * (1.0 + 1e-9))
-        nxt[:, 3:] = v
+        nxt, commanded, total, u_over, v_over = disturbed_step(self.plant, self.state, u, self.gusts.at(self.k))
         self.commanded.append(commanded)
         self.applied.append(total)
         self.state = nxt
