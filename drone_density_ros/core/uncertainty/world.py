@@ -103,7 +103,8 @@ class OdometryProcess:
 def disturbed_step(plant: DoubleIntegrator, state: np.ndarray, u: np.ndarray, w: np.ndarray):
     """One period of drones under wind: the commanded inputs ``u`` [m/s^2] clamped to u_max (the actuators' limit),
     the disturbance ``w`` added (the wind is not clamped), integrated exactly over ``plant.dt``, the speed clamped to
-    v_max. Returns ``(next_state, commanded, total acceleration, accel_clamped, speed_clamped)``; any leading shape."""
+    v_max. Returns ``(next_state, commanded, total acceleration, accel_clamped, speed_clamped)``; any leading shape.
+    """
     commanded, u_over = clamp_norm(u, plant.u_max * (1.0 + 1e-9))
     total = commanded + w
     nxt = step(state, total, plant.dt)
@@ -115,7 +116,8 @@ def disturbed_step(plant: DoubleIntegrator, state: np.ndarray, u: np.ndarray, w:
 def state_at(history: list, applied: list, t_ns: int, dt_ns: int) -> np.ndarray:
     """The true state at ROS time ``t_ns`` [ns] from the states at the ticks (``history``, one per period start) and
     the accelerations applied over each period (``applied``): exact, the acceleration is constant over a period
-    (at rest at the start before 0)."""
+    (at rest at the start before 0).
+    """
     if t_ns <= 0:
         return np.array(history[0], dtype=float)
     k = min(t_ns // dt_ns, len(history) - 1)
@@ -137,7 +139,8 @@ class OdometryChannel:
         """The estimate (6,) at the tick ``t_ns`` [ns]: the new message (the true state ``true_at(stamp)`` at
         ``t_ns - age_ns`` with the errors added) unless it is lost (``dropped``, at most ``max_consecutive_drops`` in a
         row), then the newest message propagated to the tick with the input ``command_at(j)`` commanded over each
-        period j since (:func:`..prediction.propagate`)."""
+        period j since (:func:`..prediction.propagate`).
+        """
         if dropped and self.message is not None and self.streak < self.max_drops:
             self.streak += 1
         else:
