@@ -12,10 +12,15 @@
 from __future__ import annotations
 
 import dataclasses
+import json
+import subprocess
 import time
 
 import numpy as np
 import pytest
+import yaml
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
 
 from drone_density_ros.core.config_checks import ConfigError
 from drone_density_ros.core.engine import simulate
@@ -25,6 +30,7 @@ from drone_density_ros.core.uncertainty.tube import tube_bounds
 from drone_density_ros.core.uncertainty.world import GustProcess, UncertainPlant
 
 import independent_ct_check as ict
+from rostest_util import exe, isolated_env
 
 BOUNDS = {'accel_disturbance_max': 0.5, 'position_noise_m': 0.02, 'velocity_noise_mps': 0.05,
           'odom_latency_max_s': 0.05, 'command_latency_max_s': 0.05}
@@ -258,3 +264,63 @@ def test_disturbances_above_the_declared_bound_are_reported():
     plant = UncertainPlant(sc.initial_state, sc.v_max, sc.u_max, sc.dt, stronger)
     res = simulate(sc, plant=plant)
     assert res.summary()['uncertainty']['tube_exceeded'] > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# The ROS graph in lock-step under the same model: still the engine
+
+
+def test_the_lockstep_graph_under_wind_and_noisy_lost_odometry_equals_the_engine(tmp_path):
+    """drone_sim applies the engine's gusts and odometry model from the same seed: the true states (recorded on
+    ``ground_truth``, read back with rosbags, an independent reader) are the engine's, and what ``odom`` says differs
+    from them by exactly the engine's estimate errors."""
+    spec = {'name': 'wind_graph', 'domain': {'type': 'cube', 'side': 6.0}, 'v_max': 2.5, 'u_max': 3.0,
+            'drones': {'count': 3, 'radius': 0.5, 'generator': 'random', 'seed': 2}, 'run': {'time_limit_s': 30.0},
+            'uncertainty': {**BOUNDS, 'drop_fraction': 0.2, 'max_consecutive_drops': 1, 'seed': 4}}
+    path = tmp_path / 'wind.yaml'
+    path.write_text(yaml.safe_dump(spec))
+    out = tmp_path / 'run'
+    res = subprocess.run([exe('swarm'), str(path), '--clock', 'lockstep', '--out', str(out)], env=isolated_env(),
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    sc = scenario_from_dict(spec)
+    engine = simulate(sc)
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['outcome'] == engine.outcome == 'reached' and summary['steps'] == len(engine.inputs)
+    traj = np.load(out / 'trajectory.npz')
+    assert np.abs(traj['states'] - engine.states).max() <= 1e-9 and np.abs(traj['inputs'] - engine.inputs).max() <= 1e-9
+    store = get_typestore(Stores.ROS2_JAZZY)
+    seen = {}
+    with Reader(out / 'bag') as reader:
+        for conn, _, raw in reader.messages():
+            if conn.topic.endswith(('/odom', '/ground_truth')):
+                m = store.deserialize_cdr(raw, conn.msgtype)
+                t = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                p, v = m.pose.pose.position, m.twist.twist.linear
+                seen[(conn.topic, t)] = np.array([p.x, p.y, p.z, v.x, v.y, v.z])
+    dt_ns = round(sc.dt * 1e9)
+    errors = []
+    for k in range(len(engine.inputs)):
+        for i in range(sc.n):
+            truth, says = seen[(f'/drone_{i}/ground_truth', k * dt_ns)], seen[(f'/drone_{i}/odom', k * dt_ns)]
+            assert np.abs(truth - engine.states[k, i]).max() <= 1e-9
+            errors.append([np.linalg.norm(says[:3] - truth[:3]), np.linalg.norm(says[3:] - truth[3:])])
+    errors = np.array(errors).reshape(len(engine.inputs), sc.n, 2)
+    plant_errors = engine_errors(sc)
+    assert np.abs(errors - plant_errors[:len(errors)]).max() <= 1e-9 and errors[:, :, 0].max() > 0.005
+    # analyze reads the true states from the bag (ground_truth), not what the odometry says
+    res = subprocess.run([exe('analyze'), str(out / 'bag'), '--out', str(tmp_path / 'an')], env=isolated_env(),
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    metrics = json.loads((tmp_path / 'an' / 'metrics.json').read_text())
+    assert metrics['min_separation_margin_ct_m'] == pytest.approx(engine.summary()['min_separation_margin_ct_m'], abs=1e-9)
+
+
+def engine_errors(sc):
+    """The engine plant's estimate errors per tick and drone (||p_hat - p||, ||v_hat - v||)."""
+    from drone_density_ros.core.engine import Engine
+
+    eng = Engine(sc)
+    while eng.outcome() is None:
+        eng.plant_step(eng.control().u0)
+    return eng.plant.estimate_error

@@ -5,7 +5,9 @@ Topics read (the graph of :mod:`drone_density_ros.nodes`; everything else is onl
 ==============================  ==================================  ===========================================
 topic                           type                                kept as
 ==============================  ==================================  ===========================================
-``/drone_<i>/odom``             nav_msgs/msg/Odometry               :class:`OdomSeries` (header stamps, deduplicated)
+``/drone_<i>/odom``             nav_msgs/msg/Odometry               :class:`OdomSeries` (header stamps, deduplicated);
+                                                                    ``/drone_<i>/ground_truth`` instead where the
+                                                                    bag has it (uncertainty: the true states)
 ``/drone_<i>/goal``             geometry_msgs/msg/PoseStamped       :class:`GoalSeries`
 ``/drone_<i>/plan``             nav_msgs/msg/Path                   :class:`PlanSeries` (H+1 predicted positions)
 ``/coordinator/stats``          std_msgs/msg/String (JSON)          list of dicts, plus ``log_time_s``
@@ -43,8 +45,8 @@ __all__ = ['OdomSeries', 'GoalSeries', 'PlanSeries', 'Series', 'DiagnosticRecord
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
 TRUNCATED_ADVICE = 'the bag is truncated (recorder killed or disk full); repair it with: bag_check BAG --recover NEW_FOLDER'
 
-_DRONE_TOPIC = re.compile(r'^/drone_(\d+)/(odom|goal|plan)$')
-_TYPES = {'odom': ODOM_TYPE, 'goal': 'geometry_msgs/msg/PoseStamped', 'plan': 'nav_msgs/msg/Path'}
+_DRONE_TOPIC = re.compile(r'^/drone_(\d+)/(odom|ground_truth|goal|plan)$')
+_TYPES = {'odom': ODOM_TYPE, 'ground_truth': ODOM_TYPE, 'goal': 'geometry_msgs/msg/PoseStamped', 'plan': 'nav_msgs/msg/Path'}
 _FLOAT = 'std_msgs/msg/Float64'
 _STRING = 'std_msgs/msg/String'
 _SPHERE = 2
@@ -232,12 +234,21 @@ class BagData:
 
 
 def _wanted_topics(types: dict[str, str]) -> dict[str, str]:
-    """The topics load_bag decodes, with the role of each."""
+    """The topics load_bag decodes, with the role of each. A bag with ``/drone_<i>/ground_truth`` (a run under an
+    ``uncertainty:`` section, where ``odom`` is what the odometry says) is read from those: the true states.
+    """
     out = {}
+    truth = any(_DRONE_TOPIC.match(t) and _DRONE_TOPIC.match(t).group(2) == 'ground_truth' and ty == ODOM_TYPE
+                for t, ty in types.items())
     for topic, type_name in types.items():
         m = _DRONE_TOPIC.match(topic)
         if m and type_name == _TYPES[m.group(2)]:
-            out[topic] = m.group(2)
+            kind = m.group(2)
+            if kind in ('odom', 'ground_truth'):
+                if (kind == 'ground_truth') == truth:
+                    out[topic] = 'odom'
+            else:
+                out[topic] = kind
         elif topic == '/coordinator/stats' and type_name == _STRING:
             out[topic] = 'stats'
         elif topic == '/coordinator/solve_time_ms' and type_name == _FLOAT:

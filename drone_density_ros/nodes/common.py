@@ -25,8 +25,8 @@ from ..core.timing import s_to_ns
 from ..io.odom_cdr import OdomCodecError, decode_odom
 
 __all__ = [
-    'GraphNode', 'WORLD_FRAME', 'ODOM', 'CMD_ACCEL', 'CMD_PLAN', 'GOAL', 'PLAN', 'STATS_TOPIC', 'TICK_TOPIC', 'MISSING_TOPIC',
-    'INTERMEDIATE_GOALS_TOPIC',
+    'GraphNode', 'WORLD_FRAME', 'ODOM', 'GROUND_TRUTH', 'ground_truth_topic', 'state_topic', 'CMD_ACCEL', 'CMD_PLAN',
+    'GOAL', 'PLAN', 'STATS_TOPIC', 'TICK_TOPIC', 'MISSING_TOPIC', 'INTERMEDIATE_GOALS_TOPIC',
     'SUMMARY_TOPIC', 'OUTCOME_TOPIC', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic',
     'base_frame',
     'RELIABLE', 'ODOM_LATEST', 'RELIABLE_DEEP',
@@ -79,6 +79,7 @@ CLOCK_SUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Re
 # drone ``i`` in ``/drone_<i>``) they resolve to ``/drone_<i>/odom``, ``/coordinator/stats``, ... Only the
 # ROS-wide topics are absolute: ``/clock``, ``/tf``, ``/diagnostics``.
 ODOM = 'odom'
+GROUND_TRUTH = 'ground_truth'
 """A drone's odometry, nav_msgs/Odometry (in its namespace)."""
 CMD_ACCEL = 'cmd_accel'
 """A drone's acceleration command, geometry_msgs/AccelStamped (in its namespace)."""
@@ -111,6 +112,20 @@ def drone_ns(i: int) -> str:
 def odom_topic(i: int) -> str:
     """``drone_<i>/odom`` (nav_msgs/Odometry), relative: ``/drone_<i>/odom`` in the root namespace."""
     return f'{drone_ns(i)}/{ODOM}'
+
+
+def ground_truth_topic(i: int) -> str:
+    """``drone_<i>/ground_truth`` (nav_msgs/Odometry): a simulated drone's true state under an ``uncertainty:``
+    section, where ``odom`` carries what its odometry says (noisy, late, lost: :mod:`..core.uncertainty.world`).
+    """
+    return f'{drone_ns(i)}/{GROUND_TRUTH}'
+
+
+def state_topic(i: int, scenario) -> str:
+    """The topic the separation and the outcome are judged on: drone i's true state, which is its odometry unless
+    the scenario declares uncertainty (then :func:`ground_truth_topic`).
+    """
+    return ground_truth_topic(i) if scenario is not None and scenario.uncertainty.enabled else odom_topic(i)
 
 
 def cmd_topic(i: int) -> str:
@@ -252,9 +267,9 @@ def report_ns(report: dict, *names: str) -> int:
     return 0
 
 
-def subscribe_odom(node, i: int, callback, qos):
-    """Subscribe drone i's odometry (``drone_<i>/odom``, resolved in the node's namespace and remapped) as
-    serialized messages: ``callback(i, stamp_ns, state)``, the stamp in integer nanoseconds.
+def subscribe_odom(node, i: int, callback, qos, topic: str | None = None):
+    """Subscribe drone i's odometry (``drone_<i>/odom``, or ``topic``, resolved in the node's namespace and remapped)
+    as serialized messages: ``callback(i, stamp_ns, state)``, the stamp in integer nanoseconds.
 
     The state is (position, linear velocity) [m, m/s; world]: the twist is the world-frame
     velocity (the body frame is kept aligned with ``world``, orientation identity). Read
@@ -262,7 +277,8 @@ def subscribe_odom(node, i: int, callback, qos):
     message). A message that is not Odometry, or not in the ``world`` frame, is dropped with
     a throttled error naming the topic.
     """
-    topic = node.resolve_topic_name(odom_topic(i))            # for the messages: the name it resolves to
+    relative = topic or odom_topic(i)
+    topic = node.resolve_topic_name(relative)                 # for the messages: the name it resolves to
 
     def on_raw(buf):
         try:
@@ -276,7 +292,7 @@ def subscribe_odom(node, i: int, callback, qos):
             return
         callback(i, t_ns, x)
 
-    return node.create_subscription(Odometry, odom_topic(i), on_raw, qos, raw=True)
+    return node.create_subscription(Odometry, relative, on_raw, qos, raw=True)
 
 
 def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):

@@ -563,6 +563,8 @@ class Coordinator(GraphNode):
                                            else None),
                  'overloaded': overloaded,
                  'coordination': res.coordination,       # the layer's mode, plan clock, goals (None without one)
+                 # the robust controller's nominal swarm after this tick, which the run is judged on (else None)
+                 'judged_states': getattr(self.controller, 'judged_states', None),
                  'u0': res.u0}
         self.stats_pub.publish(String(data=json.dumps(stats, default=json_default)))
         if res.coordination is not None:

@@ -32,6 +32,13 @@ Two stepping modes:
   resulting state stamped t + dt, which lets the clock advance. Bit-for-bit the
   headless engine's plant step.
 
+Under the scenario's ``uncertainty:`` section (:mod:`..core.uncertainty.world`) the drone flies in the
+same wind as the headless engine's plant (gust of drone ``drone_id`` over each control period, from the
+same seed) and publishes on ``odom`` what its odometry says, on ``ground_truth`` its true state. In
+lock-step ``odom`` is the engine's estimate exactly (noise, age and loss drawn by tick, the newest message
+propagated to the tick with the inputs it was commanded), so the graph still equals the engine; in real
+time the odometry is the true state at its stamp plus the noise (its age and loss are the network's).
+
 Times are integer nanoseconds of ROS time (the state's time, the physics grid, the command queue,
 timeouts, lock-step matching: exact equality): the parameters in seconds are converted once, here,
 and a ``physics_dt`` that does not divide ``control_dt`` in whole nanoseconds is refused (commands
@@ -54,8 +61,9 @@ from ..core.prediction import NS_PER_S, brake_straight, command_in_force
 from ..core.scenario import load_scenario
 from ..core.setpoint import SetpointReceiver
 from ..core.timing import ns_to_s, s_to_ns
+from ..core.uncertainty.world import GustProcess, OdometryChannel, OdometryProcess, disturbed_step, state_at
 from ..io.odom_cdr import OdomEncoder
-from .common import (CLOCK_SUB, CMD_ACCEL, CMD_PLAN, HISTORY_PUB, ODOM, RELIABLE, WORLD_FRAME, GraphNode, Param,
+from .common import (CLOCK_SUB, CMD_ACCEL, CMD_PLAN, GROUND_TRUTH, HISTORY_PUB, ODOM, RELIABLE, WORLD_FRAME, GraphNode, Param,
                      ParameterError, base_frame, declare_parameters, heard, input_plan_from_msg, ns_to_stamp, run_node,
                      stamp_to_ns, warn_without_clock)
 
@@ -98,6 +106,7 @@ class DroneSim(GraphNode):
         self.i = int(p['drone_id'])
         start = np.asarray(p['start'], float)
         v_max, u_max, radius = p['v_max'], p['u_max'], p['radius']
+        sc = None
         if p['scenario']:
             sc = load_scenario(p['scenario'])
             if self.i >= sc.n:
@@ -147,10 +156,51 @@ class DroneSim(GraphNode):
         self.create_timer(1.0, self.publish_diagnostics)
         warn_without_clock(self, self.diag_pub, f'drone_{self.i}/clock')
         self.odom_encoder = OdomEncoder(WORLD_FRAME, self.child)
+        self.world = None
+        if sc is not None and sc.uncertainty.enabled:
+            self._start_world(sc)
         t0 = self.now_ns()
         self._publish(self._on_physics_grid(t0) if not self.lockstep else t0)
         self.get_logger().info(f'drone {self.i} at {np.round(start, 3).tolist()} m, odometry on {self.odom_pub.topic_name}, '
                                f'{"lock-step" if self.lockstep else f"physics every {self.plant.dt:g} s"}')
+
+    def _start_world(self, sc) -> None:
+        """The wind and odometry of the scenario's ``uncertainty:`` section (module docstring)."""
+        u = sc.uncertainty
+        self.world = {
+            'gusts': GustProcess(u, sc.n, sc.dt, sc.goals - sc.starts), 'odometry': OdometryProcess(u, sc.n, sc.dt),
+            'channel': OdometryChannel(u.max_consecutive_drops), 'history': [self.state.copy()], 'applied': [],
+            'commanded': [], 'control': DoubleIntegrator(self.plant.v_max, self.plant.u_max, ns_to_s(self.control_ns)),
+            'published': self.state.copy()}
+        self.truth_pub = self.create_publisher(Odometry, GROUND_TRUTH, HISTORY_PUB)
+
+    def _odometry_says(self, t: int) -> np.ndarray:
+        """What the odometry published for time ``t`` [ns] says (the true state without an ``uncertainty:`` section)."""
+        w = self.world
+        if w is None:
+            return self.state
+        k, odo = t // self.control_ns, w['odometry']
+        if self.lockstep:                          # the engine's estimate of tick k, exactly
+            w['published'] = w['channel'].estimate(
+                t, self.control_ns, bool(odo.dropped(k)[self.i]), int(odo.age_ns(k)[self.i]), odo.noise(k)[0][self.i],
+                odo.noise(k)[1][self.i], lambda stamp: state_at(w['history'], w['applied'], stamp, self.control_ns),
+                lambda j: w['commanded'][j], self.plant.u_max)
+        else:                                      # the true state plus this physics step's noise
+            noise_p, noise_v = odo.noise(t // self.physics_ns)
+            w['published'] = np.concatenate([self.state[:3] + noise_p[self.i], self.state[3:] + noise_v[self.i]])
+        return w['published']
+
+    def _step_in_wind(self, u: np.ndarray, plant: DoubleIntegrator) -> None:
+        """One step of ``plant.dt`` under the gust of the control period the drone is in."""
+        w = self.world
+        k = self.t_state // self.control_ns
+        self.state, commanded, total, u_over, v_over = disturbed_step(plant, self.state, u, w['gusts'].at(k)[self.i])
+        self.counts['accel_clamps'] += int(u_over)
+        self.counts['speed_clamps'] += int(v_over)
+        if plant is w['control']:
+            w['commanded'].append(commanded)
+            w['applied'].append(total)
+            w['history'].append(self.state.copy())
 
     # -- helpers ---------------------------------------------------------------------------------
     def now_ns(self) -> int:
@@ -161,9 +211,12 @@ class DroneSim(GraphNode):
         """The point of the physics grid (k physics_dt [ns]) nearest to ``t_ns`` [ns]."""
         return (t_ns + self.physics_ns // 2) // self.physics_ns * self.physics_ns
 
-    def _publish(self, t: int) -> None:
+    def _publish(self, t: int, again: bool = False) -> None:
         self.t_state = t
-        self.odom_pub.publish(self.odom_encoder.encode(t, self.state))
+        says = self.world['published'] if again and self.world is not None else self._odometry_says(t)
+        self.odom_pub.publish(self.odom_encoder.encode(t, says))
+        if self.world is not None:
+            self.truth_pub.publish(self.odom_encoder.encode(t, self.state))
         self.counts['odom_published'] += 1
         if self.publish_tf and heard(self.tf_pub):
             stamp = ns_to_stamp(t)
@@ -177,6 +230,13 @@ class DroneSim(GraphNode):
             self.tf_pub.publish(TFMessage(transforms=[tf]))
 
     def _integrate(self, u: np.ndarray, duration_ns: int) -> None:
+        if self.world is not None:
+            if duration_ns == self.control_ns and self.lockstep:
+                self._step_in_wind(u, self.world['control'])
+            else:
+                for _ in range(max(1, duration_ns // self.physics_ns)):
+                    self._step_in_wind(u, self.plant)
+            return
         for _ in range(max(1, duration_ns // self.physics_ns)):
             self.state, u_over, v_over = self.plant.step(self.state, u)
             self.counts['accel_clamps'] += int(u_over)
@@ -280,7 +340,7 @@ class DroneSim(GraphNode):
         repeat = self.clock_t == t
         self.clock_t = t
         if repeat and self.t_state == t:
-            self._publish(self.t_state)
+            self._publish(self.t_state, again=True)
 
     def on_physics(self) -> None:
         """Real time: integrate every whole physics step up to now, each with the command due at its start,
@@ -297,7 +357,12 @@ class DroneSim(GraphNode):
                 if self.queue and np.linalg.norm(self.state[3:]) > 1e-6:   # a plan that ended at rest is no timeout
                     self.counts['braking_timeouts'] += 1
                     self.get_logger().warning(f'drone {self.i}: no command in force, braking', throttle_duration_sec=2.0)
-                self.state = brake_straight(self.state, self.plant.dt, self.plant.u_max)
+                if self.world is not None:                # braking in the wind: full deceleration along the velocity
+                    speed = float(np.linalg.norm(self.state[3:]))
+                    brake = -self.state[3:] / speed * min(self.plant.u_max, speed / self.plant.dt) if speed > 0 else np.zeros(3)
+                    self._step_in_wind(brake, self.plant)
+                else:
+                    self.state = brake_straight(self.state, self.plant.dt, self.plant.u_max)
             else:
                 self._integrate(u, self.physics_ns)
             self._publish(self.t_state + self.physics_ns)

@@ -111,15 +111,19 @@ class GraphSpec:
         return [s for s in self.nodes if s.own_process]
 
 
-def clock_waits(n: int, options: GraphOptions) -> list[str]:
+def clock_waits(n: int, options: GraphOptions, ground_truth: bool = False) -> list[str]:
     """The ``topic:count`` subscribers the clock waits for before it starts, so that the first tick is seen
-    and recorded like every other: the monitor, the supervisor and the recorder where they listen.
+    and recorded like every other: the monitor, the supervisor and the recorder where they listen. With
+    ``ground_truth`` (a scenario with uncertainty) the monitor and the supervisor listen to ``drone_<i>/ground_truth``.
     """
     lock = options.clock == 'lockstep'
     rec, sup = int(options.record), int(options.supervisor)
-    odom_listeners = 2 + sup + int(lock) + rec   # coordinator, monitor (+ supervisor, sim_clock in lock-step, recorder)
+    judges = 1 + sup                             # monitor (+ supervisor): the true states
+    odom_listeners = 1 + int(lock) + rec + (0 if ground_truth else judges)   # coordinator (+ sim_clock, recorder)
     waits = [('coordinator/stats', 1 + sup + rec), ('monitor/summary', sup + rec), ('monitor/outcome', sup + rec)]
     waits += [(f'drone_{i}/odom', odom_listeners) for i in range(n)] + [(f'drone_{i}/cmd_accel', 1 + rec) for i in range(n)]
+    if ground_truth:
+        waits += [(f'drone_{i}/ground_truth', judges + rec) for i in range(n)]
     if options.drones != 'setpoint':                   # setpoint drones take cmd_accel only
         waits += [(f'drone_{i}/cmd_plan', 1 + rec) for i in range(n)]
     if rec:
@@ -161,7 +165,7 @@ def graph_spec(scenario_path: str, sc, options: GraphOptions) -> GraphSpec:
                                                               'drone_contract': options.drones}))
     nodes.append(NodeSpec('monitor', 'monitor', '/', {**common, **extra, 'lockstep': lock, 'history_qos': True}))
     clock = {'scenario': scenario_path, 'use_sim_time': False, 'mode': options.clock, 'rate': options.rate,
-             'wait_for_subscribers': clock_waits(sc.n, options),
+             'wait_for_subscribers': clock_waits(sc.n, options, ground_truth=sc.uncertainty.enabled),
              # /clock twice per physics step of ROS time: every node wakes for each clock message,
              # so a faster clock only burns the CPU the controller needs; for setpoint drones every
              # SETPOINT_CLOCK_PERIOD_S, since their commands go out at a time, within publish_jitter_s

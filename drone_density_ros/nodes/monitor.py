@@ -51,7 +51,7 @@ from ..core.safety import SEPARATION_TOL_M, step_margins
 from ..core.timing import ns_to_s, s_to_ns
 from .common import (HISTORY_SUB, LATCHED, MISSING_TOPIC, RELIABLE_DEEP, STATS_TOPIC, WORLD_FRAME, DiagnosticsRate, GraphNode,
                      Param, declare_parameters, heard, json_default, ns_to_stamp, report_ns, run_node, subscribe_goal,
-                     subscribe_odom, take_goal, warn_without_clock)
+                     state_topic, subscribe_odom, take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -115,6 +115,9 @@ class Monitor(GraphNode):
         self.period = 1.0 / p['rate_hz'] if not self.lockstep else sc.dt
         self.tracker = ProgressTracker(self.goals, sc.run, self.period)
         self.moves_at: dict[int, int] = {}                 # lock-step: tick [ns] -> plan steps the layer passed
+        # the robust controller's nominal swarm, which the run is judged on (core/uncertainty/robust.py judged_run):
+        # tick [ns] -> (N, 6), from the statistics of the tick before
+        self.judged_at: dict[int, np.ndarray] = {}
         self.coordination: dict | None = None               # the layer's last report (coordinator/stats)
         self.violation_events: list[dict] = []
         self.violating = np.zeros((self.n, self.n), dtype=bool)   # pairs in an open violation event (symmetric)
@@ -137,8 +140,8 @@ class Monitor(GraphNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.diag_rate = DiagnosticsRate()
         record_qos = HISTORY_SUB if p['history_qos'] else RELIABLE_DEEP
-        for i in range(self.n):
-            subscribe_odom(self, i, self.on_odom, record_qos)
+        for i in range(self.n):                         # the true states (ground truth under an uncertainty: section)
+            subscribe_odom(self, i, self.on_odom, record_qos, topic=state_topic(i, sc))
             subscribe_goal(self, i, self.on_goal)
         self.create_subscription(String, STATS_TOPIC, self.on_stats, record_qos)
         self.missing: set[int] = set()
@@ -301,6 +304,12 @@ class Monitor(GraphNode):
         self.watch.heard(time.monotonic(), t_ns)
         if self.t0_ns is None:
             self.t0_ns = report_ns(st, 't_start', 't')
+        judged = st.get('judged_states')
+        if isinstance(judged, list) and np.shape(judged) == (self.n, 6) and np.all(np.isfinite(judged)):
+            self.judged_at[t_ns + self.dt_ns] = np.array(judged, dtype=float)
+            if len(self.judged_at) > 2 * HISTORY_TICKS:
+                for k in sorted(self.judged_at)[:-HISTORY_TICKS]:
+                    del self.judged_at[k]
         coordination = st.get('coordination')
         moves = coordination.get('moves_completed') if isinstance(coordination, dict) else None
         if isinstance(coordination, dict):
@@ -417,7 +426,10 @@ class Monitor(GraphNode):
         out['cut_demand'] = demand
         out['cut_capacity_per_s'] = rep.throughput_bound_per_s
         out['cut_min_clear_time_s'] = demand / rep.throughput_bound_per_s
-        self.tracker.update(x)
+        judged = self.judged_at.get(t_ns) if self.lockstep else (
+            self.judged_at[max(self.judged_at)] if self.judged_at else None)
+        judged = x if judged is None else judged         # the nominal swarm of a robust controller, else the drones
+        self.tracker.update(judged)
         prog = self.tracker.progress()
         out['progress_m'] = prog if math.isfinite(prog) else None
         out['violations'] = len(self.violation_events)
@@ -426,7 +438,7 @@ class Monitor(GraphNode):
         out['max_violation_depth_m'] = max((e['depth_m'] for e in self.violation_events), default=0.0)
         run_t = ns_to_s(t_ns - self.t0_ns) if self.t0_ns is not None else 0.0
         if self.t0_ns is not None and self.outcome == 'running' and self.controller_state not in ('missing', 'lost'):
-            decided = classify(x, self.goals, run_t, sc.run, self.tracker, self.no_plan_streak, sc.domain, sc.radii)
+            decided = classify(judged, self.goals, run_t, sc.run, self.tracker, self.no_plan_streak, sc.domain, sc.radii)
             if decided is not None:
                 self.outcome = decided
                 self.get_logger().info(f'outcome: {decided} at t = {run_t:.1f} s')

@@ -35,7 +35,7 @@ class Supervisor:
         from std_msgs.msg import Empty, String
 
         from .common import (HISTORY_SUB, LATCHED, OUTCOME_TOPIC, STATS_TOPIC, SUMMARY_TOPIC, GraphNode, drone_sim_counters,
-                             report_ns, subscribe_odom)
+                             report_ns, state_topic, subscribe_odom)
 
         self.sc = sc
         self.node = GraphNode('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
@@ -54,7 +54,7 @@ class Supervisor:
         def on_odom(i, t_ns, x):
             self.odom[i][t_ns] = x
 
-        self.needed = [subscribe_odom(self.node, i, on_odom, HISTORY_SUB) for i in range(sc.n)]
+        self.needed = [subscribe_odom(self.node, i, on_odom, HISTORY_SUB, topic=state_topic(i, sc)) for i in range(sc.n)]
         self.needed.append(self.node.create_subscription(String, STATS_TOPIC, self._on_stats, HISTORY_SUB))
         self.needed.append(self.node.create_subscription(String, SUMMARY_TOPIC, self._on_summary, 50))
         self.needed.append(self.node.create_subscription(String, OUTCOME_TOPIC, self._on_outcome, LATCHED))
