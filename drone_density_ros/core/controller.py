@@ -28,7 +28,7 @@ from .safety import PlanCheck, check_plan
 if TYPE_CHECKING:
     from .safety_filter import SafetyFilter
 
-__all__ = ['Controller', 'MPCResult', 'Tick', 'STATUSES', 'FALLBACKS', 'make_controller']
+__all__ = ['Controller', 'ControllerWrapper', 'MPCResult', 'Tick', 'STATUSES', 'FALLBACKS', 'make_controller']
 
 STATUSES = ('solved', 'solved_inexact', 'fallback', 'infeasible', 'solver_error')
 """``solved``: the nominal problem was solved and its plan verified; ``solved_inexact``: the
@@ -131,6 +131,35 @@ class Controller(Protocol):
 
     def reset(self) -> None:
         """Forget the previous plan and the counters."""
+
+
+class ControllerWrapper:
+    """Base of a controller that wraps another (``inner``) and changes what it is asked or what is applied (the
+    coordination layer: the goals; the robust controller: the states and the input): counters, infeasible streak,
+    safety filter and problem are the inner controller's.
+    """
+
+    inner: Controller
+
+    @property
+    def counters(self) -> Counter:
+        """The inner controller's counters (a wrapper adds its own events to them)."""
+        return self.inner.counters
+
+    @property
+    def infeasible_streak(self) -> int:
+        """The inner controller's streak of calls without a nominal solution."""
+        return self.inner.infeasible_streak
+
+    @property
+    def problem(self):
+        """The inner controller's problem."""
+        return self.inner.problem
+
+    @property
+    def safety_filter(self) -> SafetyFilter:
+        """The inner controller's safety filter (it certifies every input; the coordinator configures it)."""
+        return self.inner.safety_filter
 
 
 @dataclass

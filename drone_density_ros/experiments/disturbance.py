@@ -34,8 +34,8 @@ import statistics
 from collections import Counter
 from pathlib import Path
 
-from .report import fmt, load_runs, md_table, outcome_sentence, write_csv, write_text
-from .session import ExperimentOptions, open_session
+from .report import fmt, load_runs, md_table, outcome_sentence, write_text
+from .session import ExperimentOptions, run_fixed_plan
 from .spec import RunSpec
 from .worker import NOT_PLACEABLE, RESULT_FIELDS
 
@@ -125,13 +125,7 @@ def run(options: ExperimentOptions) -> Path:
     from .spec import spread_subset
 
     specs = make_specs(options.quick, options.seeds)
-    todo = spread_subset(specs, options.limit)
-    out = Path(options.out)
-    with open_session(options) as session:
-        results = {s.key: r for s, r in zip(todo, session.runner.run_all(todo)) if r is not None}
-        session.notes.update(planned_runs=len(specs))
-    rows = [{'key': s.key, **s.params, **results[s.key]} for s in specs if s.key in results]
-    write_csv(out / 'runs.csv', rows, COLUMNS)
+    out = run_fixed_plan(options, specs, spread_subset(specs, options.limit), COLUMNS)
     write_report(out)
     return out
 

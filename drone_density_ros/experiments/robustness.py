@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from .disturbance import _margin, _unsafe
-from .report import fmt, load_runs, md_table, outcome_sentence, write_csv, write_text
-from .session import ExperimentOptions, open_session
+from .report import fmt, load_runs, md_table, outcome_sentence, write_text
+from .session import ExperimentOptions, run_fixed_plan
 from .spec import RunSpec, spread_subset
 from .worker import NOT_PLACEABLE, RESULT_FIELDS
 
@@ -75,13 +75,7 @@ def run(options: ExperimentOptions) -> Path:
     """
     specs = make_specs(options.quick, options.seeds)
     chosen = set(spread_subset(sorted({s.params['index'] for s in specs}), options.limit))
-    todo = [s for s in specs if s.params['index'] in chosen]
-    out = Path(options.out)
-    with open_session(options) as session:
-        results = {s.key: r for s, r in zip(todo, session.runner.run_all(todo)) if r is not None}
-        session.notes.update(planned_runs=len(specs))
-    rows = [{'key': s.key, **s.params, **results[s.key]} for s in specs if s.key in results]
-    write_csv(out / 'runs.csv', rows, COLUMNS)
+    out = run_fixed_plan(options, specs, [s for s in specs if s.params['index'] in chosen], COLUMNS)
     write_report(out)
     return out
 

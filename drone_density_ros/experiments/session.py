@@ -23,7 +23,7 @@ from .executor import ExecutorInfo, Runner, open_executor
 from .progress import Progress, format_duration
 from .spec import code_version
 
-__all__ = ['ExperimentOptions', 'Session', 'open_session']
+__all__ = ['ExperimentOptions', 'Session', 'open_session', 'run_fixed_plan']
 
 
 @dataclass
@@ -124,3 +124,18 @@ def open_session(options: ExperimentOptions, upper: int | None = None) -> Iterat
           + (f'; --cached-only: {stats["skipped_uncached"]} runs not cached were left out' if options.cached_only else ''),
           file=progress.stream)
 
+
+
+def run_fixed_plan(options: ExperimentOptions, specs: list, todo: list, columns) -> Path:
+    """Run (or take from the cache) ``todo``, a subset of the plan ``specs`` (:class:`.spec.RunSpec` with their
+    ``params``), and write ``runs.csv`` with ``columns``, one row per finished run in plan order; returns the folder.
+    The experiments whose plan is a fixed list (``disturbance``, ``robustness``) are this plus their report.
+    """
+    from .report import write_csv
+
+    out = Path(options.out)
+    with open_session(options) as session:
+        results = {s.key: r for s, r in zip(todo, session.runner.run_all(todo)) if r is not None}
+        session.notes.update(planned_runs=len(specs))
+    write_csv(out / 'runs.csv', [{'key': s.key, **s.params, **results[s.key]} for s in specs if s.key in results], columns)
+    return out

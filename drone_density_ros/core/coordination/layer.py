@@ -44,7 +44,7 @@ import time
 import numpy as np
 
 from .. import bounds as B
-from ..controller import MPCResult
+from ..controller import ControllerWrapper, MPCResult
 from ..metrics import ProgressTracker
 from ..segments import origin_distance
 from .lacam import plan_moves, shortcut
@@ -232,7 +232,7 @@ class _PlanningProcess:
         self._proc, self._conn = None, None
 
 
-class CoordinatedController:
+class CoordinatedController(ControllerWrapper):
     """The coordination layer over a controller (see the module docstring).
 
     Parameters
@@ -264,27 +264,7 @@ class CoordinatedController:
         self.stall_ticks = max(1, int(round(settings.stall_window_s / self.dt)))
         self.reset()
 
-    # -- the Controller interface --------------------------------------------------------------------
-    @property
-    def counters(self):
-        """The inner controller's counters, with the layer's events."""
-        return self.inner.counters
-
-    @property
-    def infeasible_streak(self) -> int:
-        """The inner controller's streak of calls without a nominal solution."""
-        return self.inner.infeasible_streak
-
-    @property
-    def problem(self):
-        """The inner controller's problem."""
-        return self.inner.problem
-
-    @property
-    def safety_filter(self):
-        """The inner controller's safety filter (it certifies every input; the coordinator configures it)."""
-        return self.inner.safety_filter
-
+    # -- the Controller interface (counters, infeasible_streak, problem, safety_filter: the inner one's) -------------
     def reset(self) -> None:
         """Forget the plan, the progress and the inner controller's state."""
         self.inner.reset()

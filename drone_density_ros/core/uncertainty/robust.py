@@ -20,11 +20,11 @@ bounds were exceeded (stronger wind, worse odometry): the tick still runs, the e
 from __future__ import annotations
 
 import dataclasses
-from collections import Counter
 
 import numpy as np
 
 from ..config_checks import ConfigError
+from ..controller import ControllerWrapper
 from ..dynamics import step
 from .tube import Tube, choose_gains, describe, tube_bounds
 
@@ -118,29 +118,17 @@ def robust_margins(radii, v_max: float, u_max: float, dt: float, mpc, tube: Tube
     return sep + 2.0 * (tube.z_p + tube.eps_p), air + tube.z_p + tube.eps_p
 
 
-class RobustController:
-    """The robust controller of the module docstring (the :class:`..controller.Controller` interface)."""
+class RobustController(ControllerWrapper):
+    """The robust controller of the module docstring (the :class:`..controller.Controller` interface; counters, with
+    ``tube_exceeded`` the ticks whose estimates left the bounds, and the safety filter, certifying the nominal plans,
+    are the inner controller's).
+    """
 
     def __init__(self, inner, tube: Tube, dt: float):
         self.inner, self.tube, self.dt = inner, tube, float(dt)
         self.gains = np.array([tube.k_p, tube.k_v])
         self.nominal: np.ndarray | None = None
         self.max_deviation = np.zeros(2)            # largest estimated ||p_hat - p_nom||, ||v_hat - v_nom|| so far
-
-    @property
-    def counters(self) -> Counter:
-        """The inner controller's counters, with ``tube_exceeded`` (ticks whose estimates left the bounds)."""
-        return self.inner.counters
-
-    @property
-    def safety_filter(self):
-        """The inner controller's safety filter (it certifies the nominal plans)."""
-        return self.inner.safety_filter
-
-    @property
-    def infeasible_streak(self) -> int:
-        """The inner controller's streak of ticks without a nominal solution."""
-        return self.inner.infeasible_streak
 
     @property
     def judged_states(self) -> np.ndarray | None:
