@@ -10,6 +10,11 @@ Two measurements, each a real bring-up of the graph (``swarm``):
   wall second (target >= 5);
 * recording: the real-time set-up again with the recorder on: messages in the bag per
   odometry topic against the number each drone published (no loss means equal);
+* uncertainty (only with ``--only uncertainty``): ``--runs K`` (default 20) random swaps of N = 3..8 drones
+  (r = 0.5 m, [0,8]^3) under issue 18's bounds (gusts up to 0.5 m/s^2, 2 cm / 5 cm/s odometry, 50 ms + 50 ms
+  latency), the robust controller, in real time (``--clock lockstep`` too): outcome, violations and the least
+  continuous-time margin of the true states (``ground_truth``), ticks on time. In real time the robust
+  guarantee is not established (README, "Wind, noise and late odometry"): this measures it;
 * interop (only with ``--only interop``, its own options: ``bench_graph --only interop --help``):
   the standalone coordinator against the outsider's setpoint drones (``examples/setpoint_drones.py``),
   the separation they keep measured by that simulator (:mod:`.bench_interop`).
@@ -54,8 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='bench_graph', description=__doc__.split('\n\n')[0].replace('``', ''))
     p.add_argument('--quick', action='store_true', help='N = 10 / 7 for 10 s of simulated time each')
     p.add_argument('--json', metavar='FILE', help='write both summaries to FILE')
-    p.add_argument('--only', choices=('realtime', 'lockstep', 'recording', 'interop'),
-                   help='run one of the measurements (interop: only this way; its options: --only interop --help)')
+    p.add_argument('--only', choices=('realtime', 'lockstep', 'recording', 'uncertainty', 'interop'),
+                   help="run one of the measurements (uncertainty and interop: only this way; interop's options: "
+                        '--only interop --help)')
+    p.add_argument('--runs', type=int, default=20, help='uncertainty: how many runs (1 to 1000)')
+    p.add_argument('--clock', choices=('realtime', 'lockstep'), default='realtime', help='uncertainty: the clock')
     return p
 
 
@@ -84,6 +92,11 @@ def main(argv) -> int:
     tmp = Path(tempfile.mkdtemp(prefix='bench_graph_'))
     limit = 10.0 if args.quick else 60.0
     results = {}
+    if args.only == 'uncertainty':
+        from ..core.config_checks import expect_int
+
+        results['uncertainty'] = _uncertainty(tmp, expect_int(args.runs, '--runs', minimum=1, maximum=1000), args.clock,
+                                              swarm_parser, run_swarm)
     if args.only in (None, 'realtime'):
         n = 10 if args.quick else 25
         path = _scenario_file(tmp, f'rt_cube8_n{n}', 8.0, n, limit)
@@ -117,6 +130,42 @@ def main(argv) -> int:
         with open(args.json, 'w') as fp:
             dump_json(results, fp)
     return 0
+
+
+UNCERTAINTY_BOUNDS = {'accel_disturbance_max': 0.5, 'position_noise_m': 0.02, 'velocity_noise_mps': 0.05,
+                      'odom_latency_max_s': 0.05, 'command_latency_max_s': 0.05}
+"""The bounds of the uncertainty measurement (issue 18's target)."""
+
+
+def _uncertainty(tmp: Path, runs: int, clock: str, swarm_parser, run_swarm) -> list:
+    """Random swaps under :data:`UNCERTAINTY_BOUNDS` through the graph: one line per run, then the tally."""
+    import numpy as np
+    import yaml
+
+    out = []
+    for i in range(runs):
+        n = int(np.random.default_rng([11, i]).integers(3, 9))
+        spec = {'name': f'unc_rt_{i}', 'domain': {'type': 'cube', 'side': 8.0}, 'v_max': 2.5, 'u_max': 3.0,
+                'drones': {'count': n, 'radius': 0.5, 'generator': 'random', 'seed': i}, 'run': {'time_limit_s': 40.0},
+                'uncertainty': {**UNCERTAINTY_BOUNDS, 'seed': i}}
+        path = tmp / f'unc_{i}.yaml'
+        path.write_text(yaml.safe_dump(scenario_from_dict(spec).to_dict(), sort_keys=False))
+        folder = tmp / f'unc_{i}'
+        run_swarm(swarm_parser().parse_args([str(path), '--clock', clock, '--no-record', '--out', str(folder), '--json']))
+        s = json.loads((folder / 'summary.json').read_text())
+        margin = min(v for v in (s.get('min_separation_margin_ct_m'), s.get('min_clearance_margin_ct_m')) if v is not None)
+        r = {'run': i, 'n': n, 'outcome': s['outcome'], 'violations': s['violations'],
+             'airspace_violations': s.get('airspace_violations', 0), 'least_margin_m': margin,
+             'ticks_on_time_fraction': s.get('ticks_on_time_fraction'), 'sim_time_s': s['sim_time_s']}
+        out.append(r)
+        print(f"uncertainty {clock} run {i}: N = {n}, {r['outcome']} at {r['sim_time_s']:.1f} s, violations "
+              f"{r['violations']} + {r['airspace_violations']} airspace, least margin {margin:+.4f} m (true states), "
+              f"ticks on time {100 * (r['ticks_on_time_fraction'] or 0):.1f} %", flush=True)
+    bad = [r for r in out if r['violations'] or r['airspace_violations'] or r['least_margin_m'] < -1e-9]
+    print(f"uncertainty {clock}: {len(out) - len(bad)} of {len(out)} runs without a violation; least margin "
+          f"{min(r['least_margin_m'] for r in out):+.4f} m; reached {sum(r['outcome'] == 'reached' for r in out)} "
+          f"of {len(out)}")
+    return out
 
 
 def _recording(tmp: Path, n: int, limit: float, swarm_parser, run_swarm) -> dict:
