@@ -122,6 +122,12 @@ def _m(tau: np.ndarray, gains: np.ndarray) -> np.ndarray:
     return m
 
 
+def _apply(m_tau: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """M(tau) x for every tau and every row of ``x``: (len(tau), len(x), 2) (2 x 2 products written out)."""
+    a, b, c, d = (m_tau[:, None, i, j] for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+    return np.stack([a * x[None, :, 0] + b * x[None, :, 1], c * x[None, :, 0] + d * x[None, :, 1]], axis=-1)
+
+
 @functools.lru_cache(maxsize=4096)
 def tube_bounds(k_p: float, k_v: float, dt: float, w_max: float, e_p: float, e_v: float, age_s: float,
                 grid: int = GRID) -> Tube | None:
@@ -139,15 +145,16 @@ def tube_bounds(k_p: float, k_v: float, dt: float, w_max: float, e_p: float, e_v
     rho = float(max(abs(np.linalg.eigvals(phi))))
     if not rho <= 0.99:
         return None
-    powers = [np.eye(2)]                              # Phi^0 .. Phi^J
-    while True:
-        for _ in range(64):
-            powers.append(phi @ powers[-1])
-        if np.abs(powers[-1]).sum() < _TAIL:           # the Frobenius, hence the 2-norm, below it too
-            break
+    powers = [np.eye(2)]                              # Phi^0 .. Phi^63, then doubling: Phi^J ... by batches
+    for _ in range(63):
+        powers.append(phi @ powers[-1])
+    powers = np.array(powers)
+    while np.abs(powers[-1]).sum() >= _TAIL:           # the entry-wise sum bounds the 2-norm
         if len(powers) > _MAX_STEPS:
             return None
-    powers = np.array(powers)                          # (J+1, 2, 2)
+        powers = np.concatenate([powers, (phi @ powers[-1]) @ powers])     # Phi^{n + i} = Phi^n Phi^i
+    last = np.flatnonzero(np.abs(powers).sum(axis=(1, 2)) < _TAIL)[0]
+    powers = powers[:last + 1]                         # (J+1, 2, 2): Phi^0 .. Phi^J, ||Phi^J|| < 1e-13
     b = np.array([dt * dt / 2.0, dt])
     # channels entering at each period: disturbance, position error, velocity error (coefficient, bound)
     channels = ((b, w_max), (-b * k_p, eps_p), (-b * k_v, eps_v))
@@ -155,13 +162,13 @@ def tube_bounds(k_p: float, k_v: float, dt: float, w_max: float, e_p: float, e_v
     lag_c = np.zeros(len(powers) - 1)
     for vec, bound in channels:
         x = powers[:-1] @ vec                          # Phi^{j-1} b, (J, 2)
-        lag += np.abs(np.einsum('tab,jb->tja', m_tau, x)) * bound
+        lag += np.abs(_apply(m_tau, x)) * bound        # M(tau) Phi^{j-1} b
         lag_c += np.abs(x @ gains) * bound
     cum = np.concatenate([np.zeros((len(tau), 1, 2)), np.cumsum(lag, axis=1)], axis=1)   # tick k = 0 .. J
     cum_c = np.concatenate([[0.0], np.cumsum(lag_c)])
     init_vec = np.array([eps_p, eps_v])
-    init = np.abs(np.einsum('tab,kbc->tkac', m_tau, powers)) @ init_vec   # |M(tau) Phi^k| (eps_p, eps_v), (tau, k, 2)
-    init_c = np.abs(np.einsum('b,kbc->kc', gains, powers)) @ init_vec
+    init = sum(np.abs(_apply(m_tau, powers[:, :, c])) * init_vec[c] for c in (0, 1))   # |M(tau) Phi^k| (eps_p, eps_v)
+    init_c = np.abs(powers.transpose(0, 2, 1) @ gains) @ init_vec                    # |K Phi^k| (eps_p, eps_v)
     # the current period's own disturbance and estimation error
     cur = np.stack([tau * tau / 2.0, tau], axis=1) * (w_max + k_p * eps_p + k_v * eps_v)   # (tau, 2)
     total = cur[:, None, :] + cum + init                # (tau, k, 2)
