@@ -128,7 +128,6 @@ class RobustController(ControllerWrapper):
         self.inner, self.tube, self.dt = inner, tube, float(dt)
         self.gains = np.array([tube.k_p, tube.k_v])
         self.nominal: np.ndarray | None = None
-        self.max_deviation = np.zeros(2)            # largest estimated ||p_hat - p_nom||, ||v_hat - v_nom|| so far
 
     @property
     def judged_states(self) -> np.ndarray | None:
@@ -141,7 +140,6 @@ class RobustController(ControllerWrapper):
         """Forget the nominal swarm, the inner controller's plan and its counters."""
         self.inner.reset()
         self.nominal = None
-        self.max_deviation = np.zeros(2)
 
     def solve(self, states, goals, frozen=None, deadline_s=None):
         """One tick from the estimates ``states`` (N, 6) [m, m/s] toward ``goals`` (N, 3) [m]: the inner
@@ -153,7 +151,6 @@ class RobustController(ControllerWrapper):
         res = self.inner.solve(self.nominal, goals, frozen, deadline_s)
         deviation = estimate - self.nominal
         dev_p, dev_v = np.linalg.norm(deviation[:, :3], axis=1), np.linalg.norm(deviation[:, 3:], axis=1)
-        self.max_deviation = np.maximum(self.max_deviation, [dev_p.max(initial=0.0), dev_v.max(initial=0.0)])
         t = self.tube
         beyond = (dev_p > t.z_p + t.eps_p + 1e-9) | (dev_v > t.z_v + t.eps_v + 1e-9)
         correction = -(self.gains[0] * deviation[:, :3] + self.gains[1] * deviation[:, 3:])
