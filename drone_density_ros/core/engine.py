@@ -1,6 +1,7 @@
 """Headless lock-step closed loop: the same step the ROS graph runs, without ROS.
 
-Each tick: classify the true state (:func:`.metrics.classify`), call the controller (any
+Each tick: classify the state the run is judged on (:func:`.metrics.classify`; the true state, or the robust
+controller's nominal swarm, :meth:`Engine.judged_states`), call the controller (any
 :class:`.controller.Controller`; by default the scenario's, :func:`.controller.make_controller`)
 on what the plant lets it observe, apply the first input to the plant, advance the simulated clock
 by dt. The plant is the seam for the world the drones fly in (:func:`make_plant`): the exact double
