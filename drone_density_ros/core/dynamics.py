@@ -109,11 +109,19 @@ class DoubleIntegrator:
         ``(next_state, accel_clamped, speed_clamped)``; the flags say which drones were
         clamped (beyond ``tol``), so callers can count limit violations by the controller.
         """
+        nxt, _, u_over, v_over = self.step_in_wind(state, accel, None, tol)
+        return nxt, u_over, v_over
+
+    def step_in_wind(self, state: np.ndarray, accel: np.ndarray, disturbance: np.ndarray | None, tol: float = 1e-9):
+        """:meth:`step` with an acceleration ``disturbance`` [m/s^2] added to the clamped input (the wind is not
+        clamped: it is not the actuators'; None: none). Returns ``(next_state, commanded, accel_clamped,
+        speed_clamped)``, ``commanded`` the input as the actuators applied it (clamped).
+        """
         u, u_over = clamp_norm(accel, self.u_max * (1.0 + tol))
-        nxt = step(state, u, self.dt)
+        nxt = step(state, u if disturbance is None else u + disturbance, self.dt)
         v, v_over = clamp_norm(nxt[..., 3:], self.v_max * (1.0 + tol))
         nxt[..., 3:] = v
-        return nxt, u_over, v_over
+        return nxt, u, u_over, v_over
 
     def within_limits(self, state: np.ndarray, accel: np.ndarray | None = None, tol: float = 1e-6) -> bool:
         """Whether every ||v|| <= v_max and (if given) every ||u|| <= u_max, up to ``tol``."""

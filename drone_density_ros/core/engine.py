@@ -276,6 +276,7 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
         outcome = eng.outcome()
     st = np.array(states)
     u = np.array(inputs).reshape(-1, sc.n, 3)
+    distances = goal_distances(st[:, :, :3], sc.goals)
     seps = [min_separation(s[:, :3], sc.radii) for s in st]
     applied = np.array(eng.plant.applied).reshape(-1, sc.n, 3)
     margins = closed_loop_margins(st, applied, sc.radii, sc.domain, sc.dt,
@@ -285,12 +286,12 @@ def simulate(scenario: Scenario, keep_plans: bool = False, on_tick=None, control
         inputs=u, step_s=np.array(step_s), statuses=statuses, fallbacks=fallbacks,
         iterations=np.array(iters), pairs_kept=np.array(kept),
         min_separation_m=np.array([s[0] for s in seps]), min_margin_m=np.array([s[1] for s in seps]),
-        goal_distance_m=goal_distances(st[:, :, :3], sc.goals), violations=margins.pair_violations,
+        goal_distance_m=distances, violations=margins.pair_violations,
         clamps=dict(clamps), wall_time_s=time.perf_counter() - t_start, plans=plans, margins=margins,
-        coordination=layer, uncertainty=uncertainty_record(eng, deviation) if sc.uncertainty.enabled else None)
+        coordination=layer, uncertainty=uncertainty_record(eng, deviation, distances) if sc.uncertainty.enabled else None)
 
 
-def uncertainty_record(eng: Engine, deviation: np.ndarray) -> dict:
+def uncertainty_record(eng: Engine, deviation: np.ndarray, goal_distance_m: np.ndarray) -> dict:
     """A run's account of its uncertainty: whether the controller was robust, its tube (:mod:`.uncertainty.tube`),
     the tolerances the run was judged by, the largest estimate errors and disturbance that occurred, the largest
     true deviation from the plan at the ticks (for the robust controller: from the nominal swarm, <= z_p, z_v)
@@ -311,7 +312,6 @@ def uncertainty_record(eng: Engine, deviation: np.ndarray) -> dict:
     # controller's nominal swarm, or the estimate error of the trusting one
     slack = (tube or {}).get('z_p', 0.0) if u.robust else estimate_error_bounds(
         u.accel_disturbance_max, u.position_noise_m, u.velocity_noise_mps, u.max_age_s(sc.dt))[0]
-    distances = goal_distances(np.array(plant.history)[:, :, :3], eng.goals)
     return {
         'robust': bool(sc.uncertainty.robust), 'tube': tube,
         'goal_tolerance_m': float(eng.run.goal_tolerance_m), 'rest_speed_mps': float(eng.run.rest_speed_mps),
@@ -321,7 +321,7 @@ def uncertainty_record(eng: Engine, deviation: np.ndarray) -> dict:
         'deviation_max_m': float(deviation[0]), 'deviation_max_mps': float(deviation[1]),
         'tube_exceeded': int(eng.controller.counters.get('tube_exceeded', 0)),
         'arrival_tolerance_m': float(sc.run.goal_tolerance_m + slack),
-        'drone_arrival_s': drone_arrivals(distances, sc.run.goal_tolerance_m + slack, sc.dt),
+        'drone_arrival_s': drone_arrivals(goal_distance_m, sc.run.goal_tolerance_m + slack, sc.dt),
     }
 
 

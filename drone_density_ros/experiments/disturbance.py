@@ -36,7 +36,7 @@ from pathlib import Path
 
 from .report import fmt, load_runs, md_table, outcome_sentence, write_text
 from .session import ExperimentOptions, run_fixed_plan
-from .spec import RunSpec
+from .spec import RunSpec, spread_subset, with_drones_listed
 from .worker import NOT_PLACEABLE, RESULT_FIELDS
 
 __all__ = ['NAME', 'DESCRIPTION', 'LEVELS', 'NOISE', 'FAMILIES', 'COLUMNS', 'make_specs', 'run', 'write_report']
@@ -73,9 +73,6 @@ def _scenarios(family: str, n: int, w: float, noise: str, seed: int, pulse: bool
     generated for the robust controller's tube, then listed; left to the generator when they cannot be placed
     (the runs are then ``not_placeable`` with the loader's reason).
     """
-    from ..core.config_checks import ConfigError
-    from ..core.scenario import scenario_from_dict
-
     f = FAMILIES[family]
     unc = {'accel_disturbance_max': float(w), **NOISE[noise], 'seed': int(seed), 'robust': True}
     if pulse:
@@ -83,10 +80,7 @@ def _scenarios(family: str, n: int, w: float, noise: str, seed: int, pulse: bool
     base = {'name': f'{family}_n{n}_w{w:g}_{noise}', 'domain': dict(f['domain']), 'v_max': 2.5, 'u_max': 3.0, 'dt': 0.1,
             'drones': {'count': int(n), 'radius': 1.0, 'generator': f['generator'], 'seed': int(seed)},
             'mpc': {'horizon': 5, 'seed': int(seed)}, 'run': {'time_limit_s': TIME_LIMIT_S}, 'uncertainty': unc}
-    try:
-        base['drones'] = scenario_from_dict(base).to_dict()['drones']
-    except ConfigError:
-        pass
+    base = with_drones_listed(base)
     exact = {k: v for k, v in base.items() if k != 'uncertainty'}
     return {'robust': base, 'trusting': {**base, 'uncertainty': {**unc, 'robust': False}}, 'exact': exact}
 
@@ -122,8 +116,6 @@ def make_specs(quick: bool, seeds: int | None = None) -> list[RunSpec]:
 
 def run(options: ExperimentOptions) -> Path:
     """Run (or resume) the plan and write the report folder; returns it."""
-    from .spec import spread_subset
-
     specs = make_specs(options.quick, options.seeds)
     out = run_fixed_plan(options, specs, spread_subset(specs, options.limit), COLUMNS)
     write_report(out)

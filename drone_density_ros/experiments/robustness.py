@@ -21,7 +21,7 @@ import numpy as np
 from .disturbance import _margin, _unsafe
 from .report import fmt, load_runs, md_table, outcome_sentence, write_text
 from .session import ExperimentOptions, run_fixed_plan
-from .spec import RunSpec, spread_subset
+from .spec import RunSpec, spread_subset, with_drones_listed
 from .worker import NOT_PLACEABLE, RESULT_FIELDS
 
 __all__ = ['NAME', 'DESCRIPTION', 'BOUNDS', 'make_specs', 'run', 'write_report', 'COLUMNS']
@@ -48,9 +48,6 @@ def _draw(i: int, quick: bool) -> tuple[int, str, float]:
 
 def make_specs(quick: bool, count: int | None = None) -> list[RunSpec]:
     """Both controllers' runs of every index (module docstring); ``count`` overrides K."""
-    from ..core.config_checks import ConfigError
-    from ..core.scenario import scenario_from_dict
-
     specs = []
     for i in range(count or RUNS[quick]):
         n, generator, side = _draw(i, quick)
@@ -58,10 +55,7 @@ def make_specs(quick: bool, count: int | None = None) -> list[RunSpec]:
         base = {'name': f'robustness_{i}', 'domain': {'type': 'cube', 'side': side}, 'v_max': 2.5, 'u_max': 3.0,
                 'dt': 0.1, 'drones': {'count': n, 'radius': 0.5, 'generator': generator, 'seed': i},
                 'mpc': {'horizon': 5, 'seed': i}, 'run': {'time_limit_s': 30.0}, 'uncertainty': unc}
-        try:                                 # the same drones for both controllers
-            base['drones'] = scenario_from_dict(base).to_dict()['drones']
-        except ConfigError:
-            pass
+        base = with_drones_listed(base)      # the same drones for both controllers
         for controller in CONTROLLERS:
             sc = base if controller == 'robust' else {**base, 'uncertainty': {**unc, 'robust': False}}
             specs.append(RunSpec('simulate', sc, i, {'index': i, 'controller': controller, 'generator': generator,

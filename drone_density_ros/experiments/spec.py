@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ['RunSpec', 'KINDS', 'code_version', 'canonical_json', 'run_key', 'scenario_spec', 'spread_subset']
+__all__ = ['RunSpec', 'KINDS', 'code_version', 'canonical_json', 'run_key', 'scenario_spec', 'spread_subset',
+           'with_drones_listed']
 
 KINDS = ('simulate', 'probe', 'wave')
 """``simulate``: a closed-loop run; ``probe``: only the drone generator (placeable or not); ``wave``: a run with one
@@ -147,3 +148,17 @@ def spread_subset(items: list, count: int | None) -> list:
     if count is None or count >= len(items):
         return list(items)
     return [items[(i * len(items)) // count] for i in range(count)]
+
+
+def with_drones_listed(scenario: dict) -> dict:
+    """``scenario`` (YAML form) with its generated drones listed explicitly, as its own settings place them, so that
+    variants of it (another controller, no uncertainty) fly the same drones; unchanged when they cannot be placed
+    (its runs are then ``not_placeable`` with the loader's reason).
+    """
+    from ..core.config_checks import ConfigError
+    from ..core.scenario import scenario_from_dict
+
+    try:
+        return {**scenario, 'drones': scenario_from_dict(scenario).to_dict()['drones']}
+    except ConfigError:
+        return scenario

@@ -57,11 +57,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.commands import CommandGate
 from ..core.dynamics import DoubleIntegrator
-from ..core.prediction import NS_PER_S, brake_straight, command_in_force
+from ..core.prediction import NS_PER_S, brake_straight, braking_inputs, command_in_force
 from ..core.scenario import load_scenario
 from ..core.setpoint import SetpointReceiver
 from ..core.timing import ns_to_s, s_to_ns
-from ..core.uncertainty.world import GustProcess, OdometryChannel, OdometryProcess, disturbed_step, state_at
+from ..core.uncertainty.world import GustProcess, OdometryChannel, OdometryProcess, state_at
 from ..io.odom_cdr import OdomEncoder
 from .common import (CLOCK_SUB, CMD_ACCEL, CMD_PLAN, GROUND_TRUTH, HISTORY_PUB, ODOM, RELIABLE, WORLD_FRAME, GraphNode, Param,
                      ParameterError, base_frame, declare_parameters, heard, input_plan_from_msg, ns_to_stamp, run_node,
@@ -181,9 +181,10 @@ class DroneSim(GraphNode):
             return self.state
         k, odo = t // self.control_ns, w['odometry']
         if self.lockstep:                          # the engine's estimate of tick k, exactly
+            noise_p, noise_v = odo.noise(k)
             w['published'] = w['channel'].estimate(
-                t, self.control_ns, bool(odo.dropped(k)[self.i]), int(odo.age_ns(k)[self.i]), odo.noise(k)[0][self.i],
-                odo.noise(k)[1][self.i], lambda stamp: state_at(w['history'], w['applied'], stamp, self.control_ns),
+                t, self.control_ns, bool(odo.dropped(k)[self.i]), int(odo.age_ns(k)[self.i]), noise_p[self.i],
+                noise_v[self.i], lambda stamp: state_at(w['history'], w['applied'], stamp, self.control_ns),
                 lambda j: w['commanded'][j], self.plant.u_max)
         else:                                      # the true state plus this physics step's noise
             noise_p, noise_v = odo.noise(t // self.physics_ns)
@@ -193,13 +194,13 @@ class DroneSim(GraphNode):
     def _step_in_wind(self, u: np.ndarray, plant: DoubleIntegrator) -> None:
         """One step of ``plant.dt`` under the gust of the control period the drone is in."""
         w = self.world
-        k = self.t_state // self.control_ns
-        self.state, commanded, total, u_over, v_over = disturbed_step(plant, self.state, u, w['gusts'].at(k)[self.i])
+        gust = w['gusts'].at(self.t_state // self.control_ns)[self.i]
+        self.state, commanded, u_over, v_over = plant.step_in_wind(self.state, u, gust)
         self.counts['accel_clamps'] += int(u_over)
         self.counts['speed_clamps'] += int(v_over)
         if plant is w['control']:
             w['commanded'].append(commanded)
-            w['applied'].append(total)
+            w['applied'].append(commanded + gust)
             w['history'].append(self.state.copy())
 
     # -- helpers ---------------------------------------------------------------------------------
@@ -358,9 +359,7 @@ class DroneSim(GraphNode):
                     self.counts['braking_timeouts'] += 1
                     self.get_logger().warning(f'drone {self.i}: no command in force, braking', throttle_duration_sec=2.0)
                 if self.world is not None:                # braking in the wind: full deceleration along the velocity
-                    speed = float(np.linalg.norm(self.state[3:]))
-                    brake = -self.state[3:] / speed * min(self.plant.u_max, speed / self.plant.dt) if speed > 0 else np.zeros(3)
-                    self._step_in_wind(brake, self.plant)
+                    self._step_in_wind(braking_inputs(self.state[3:], self.plant.u_max, self.plant.dt)[0], self.plant)
                 else:
                     self.state = brake_straight(self.state, self.plant.dt, self.plant.u_max)
             else:

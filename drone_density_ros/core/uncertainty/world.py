@@ -25,12 +25,11 @@ import math
 
 import numpy as np
 
-from ..dynamics import DoubleIntegrator, clamp_norm, step
+from ..dynamics import DoubleIntegrator, step
 from ..prediction import NS_PER_S, propagate, seconds_to_ns
 from .settings import UncertaintySettings
 
-__all__ = ['GustProcess', 'OdometryProcess', 'OdometryChannel', 'UncertainPlant', 'disturbed_step', 'state_at',
-           'uniform_in_ball']
+__all__ = ['GustProcess', 'OdometryProcess', 'OdometryChannel', 'UncertainPlant', 'state_at', 'uniform_in_ball']
 
 _GUST, _NOISE, _AGE, _DROP = 1, 2, 3, 4
 
@@ -98,19 +97,6 @@ class OdometryProcess:
         if self.settings.drop_fraction <= 0 or k == 0:
             return np.zeros(self.n, dtype=bool)
         return np.random.default_rng([self.seed, _DROP, int(k)]).random(self.n) < self.settings.drop_fraction
-
-
-def disturbed_step(plant: DoubleIntegrator, state: np.ndarray, u: np.ndarray, w: np.ndarray):
-    """One period of drones under wind: the commanded inputs ``u`` [m/s^2] clamped to u_max (the actuators' limit),
-    the disturbance ``w`` added (the wind is not clamped), integrated exactly over ``plant.dt``, the speed clamped to
-    v_max. Returns ``(next_state, commanded, total acceleration, accel_clamped, speed_clamped)``; any leading shape.
-    """
-    commanded, u_over = clamp_norm(u, plant.u_max * (1.0 + 1e-9))
-    total = commanded + w
-    nxt = step(state, total, plant.dt)
-    v, v_over = clamp_norm(nxt[..., 3:], plant.v_max * (1.0 + 1e-9))
-    nxt[..., 3:] = v
-    return nxt, commanded, total, u_over, v_over
 
 
 def state_at(history: list, applied: list, t_ns: int, dt_ns: int) -> np.ndarray:
@@ -202,9 +188,10 @@ class UncertainPlant:
 
     def step(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Apply inputs (N, 3) [m/s^2] plus the period's gusts; returns the clamp flags (accel, speed)."""
-        nxt, commanded, total, u_over, v_over = disturbed_step(self.plant, self.state, u, self.gusts.at(self.k))
+        w = self.gusts.at(self.k)
+        nxt, commanded, u_over, v_over = self.plant.step_in_wind(self.state, u, w)
         self.commanded.append(commanded)
-        self.applied.append(total)
+        self.applied.append(commanded + w)
         self.state = nxt
         self.history.append(nxt.copy())
         self.k += 1
