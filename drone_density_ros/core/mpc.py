@@ -43,6 +43,7 @@ from .problem import MPCProblem
 from .registry import BACKENDS, SAFETY_FILTERS
 from .safety import SEPARATION_TOL_M, min_separation, pairwise_distances
 from .scenario import MPCSettings, Scenario
+from .speed_margin import speed_terms_m, stopping_distances_m
 
 __all__ = ['JointMPC', 'MPCResult', 'STATUSES', 'FALLBACKS', 'FUNNEL_FRACTION']
 
@@ -132,7 +133,8 @@ class JointMPC:
         during the horizon (:meth:`.pairs.PairGeometry.kept`).
         """
         p = self.problem
-        return self.pairs.kept(states, p.horizon, p.dt, p.u_max, p.separation_margin_m)
+        extra = stopping_distances_m(states, p.u_max) if p.speed_margin == 'braking' else None
+        return self.pairs.kept(states, p.horizon, p.dt, p.u_max, p.separation_margin_m, extra)
 
     def _guess(self, x: np.ndarray) -> np.ndarray:
         """Warm start: the previous plan shifted by one step (padded with braking), else a braking step."""
@@ -164,7 +166,14 @@ class JointMPC:
         required = self.pairs.need if relaxed is None else relaxed
         # Plan every pair at r_k + r_l + margin, or at its current distance when it is already closer (a fallback
         # may leave it there): the problem then stays feasible from here; the checks hold it to ``required``.
+        # With ``speed_margin: braking`` a closing pair is planned its braking distance c^2 / (4 U) farther
+        # (:mod:`.speed_margin`), and one already inside its planning distance at the distance it reaches when both
+        # brake now (dist - b), not closer: the problem keeps the solution that brakes. Without it b = 0 (as before).
+        speed = self.problem.speed_margin == 'braking'
+        brake_m = speed_terms_m(x, i, j, self.problem.u_max) if speed else None
         planning = self.pairs.need + self.problem.separation_margin_m
+        if speed:
+            planning = planning + brake_m
         # The goal funnel (FUNNEL_FRACTION): near goals that leave less than the planning margins, the pair is planned
         # no farther apart than its goal distance plus half its drones' distances to their goals (never below
         # r_k + r_l); where goals leave the margins, as under the scenario's own, it never acts. The funnel is at least
@@ -177,7 +186,8 @@ class JointMPC:
             pos = pair_positions(k, m, self.n)
             funnel = np.linalg.norm(g[k] - g[m], axis=1) + FUNNEL_FRACTION * (to_goal[k] + to_goal[m])
             planning[pos] = np.minimum(planning[pos], np.maximum(self.pairs.need[pos], funnel))
-        planning = np.where(dist < planning, np.maximum(required, dist - 2 * SEPARATION_TOL_M), planning)
+        reach = dist - brake_m if speed else dist
+        planning = np.where(reach < planning, np.maximum(required, reach - 2 * SEPARATION_TOL_M), planning)
         # The same for the airspace (the funnel onto a goal near the boundary; a ball already inside the margin band
         # keeps the clearance it has).
         p = self.problem

@@ -93,8 +93,11 @@ class PairGeometry:
     def __len__(self) -> int:
         return len(self.index)
 
-    def kept(self, states: np.ndarray, horizon: int, dt: float, u_max: float, margin_m: float = 0.0) -> np.ndarray:
-        """Indices into all pairs that can come within r_k + r_l + ``margin_m`` during ``horizon`` steps of ``dt`` [s].
+    def kept(self, states: np.ndarray, horizon: int, dt: float, u_max: float, margin_m: float = 0.0,
+             extra_m: np.ndarray | None = None) -> np.ndarray:
+        """Indices into all pairs that can come within r_k + r_l + ``margin_m`` (+ ``extra_m[k] + extra_m[l]``, an
+        optional extra distance per drone [m], e.g. the stopping distances of :mod:`.speed_margin`) during
+        ``horizon`` steps of ``dt`` [s].
 
         Under ||u|| <= u_max a drone stays within u_max (h dt)^2 / 2 of its free flight
         p + h dt v at step h (Section 3.1: p(h) - p_free(h) = dt^2 sum_j (h - j - 1/2) u_j), so
@@ -116,17 +119,21 @@ class PairGeometry:
         if n > CANDIDATE_MIN_DRONES:
             h_dt = dt * horizon
             rho = h_dt * np.linalg.norm(x[:, 3:], axis=1) + 0.5 * u_max * h_dt * h_dt
+            if extra_m is not None:
+                rho = rho + extra_m
             cand = candidate_pairs(x[:, :3], self.radii, rho, margin_m + 1e-9)
             pos = pair_positions(cand[:, 0], cand[:, 1], n)
-            return pos[self._gaps(x, cand[:, 0], cand[:, 1], pos, horizon, dt, u_max, margin_m) <= 1e-9]
+            return pos[self._gaps(x, cand[:, 0], cand[:, 1], pos, horizon, dt, u_max, margin_m, extra_m) <= 1e-9]
         i, j = self.index[:, 0], self.index[:, 1]
-        return np.flatnonzero(self._gaps(x, i, j, slice(None), horizon, dt, u_max, margin_m) <= 1e-9)
+        return np.flatnonzero(self._gaps(x, i, j, slice(None), horizon, dt, u_max, margin_m, extra_m) <= 1e-9)
 
-    def _gaps(self, x, i, j, pos, horizon, dt, u_max, margin_m):
+    def _gaps(self, x, i, j, pos, horizon, dt, u_max, margin_m, extra_m=None):
         """Smallest gap over the horizon of the pairs (i, j) at positions ``pos`` (:meth:`kept`) [m]."""
         hdt = dt * np.arange(1, horizon + 1)
         rel = x[i, None, :3] - x[j, None, :3] + hdt[None, :, None] * (x[i, None, 3:] - x[j, None, 3:])
         gap = np.linalg.norm(rel, axis=-1) - u_max * hdt[None, :] ** 2 - self.need[pos, None] - margin_m
+        if extra_m is not None:
+            gap = gap - (extra_m[i] + extra_m[j])[:, None]
         return gap.min(axis=1, initial=np.inf)
 
     def normals(self, plan_positions: np.ndarray, pair_idx: np.ndarray, symmetry_break: float,

@@ -27,6 +27,7 @@ import numpy as np
 
 from .domain import Domain
 from .segments import airspace_margin_m, separation_margin_m
+from .speed_margin import SPEED_MARGINS
 
 __all__ = ['MPCProblem', 'resolve_margins']
 
@@ -73,6 +74,9 @@ class MPCProblem:
     separation_margin_m, airspace_margin_m : float
         What the solvers add at the samples [m]: pairs r_k + r_l + separation margin, balls of
         radius r_k + airspace margin (:func:`resolve_margins`; 0 = the paper's problem).
+    speed_margin : str
+        ``'none'`` or ``'braking'``: pairs are also planned c^2 / (4 u_max) farther apart, c their
+        closing speed at the tick (:mod:`.speed_margin`; applied in :meth:`.mpc.JointMPC.tick_for`).
     """
 
     radii: np.ndarray
@@ -88,6 +92,7 @@ class MPCProblem:
     terminal_rest: bool = False
     separation_margin_m: float = 0.0
     airspace_margin_m: float = 0.0
+    speed_margin: str = 'none'
 
     def __post_init__(self):
         radii = np.array(self.radii, dtype=float).reshape(-1)
@@ -111,6 +116,8 @@ class MPCProblem:
                 raise ValueError(f'mpc.{name}: must be a non-negative finite number, got {value}')
             object.__setattr__(self, name, value)
         object.__setattr__(self, 'terminal_rest', bool(self.terminal_rest))
+        if self.speed_margin not in SPEED_MARGINS:
+            raise ValueError(f'mpc.speed_margin: must be one of {", ".join(SPEED_MARGINS)}, got {self.speed_margin!r}')
 
     @property
     def n(self) -> int:
@@ -154,4 +161,5 @@ class MPCProblem:
         return cls(radii=r, domain=domain, horizon=settings.horizon, dt=dt,
                    v_max=v_max, u_max=u_max, q_position=settings.q_position, q_velocity=settings.q_velocity,
                    r_input=settings.r_input, q_terminal=settings.q_terminal,
-                   terminal_rest=settings.terminal == 'rest', separation_margin_m=sep, airspace_margin_m=air)
+                   terminal_rest=settings.terminal == 'rest', separation_margin_m=sep, airspace_margin_m=air,
+                   speed_margin=settings.speed_margin)

@@ -37,6 +37,7 @@ from .bounds import DELTA3, ball_volume, packing_number
 from .domain import Domain, domain_from_dict
 from .problem import resolve_margins
 from .registry import BACKENDS, SAFETY_FILTERS
+from .speed_margin import SPEED_MARGINS
 from .coordination.settings import COORDINATION_CHECKS, CoordinationSettings
 from .uncertainty.settings import UNCERTAINTY_CHECKS, UncertaintySettings
 from .config_checks import (ConfigError, clip, expect_choice, expect_int, expect_mapping,
@@ -97,6 +98,12 @@ class MPCSettings:
         margin, every applied plan is checked against the true constraints in continuous time
         (:func:`.safety.check_plan`): the margin decides how often a plan passes, not safety.
         Starts and goals must be this much farther apart than r_i + r_j.
+    speed_margin : str
+        ``'none'`` (default) or ``'braking'``: every pair is also planned c^2 / (4 u_max) farther apart,
+        c its closing speed [m/s] at the tick (the distance it closes when both drones brake along
+        their line of centres): fast closing pairs keep their braking room, slow ones pack as close as
+        ``separation_margin_m`` allows (the paper's Section 6; :mod:`.speed_margin`). Changes plans,
+        never the guarantee (the checks and the safety filter are the same).
     airspace_margin_m : float or 'auto'
         Extra clearance every planned safety ball keeps from the airspace boundary at the
         steps [m]. ``'auto'`` (default): U dt^2 / 8, which keeps the ball inside a convex
@@ -131,6 +138,7 @@ class MPCSettings:
     max_sqp_iterations: int = 2
     sqp_tolerance_m: float = 0.05
     separation_margin_m: float | str = 'auto'
+    speed_margin: str = 'none'
     airspace_margin_m: float | str = 'auto'
     symmetry_break: float = 0.1
     seed: int = 0
@@ -287,6 +295,7 @@ _MPC_CHECKS = {
     'sqp_tolerance_m': lambda v, f: expect_number(v, f, nonnegative=True),
     'separation_margin_m': lambda v, f: v if v == 'auto' else expect_number(v, f, nonnegative=True, maximum=100.0),
     'airspace_margin_m': lambda v, f: v if v == 'auto' else expect_number(v, f, nonnegative=True, maximum=100.0),
+    'speed_margin': lambda v, f: expect_choice(v, f, SPEED_MARGINS),
     'symmetry_break': lambda v, f: expect_number(v, f, nonnegative=True),
     'seed': lambda v, f: expect_int(v, f, minimum=0),
     'safety_filter': lambda v, f: SAFETY_FILTERS.check(_filter_name(v), f),
