@@ -2,7 +2,8 @@
 
 Experiments: ``tables`` (Tables 1-2, Sections 5.1-5.2), ``horizon-sweep`` (Figures 2-3),
 ``validation`` (Figure 7), ``capacity`` (the largest N every seed resolves, up to the packing
-number, with the MPC alone and with the coordination layer). Each writes a report folder (default ``runs/experiments/NAME``):
+number, with the MPC alone and with the coordination layer), ``disturbance`` and ``robustness`` (wind and
+imperfect odometry), ``margins`` (fixed vs speed-dependent separation margins). Each writes a report folder (default ``runs/experiments/NAME``):
 ``runs.csv``, ``summary.md``, ``findings.md``, PNG figures, and caches every finished run in
 ``<out>/cache`` so a second invocation only runs what is missing. Runs go to a local
 process pool (all cores by default) or, with ``--scheduler tcp://host:port``, to an existing
@@ -43,13 +44,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--limit', metavar='K', type=int,
                    help='run only K runs of the plan, spread evenly over it (to time a subset and extrapolate)')
     p.add_argument('--n-max', metavar='N',
-                   help='validation: largest N of every ladder, an integer or "packing" (the finite packing number of '
+                   help='validation, capacity, margins: largest N of every ladder, an integer or "packing" (the finite packing number of '
                         'each configuration); default floor(N_dyn_jam) + 2 in full mode')
-    p.add_argument('--only', metavar='TEXT', help='validation, capacity: only the configurations whose label contains '
+    p.add_argument('--only', metavar='TEXT', help='validation, capacity, margins: only the configurations whose label contains '
                                                    'TEXT (e.g. "[0,9]^3 r2")')
     p.add_argument('--controllers', metavar='LIST',
-                   help='horizon-sweep, validation: comma-separated controllers, mpc (the MPC alone, the default) and '
-                        'coordinated (under the coordination layer), reported side by side; capacity runs both')
+                   help='horizon-sweep, validation, capacity, margins: comma-separated controllers, reported side by side: '
+                        'mpc (the MPC alone, the default), coordinated (under the coordination layer), speed-margin '
+                        '(pairs planned c^2/(4U) farther while closing at c), fixed-margin (V^2/U farther always); '
+                        'capacity runs mpc,coordinated and margins the three margins unless told')
     p.add_argument('--connect-timeout', metavar='SECONDS', type=float, default=10.0,
                    help='how long to try to reach the Dask scheduler (default 10 s)')
     p.add_argument('--no-progress', action='store_true', help='no progress bar on stderr')
@@ -90,12 +93,12 @@ def options_from_args(args) -> ExperimentOptions:
     out = Path(args.out) if args.out else Path('runs') / 'experiments' / args.name
     if out.exists() and not out.is_dir():
         raise ConfigError('--out', f'{out} exists and is not a directory')
-    if args.only is not None and args.name not in ('validation', 'capacity'):
-        raise ConfigError('--only', f'only the validation and capacity experiments have configurations to choose, '
+    if args.only is not None and args.name not in ('validation', 'capacity', 'margins'):
+        raise ConfigError('--only', f'only the validation, capacity and margins experiments have configurations to choose, '
                                     f'not {args.name}')
     controllers = None
     if args.controllers is not None:
-        if args.name not in ('horizon-sweep', 'validation', 'capacity'):
+        if args.name not in ('horizon-sweep', 'validation', 'capacity', 'margins'):
             raise ConfigError('--controllers', f'the {args.name} experiment runs no controller')
         controllers = parse_controllers(args.controllers)
     extra = {k: v for k, v in (('n_max', n_max), ('only', args.only), ('controllers', controllers)) if v is not None}

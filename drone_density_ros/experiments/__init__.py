@@ -6,8 +6,8 @@ Dask cluster behind one ``concurrent.futures`` interface), :mod:`.progress` (the
 bar), :mod:`.session` (options and one invocation), :mod:`.paper` (the printed numbers),
 :mod:`.aggregate`, :mod:`.report` and :mod:`.figures` (the report folder), and one module per experiment:
 :mod:`.tables`, :mod:`.horizon_sweep`, :mod:`.validation`, :mod:`.capacity`, :mod:`.disturbance`,
-:mod:`.robustness`; :mod:`.controllers` names the controllers an experiment compares (the MPC alone, under the
-coordination layer).
+:mod:`.robustness`, :mod:`.margins`; :mod:`.controllers` names the controllers an experiment compares (the MPC
+alone, under the coordination layer, with a speed-dependent or a fixed braking margin).
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ EXPERIMENTS = {
     'capacity': 'capacity',
     'disturbance': 'disturbance',
     'robustness': 'robustness',
+    'margins': 'margins',
 }
 """Experiment name (command line) -> module of this package."""
 

@@ -31,7 +31,7 @@ from collections import Counter
 from pathlib import Path
 
 from . import paper
-from .controllers import CONTROLLERS, layer_text
+from .controllers import LAYER_CONTROLLERS, layer_text
 from .report import fmt, load_runs, md_table, outcome_sentence, write_text
 from .session import ExperimentOptions
 from .validation import (CONFIGS, COLUMNS, Config, LadderPlan, finite_packing, controller_comparison, figure_panel,
@@ -68,7 +68,7 @@ def make_plan(options: ExperimentOptions) -> LadderPlan:
         packing = finite_packing(c.side, c.radius)
         cap = QUICK_CAPS[c.label] if quick else packing
         caps[c.label] = min(cap, packing if n_max in (None, 'packing') else int(n_max))
-    return LadderPlan(configs, tuple(options.extra.get('controllers', tuple(CONTROLLERS))),
+    return LadderPlan(configs, tuple(options.extra.get('controllers', LAYER_CONTROLLERS)),
                       tuple(range(options.seeds or (1 if quick else 3))), 1 if quick else 2, TIME_LIMIT_S[quick],
                       rule='all', n_start=2, n_caps=caps)
 

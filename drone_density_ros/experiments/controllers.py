@@ -1,32 +1,77 @@
-"""The controllers an experiment compares: the MPC alone, and the MPC under the coordination layer.
+"""The controllers an experiment compares: the MPC alone, under the coordination layer, with margins.
 
 A controller is a change of the run's scenario (its YAML form), so it is part of the run's cache
 key and of nothing else: ``mpc`` leaves the scenario as it is (the keys of every run cached before
 this setting existed stay valid), ``coordinated`` adds ``coordination: {method: mapf}`` with the
 layer's defaults (:class:`..core.coordination.settings.CoordinationSettings`: plans when the
-swarm stalls, on the stall window of the run's deadlock definition).
+swarm stalls, on the stall window of the run's deadlock definition). The two margin controllers
+(``experiment margins``, the paper's Section 6) keep the MPC and its safety filter and change the
+distance pairs are planned at (:mod:`..core.speed_margin`): ``speed-margin`` adds c^2 / (4 U) for a
+pair closing at c (``mpc.speed_margin: braking``), ``fixed-margin`` the same braking room at every
+speed, a fixed ``mpc.separation_margin_m`` of the continuous-time margin plus V^2 / U.
 """
 
 from __future__ import annotations
 
 from ..core.config_checks import ConfigError
+from ..core.segments import separation_margin_m
+from ..core.speed_margin import fixed_equivalent_m
 
-__all__ = ['CONTROLLERS', 'DEFAULT_CONTROLLERS', 'with_controller', 'parse_controllers', 'layer_text']
+__all__ = ['CONTROLLERS', 'DEFAULT_CONTROLLERS', 'LAYER_CONTROLLERS', 'MARGIN_CONTROLLERS', 'with_controller',
+           'parse_controllers', 'layer_text']
+
+
+def _same(scenario: dict) -> dict:
+    return scenario
+
+
+def _coordinated(scenario: dict) -> dict:
+    return {**scenario, 'coordination': {'method': 'mapf'}}
+
+
+def _with_mpc(scenario: dict, **changes) -> dict:
+    return {**scenario, 'mpc': {**scenario.get('mpc', {}), **changes}}
+
+
+def _speed_margin(scenario: dict) -> dict:
+    return _with_mpc(scenario, speed_margin='braking')
+
+
+def fixed_margin_m(scenario: dict) -> float:
+    """The ``fixed-margin`` controller's ``mpc.separation_margin_m`` [m] for a YAML-form scenario with one radius:
+    the continuous-time margin of ``auto`` (:func:`..core.segments.separation_margin_m` for 2 r) plus V^2 / U
+    (:func:`..core.speed_margin.fixed_equivalent_m`, the largest speed term).
+    """
+    r, v, u, dt = (float(x) for x in (scenario['drones']['radius'], scenario['v_max'], scenario['u_max'],
+                                      scenario.get('dt', 0.1)))
+    return separation_margin_m(2.0 * r, v, u, dt) + fixed_equivalent_m(v, u)
+
+
+def _fixed_margin(scenario: dict) -> dict:
+    return _with_mpc(scenario, separation_margin_m=fixed_margin_m(scenario))
+
 
 CONTROLLERS = {
-    'mpc': None,
-    'coordinated': {'method': 'mapf'},
+    'mpc': _same,
+    'coordinated': _coordinated,
+    'speed-margin': _speed_margin,
+    'fixed-margin': _fixed_margin,
 }
-"""Controller name -> the scenario's ``coordination`` section (None: the MPC alone, no section)."""
+"""Controller name -> the change of a YAML-form scenario that makes it fly that controller (module docstring)."""
 
 DEFAULT_CONTROLLERS = ('mpc',)
 """What an experiment runs unless told otherwise (``--controllers``)."""
 
+LAYER_CONTROLLERS = ('mpc', 'coordinated')
+"""What ``experiment capacity`` compares by default."""
+
+MARGIN_CONTROLLERS = ('mpc', 'speed-margin', 'fixed-margin')
+"""What ``experiment margins`` compares by default."""
+
 
 def with_controller(scenario: dict, controller: str) -> dict:
     """``scenario`` (YAML form) flown by ``controller`` (:data:`CONTROLLERS`); the same dict for ``mpc``."""
-    section = CONTROLLERS[controller]
-    return scenario if section is None else {**scenario, 'coordination': dict(section)}
+    return CONTROLLERS[controller](scenario)
 
 
 def parse_controllers(text: str, flag: str = '--controllers') -> tuple:
