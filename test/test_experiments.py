@@ -90,6 +90,11 @@ def capacity(tmp_path_factory):
     return quick_report(tmp_path_factory, 'capacity')
 
 
+@pytest.fixture(scope='module')
+def margins(tmp_path_factory):
+    return quick_report(tmp_path_factory, 'margins')
+
+
 # --- small pieces -------------------------------------------------------------------------------
 
 
@@ -270,7 +275,7 @@ def _free_port():
     (('validation', '--quick', '--seeds', '0'), '--seeds: must be >= 1'),
     (('validation', '--n-max', 'many'), '--n-max: expected an integer or "packing"'),
     (('validation', '--only', '[0,7]^3'), "--only: no configuration label contains '[0,7]^3'"),
-    (('horizon-sweep', '--only', 'r2'), '--only: only the validation and capacity experiments'),
+    (('horizon-sweep', '--only', 'r2'), '--only: only the validation, capacity and margins experiments'),
     (('validation', '--quick', '--controllers', 'mpc,mpcc'), "--controllers: unknown controller 'mpcc'"),
     (('validation', '--quick', '--controllers', 'mpc,mpc'), '--controllers: a controller is named twice'),
     (('tables', '--controllers', 'mpc'), '--controllers: the tables experiment runs no controller'),
@@ -319,6 +324,45 @@ def test_capacity_findings_come_from_runs_csv(capacity):
         m = re.search(re.escape(f'{cfg} ({ctl}): ') + r'(\d+)', text)
         assert m and int(m.group(1)) == best, (cfg, ctl, text)
     assert line(findings, '- Coordination layer against the MPC alone:')
+
+
+# --- margins ---------------------------------------------------------------------------------------
+
+
+def test_margins_quick_climbs_three_controllers_and_its_findings_come_from_runs_csv(margins):
+    """Resolved N per controller recomputed here from runs.csv (strict majority of the placeable seeds), and the
+    controllers fly different scenarios (different keys)."""
+    out = margins[0]
+    for name in REPORT + ('margins.png',):
+        assert (out / name).stat().st_size > 0, name
+    rows = load_runs(out / 'runs.csv')
+    assert {r['controller'] for r in rows} == {'mpc', 'speed-margin', 'fixed-margin'}
+    findings = (out / 'findings.md').read_text()
+    assert line(findings, '- Outcomes:') == outcome_line(rows)
+    text = line(findings, '- Resolved N per configuration (mpc / speed-margin / fixed-margin):')
+    best = {}
+    for cfg in dict.fromkeys(r['config'] for r in rows):
+        for ctl in ('mpc', 'speed-margin', 'fixed-margin'):
+            sel = [r for r in rows if (r['config'], r['controller']) == (cfg, ctl)]
+            best[(cfg, ctl)] = largest_resolved(sel, lambda ok, placed: 2 * ok > placed)
+        m = re.search(re.escape(f'{cfg}: ') + r'(\d+)\+? / (\d+)\+? / (\d+)', text)
+        assert m and tuple(map(int, m.groups())) == tuple(best[(cfg, c)] for c in ('mpc', 'speed-margin',
+                                                                                    'fixed-margin')), (cfg, text)
+        # the fixed braking margin (V^2 / U on top) holds fewer drones than the speed-dependent one
+        assert best[(cfg, 'fixed-margin')] < best[(cfg, 'speed-margin')], (cfg, best)
+    unsafe = sum(1 for r in rows if (r['violations'] or 0) + (r['airspace_violations'] or 0))
+    assert line(findings, '- Separation or airspace violations') == \
+        f'- Separation or airspace violations in continuous time: {unsafe} of {len(rows)} runs.'
+    assert unsafe == 0
+    # time to goal where both reached, recomputed
+    ref = {(r['config'], r['n_drones'], r['seed']): r for r in rows if r['controller'] == 'mpc' and r['outcome'] == 'reached'}
+    pairs = [(ref[k], r) for r in rows if r['controller'] == 'speed-margin' and r['outcome'] == 'reached'
+             for k in [(r['config'], r['n_drones'], r['seed'])] if k in ref]
+    assert f'over {len(pairs)} runs' in line(findings, '- speed-margin against mpc:')
+    keys = {r['controller']: set() for r in rows}
+    for r in rows:
+        keys[r['controller']].add(r['key'])
+    assert not keys['mpc'] & keys['speed-margin'] and not keys['speed-margin'] & keys['fixed-margin']
 
 
 def test_ladder_rule_all_needs_every_placeable_seed():

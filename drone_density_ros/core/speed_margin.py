@@ -31,9 +31,15 @@ speed is m + V^2 / U (:func:`fixed_equivalent_m`: 2.08 m more for V = 2.5 m/s, U
 which is what a designer without the speed term must set: the paper's inflation of the safety radius
 by the stopping distance V^2 / (2 U) per drone.
 
-Feasibility. A pair already inside its planning distance is planned at the distance it reaches when
-both brake now, ``dist - b_kl`` (never below the distance the checks require), instead of today's
-``dist``: from there the problem keeps a solution (the plan that brakes).
+Feasibility: the barrier level. The distance is planned at every step of the horizon, so a pair
+with less room than that after braking would make the problem infeasible. A pair whose distance
+when both brake now, ``dist - b_kl``, is below d_kl is planned at that distance (never below the
+distance the checks require) instead of today's ``dist``: the level h = dist - c^2 / (4 U) of the
+barrier, which braking at the full rate along the line keeps constant (the relative speed falls
+from c to c' while the distance falls by (c^2 - c'^2) / (4 U)), so the problem keeps the solution
+that brakes and the pair comes to rest no closer than that level. In effect a pair closing at c
+starts braking once it is within r_k + r_l + m + c^2 / (2 U) (the stopping distance of a drone
+braking alone at U from the closing speed) and the plans never let its barrier level fall.
 
 What it does not change: safety. Every applied plan is still checked against the true constraints
 (r_k + r_l) in continuous time and certified by the safety filter (a verified stop); the speed term
