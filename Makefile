@@ -38,7 +38,7 @@ bench-graph: setup
 
 ## The paper's experiments, full mode (long; see README for run times).
 experiments: setup
-	@$(ENV) for e in tables horizon-sweep validation capacity disturbance robustness; do ros2 run drone_density_ros experiment $$e || exit 1; done
+	@$(ENV) for e in tables horizon-sweep validation capacity disturbance robustness margins; do ros2 run drone_density_ros experiment $$e || exit 1; done
 
 clean:
 	rm -rf build install log

@@ -12,8 +12,8 @@ Two measurements, each a real bring-up of the graph (``swarm``):
   odometry topic against the number each drone published (no loss means equal);
 * uncertainty (only with ``--only uncertainty``): ``--runs K`` (default 20) random swaps of N = 3..8 drones
   (r = 0.5 m, [0,8]^3) under issue 18's bounds (gusts up to 0.5 m/s^2, 2 cm / 5 cm/s odometry, 50 ms + 50 ms
-  latency), the robust controller, in real time (``--clock lockstep`` too): outcome, violations and the least
-  continuous-time margin of the true states (``ground_truth``), ticks on time. In real time the robust
+  latency), the robust controller (``--controller trusting``: the same drones, ``robust: false``), in real time
+  (``--clock lockstep`` too): outcome, violations and the least continuous-time margin of the true states (``ground_truth``), ticks on time. In real time the robust
   guarantee is not established (README, "Wind, noise and late odometry"): this measures it;
 * interop (only with ``--only interop``, its own options: ``bench_graph --only interop --help``):
   the standalone coordinator against the outsider's setpoint drones (``examples/setpoint_drones.py``),
@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
                         '--only interop --help)')
     p.add_argument('--runs', type=int, default=20, help='uncertainty: how many runs (1 to 1000)')
     p.add_argument('--clock', choices=('realtime', 'lockstep'), default='realtime', help='uncertainty: the clock')
+    p.add_argument('--controller', choices=('robust', 'trusting'), default='robust',
+                   help='uncertainty: the robust controller (default) or the MPC trusting its estimates (robust: false, '
+                        'the same drones): the need for the robust margin, in numbers')
     return p
 
 
@@ -96,7 +99,7 @@ def main(argv) -> int:
         from ..core.config_checks import expect_int
 
         results['uncertainty'] = _uncertainty(tmp, expect_int(args.runs, '--runs', minimum=1, maximum=1000), args.clock,
-                                              swarm_parser, run_swarm)
+                                              swarm_parser, run_swarm, robust=args.controller == 'robust')
     if args.only in (None, 'realtime'):
         n = 10 if args.quick else 25
         path = _scenario_file(tmp, f'rt_cube8_n{n}', 8.0, n, limit)
@@ -137,8 +140,10 @@ UNCERTAINTY_BOUNDS = {'accel_disturbance_max': 0.5, 'position_noise_m': 0.02, 'v
 """The bounds of the uncertainty measurement (issue 18's target)."""
 
 
-def _uncertainty(tmp: Path, runs: int, clock: str, swarm_parser, run_swarm) -> list:
-    """Random swaps under :data:`UNCERTAINTY_BOUNDS` through the graph: one line per run, then the tally."""
+def _uncertainty(tmp: Path, runs: int, clock: str, swarm_parser, run_swarm, robust: bool = True) -> list:
+    """Random swaps under :data:`UNCERTAINTY_BOUNDS` through the graph: one line per run, then the tally. The drones
+    are placed for the robust controller and listed; ``robust=False`` flies the same drones with ``robust: false``.
+    """
     import numpy as np
     import yaml
 
@@ -149,7 +154,10 @@ def _uncertainty(tmp: Path, runs: int, clock: str, swarm_parser, run_swarm) -> l
                 'drones': {'count': n, 'radius': 0.5, 'generator': 'random', 'seed': i}, 'run': {'time_limit_s': 40.0},
                 'uncertainty': {**UNCERTAINTY_BOUNDS, 'seed': i}}
         path = tmp / f'unc_{i}.yaml'
-        path.write_text(yaml.safe_dump(scenario_from_dict(spec).to_dict(), sort_keys=False))
+        listed = scenario_from_dict(spec).to_dict()
+        if not robust:
+            listed['uncertainty'] = {**listed['uncertainty'], 'robust': False}
+        path.write_text(yaml.safe_dump(listed, sort_keys=False))
         folder = tmp / f'unc_{i}'
         run_swarm(swarm_parser().parse_args([str(path), '--clock', clock, '--no-record', '--out', str(folder), '--json']))
         s = json.loads((folder / 'summary.json').read_text())
@@ -158,11 +166,11 @@ def _uncertainty(tmp: Path, runs: int, clock: str, swarm_parser, run_swarm) -> l
              'airspace_violations': s.get('airspace_violations', 0), 'least_margin_m': margin,
              'ticks_on_time_fraction': s.get('ticks_on_time_fraction'), 'sim_time_s': s['sim_time_s']}
         out.append(r)
-        print(f"uncertainty {clock} run {i}: N = {n}, {r['outcome']} at {r['sim_time_s']:.1f} s, violations "
+        print(f"uncertainty {clock} {'robust' if robust else 'trusting'} run {i}: N = {n}, {r['outcome']} at {r['sim_time_s']:.1f} s, violations "
               f"{r['violations']} + {r['airspace_violations']} airspace, least margin {margin:+.4f} m (true states), "
               f"ticks on time {100 * (r['ticks_on_time_fraction'] or 0):.1f} %", flush=True)
     bad = [r for r in out if r['violations'] or r['airspace_violations'] or r['least_margin_m'] < -1e-9]
-    print(f"uncertainty {clock}: {len(out) - len(bad)} of {len(out)} runs without a violation; least margin "
+    print(f"uncertainty {clock} {'robust' if robust else 'trusting'}: {len(out) - len(bad)} of {len(out)} runs without a violation; least margin "
           f"{min(r['least_margin_m'] for r in out):+.4f} m; reached {sum(r['outcome'] == 'reached' for r in out)} "
           f"of {len(out)}")
     return out
