@@ -156,8 +156,9 @@ def plot_validation(panels: list[dict], path: str | Path,
     Parameters
     ----------
     panels : list of dict
-        One per domain: {'title': str, 'labels': [...], 'bars': {name: [values]}, 'capped': [bool]}.
-        NaN values leave a gap; ``capped`` marks our counts that hit the ladder's cap.
+        One per domain: {'title': str, 'labels': [...], 'bars': {name: [values]}, 'capped': [bool]}, optionally
+        'capped_bars': {name: [bool]}. NaN values leave a gap; ``capped`` marks our counts that hit the ladder's cap
+        (every "ours" series alike), ``capped_bars`` per series.
     path : str or Path
         PNG file.
     """
@@ -177,7 +178,7 @@ def plot_validation(panels: list[dict], path: str | Path,
                     text = f'{v:.0f}' if v == int(v) else (f'{v:.2f}' if v < 1 else f'{v:.1f}')
                     ax.text(b.get_x() + b.get_width() / 2, b.get_height(), text, ha='center', va='bottom', fontsize=6)
             if name.startswith('ours'):
-                for b, capped in zip(bars, panel.get('capped', [])):
+                for b, capped in zip(bars, panel.get('capped_bars', {}).get(name, panel.get('capped', []))):
                     if capped:
                         b.set_hatch('//')
         ax.set_xticks(x, panel['labels'], fontsize=7, rotation=20)

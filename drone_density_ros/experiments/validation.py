@@ -561,10 +561,10 @@ def figure_panel(title: str, table: list[dict], extra: dict) -> dict:
     bars = {'N_dyn_jam delta3 (tables)': [t['n_dyn_jam_tables'] for t in first],
             'N_jam theta3 rho_dyn (Def. 2)': [t['n_dyn_jam_definition2'] for t in first],
             **{name: [float('nan') if t[key] is None else t[key] for t in first] for name, key in extra.items()}}
-    capped = []
+    capped = {}
     for ctl in controllers:
         name = 'ours resolved' if len(controllers) == 1 else f'ours resolved, {ctl}'
         bars[name] = [by[(c, ctl)]['resolved'] if (c, ctl) in by else float('nan') for c in configs]
-        capped.append([(c, ctl) in by and by[(c, ctl)]['capped'] for c in configs])
+        capped[name] = [(c, ctl) in by and by[(c, ctl)]['capped'] for c in configs]
     return {'title': title, 'labels': [c.split(' ', 1)[1] for c in configs], 'bars': bars,
-            'capped': [any(col) for col in zip(*capped)] if capped else []}
+            'capped': [any(col) for col in zip(*capped.values())] if capped else [], 'capped_bars': capped}
