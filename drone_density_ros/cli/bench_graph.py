@@ -13,7 +13,8 @@ Two measurements, each a real bring-up of the graph (``swarm``):
 * uncertainty (only with ``--only uncertainty``): ``--runs K`` (default 20) random swaps of N = 3..8 drones
   (r = 0.5 m, [0,8]^3) under issue 18's bounds (gusts up to 0.5 m/s^2, 2 cm / 5 cm/s odometry, 50 ms + 50 ms
   latency), the robust controller (``--controller trusting``: the same drones, ``robust: false``), in real time
-  (``--clock lockstep`` too): outcome, violations and the least continuous-time margin of the true states (``ground_truth``), ticks on time. In real time the robust
+  (``--clock lockstep`` too): outcome, violations and the least continuous-time margin of the true states
+  (``ground_truth``), ticks on time. In real time the robust
   guarantee is not established (README, "Wind, noise and late odometry"): this measures it;
 * interop (only with ``--only interop``, its own options: ``bench_graph --only interop --help``):
   the standalone coordinator against the outsider's setpoint drones (``examples/setpoint_drones.py``),
@@ -148,6 +149,7 @@ def _uncertainty(tmp: Path, runs: int, clock: str, swarm_parser, run_swarm, robu
     import yaml
 
     out = []
+    kind = 'robust' if robust else 'trusting'
     for i in range(runs):
         n = int(np.random.default_rng([11, i]).integers(3, 9))
         spec = {'name': f'unc_rt_{i}', 'domain': {'type': 'cube', 'side': 8.0}, 'v_max': 2.5, 'u_max': 3.0,
@@ -166,11 +168,12 @@ def _uncertainty(tmp: Path, runs: int, clock: str, swarm_parser, run_swarm, robu
              'airspace_violations': s.get('airspace_violations', 0), 'least_margin_m': margin,
              'ticks_on_time_fraction': s.get('ticks_on_time_fraction'), 'sim_time_s': s['sim_time_s']}
         out.append(r)
-        print(f"uncertainty {clock} {'robust' if robust else 'trusting'} run {i}: N = {n}, {r['outcome']} at {r['sim_time_s']:.1f} s, violations "
+        print(f"uncertainty {clock} {kind} run {i}: N = {n}, {r['outcome']} at {r['sim_time_s']:.1f} s, violations "
               f"{r['violations']} + {r['airspace_violations']} airspace, least margin {margin:+.4f} m (true states), "
               f"ticks on time {100 * (r['ticks_on_time_fraction'] or 0):.1f} %", flush=True)
     bad = [r for r in out if r['violations'] or r['airspace_violations'] or r['least_margin_m'] < -1e-9]
-    print(f"uncertainty {clock} {'robust' if robust else 'trusting'}: {len(out) - len(bad)} of {len(out)} runs without a violation; least margin "
+    print(f"uncertainty {clock} {kind}: {len(out) - len(bad)} of {len(out)} runs without a "
+          f"violation; least margin "
           f"{min(r['least_margin_m'] for r in out):+.4f} m; reached {sum(r['outcome'] == 'reached' for r in out)} "
           f"of {len(out)}")
     return out

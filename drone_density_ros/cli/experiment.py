@@ -3,7 +3,8 @@
 Experiments: ``tables`` (Tables 1-2, Sections 5.1-5.2), ``horizon-sweep`` (Figures 2-3),
 ``validation`` (Figure 7), ``capacity`` (the largest N every seed resolves, up to the packing
 number, with the MPC alone and with the coordination layer), ``disturbance`` and ``robustness`` (wind and
-imperfect odometry), ``margins`` (fixed vs speed-dependent separation margins). Each writes a report folder (default ``runs/experiments/NAME``):
+imperfect odometry), ``margins`` (fixed vs speed-dependent separation margins). Each writes a report folder
+(default ``runs/experiments/NAME``):
 ``runs.csv``, ``summary.md``, ``findings.md``, PNG figures, and caches every finished run in
 ``<out>/cache`` so a second invocation only runs what is missing. Runs go to a local
 process pool (all cores by default) or, with ``--scheduler tcp://host:port``, to an existing
@@ -44,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--limit', metavar='K', type=int,
                    help='run only K runs of the plan, spread evenly over it (to time a subset and extrapolate)')
     p.add_argument('--n-max', metavar='N',
-                   help='validation, capacity, margins: largest N of every ladder, an integer or "packing" (the finite packing number of '
+                   help='validation, capacity, margins: largest N of every ladder, an integer or "packing" (the finite '
+                        'packing number of '
                         'each configuration); default floor(N_dyn_jam) + 2 in full mode')
     p.add_argument('--only', metavar='TEXT', help='validation, capacity, margins: only the configurations whose label contains '
                                                    'TEXT (e.g. "[0,9]^3 r2")')

@@ -35,7 +35,7 @@ from .controllers import LAYER_CONTROLLERS, layer_text
 from .report import fmt, load_runs, md_table, outcome_sentence, write_text
 from .session import ExperimentOptions
 from .validation import (CONFIGS, COLUMNS, Config, LadderPlan, finite_packing, controller_comparison, figure_panel,
-                         ladder_table, run_ladders, select_configs)
+                         ladder_table, run_and_report, select_configs)
 
 __all__ = ['NAME', 'DESCRIPTION', 'CUBE5', 'CAPACITY_CONFIGS', 'QUICK_CAPS', 'make_plan', 'run', 'write_report']
 
@@ -75,10 +75,7 @@ def make_plan(options: ExperimentOptions) -> LadderPlan:
 
 def run(options: ExperimentOptions) -> Path:
     """Run (or resume) every ladder and write the report folder; returns it."""
-    plan = make_plan(options)
-    run_ladders(options, plan, COLUMNS)
-    write_report(Path(options.out), plan.configs)
-    return Path(options.out)
+    return run_and_report(options, make_plan(options), write_report, COLUMNS)
 
 
 def write_report(out: Path, configs) -> None:

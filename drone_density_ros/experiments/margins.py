@@ -28,14 +28,14 @@ Report folder: ``runs.csv``, ``summary.md`` (ladders), ``findings.md`` (in numbe
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from .capacity import CUBE5
 from .controllers import MARGIN_CONTROLLERS
-from .report import fmt, load_runs, md_table, median, outcome_sentence, write_text
+from .report import fmt, md_table, median, outcome_sentence
 from .session import ExperimentOptions
-from .validation import CONFIGS, COLUMNS, LadderPlan, figure_panel, ladder_table, run_ladders, select_configs
+from .validation import (CONFIGS, COLUMNS, LadderPlan, figure_panel, ladder_cap, run_and_report, select_configs,
+                         write_ladder_report)
 
 __all__ = ['NAME', 'DESCRIPTION', 'MARGIN_CONFIGS', 'QUICK_CAPS', 'make_plan', 'run', 'write_report', 'paired']
 
@@ -49,12 +49,6 @@ QUICK_CAPS = {CUBE5.label: 4, '[0,9]^3 r2 U3 V5': 3}
 """Quick mode: these configurations, each up to this N."""
 
 
-def _cap(cfg, quick: bool, n_max) -> int:
-    if quick:
-        return QUICK_CAPS[cfg.label]
-    return int(n_max) if n_max not in (None, 'packing') else math.floor(cfg.n_dyn_jam_tables) + 2
-
-
 def make_plan(options: ExperimentOptions) -> LadderPlan:
     """The ladders of an invocation: configurations (``--only``), controllers (the three unless ``--controllers``),
     seeds (3, quick 1), caps (floor(N_dyn_jam) + 2 or ``--n-max``; quick :data:`QUICK_CAPS`).
@@ -63,11 +57,7 @@ def make_plan(options: ExperimentOptions) -> LadderPlan:
     configs = tuple(c for c in MARGIN_CONFIGS if c.label in QUICK_CAPS) if quick else MARGIN_CONFIGS
     configs = select_configs(configs, options.extra.get('only'))
     n_max = options.extra.get('n_max')
-    if n_max == 'packing':
-        from .validation import finite_packing
-        caps = {c.label: finite_packing(c.side, c.radius) for c in configs}
-    else:
-        caps = {c.label: _cap(c, quick, n_max) for c in configs}
+    caps = {c.label: QUICK_CAPS[c.label] if quick else ladder_cap(c, False, n_max) for c in configs}
     return LadderPlan(configs, tuple(options.extra.get('controllers', MARGIN_CONTROLLERS)),
                       tuple(range(options.seeds or (1 if quick else 3))), 1 if quick else 2,
                       20.0 if quick else 60.0, n_caps=caps)
@@ -75,19 +65,12 @@ def make_plan(options: ExperimentOptions) -> LadderPlan:
 
 def run(options: ExperimentOptions) -> Path:
     """Run (or resume) every ladder and write the report folder; returns it."""
-    plan = make_plan(options)
-    run_ladders(options, plan, COLUMNS)
-    write_report(Path(options.out), plan.configs)
-    return Path(options.out)
+    return run_and_report(options, make_plan(options), write_report, COLUMNS)
 
 
 def write_report(out: Path, configs) -> None:
     """``summary.md``, ``findings.md`` and ``margins.png`` from ``out/runs.csv``."""
-    rows = load_runs(out / 'runs.csv')
-    table = ladder_table(rows, configs)
-    write_text(out / 'summary.md', summary_markdown(rows, table))
-    write_text(out / 'findings.md', findings_markdown(rows, table))
-    figure(table, out / 'margins.png')
+    write_ladder_report(out, configs, summary_markdown, findings_markdown, figure, 'margins.png')
 
 
 def paired(rows: list[dict], controller: str, reference: str = 'mpc') -> list[tuple[dict, dict]]:

@@ -48,7 +48,8 @@ from .spec import RunSpec, scenario_spec
 from .worker import ERROR, NOT_PLACEABLE, OUTCOMES_ALL, RESULT_FIELDS
 
 __all__ = ['NAME', 'DESCRIPTION', 'Config', 'CONFIGS', 'QUICK_CONFIGS', 'Ladder', 'LadderPlan', 'RULES',
-           'level_verdict', 'finite_packing', 'run_ladders', 'ladder_table', 'controller_comparison', 'figure_panel',
+           'level_verdict', 'finite_packing', 'run_ladders', 'run_and_report', 'write_ladder_report', 'ladder_cap',
+           'ladder_table', 'controller_comparison', 'figure_panel',
            'COLUMNS', 'run']
 
 NAME = 'validation'
@@ -220,7 +221,10 @@ def level_verdict(outcomes: list[str], rule: str = 'majority') -> str:
     return 'resolved' if (2 * ok > len(placed) if rule == 'majority' else ok == len(placed)) else 'unresolved'
 
 
-def _n_cap(cfg: Config, quick: bool, n_max: int | str | None) -> int:
+def ladder_cap(cfg: Config, quick: bool, n_max: int | str | None) -> int:
+    """The largest N of a validation ladder (module docstring): ``--n-max`` (an integer or ``packing``), else
+    floor(N_dyn_jam) + 2 (quick: min(3, floor(N_dyn_jam) + 1)).
+    """
     if n_max == 'packing':
         return finite_packing(cfg.side, cfg.radius)
     if n_max is not None:
@@ -354,19 +358,32 @@ def run(options: ExperimentOptions) -> Path:
     n_max = options.extra.get('n_max')
     plan = LadderPlan(configs, tuple(options.extra.get('controllers', DEFAULT_CONTROLLERS)),
                       tuple(range(options.seeds or (1 if options.quick else 3))), 1 if options.quick else 2,
-                      20.0 if options.quick else 60.0, n_caps={c.label: _n_cap(c, options.quick, n_max) for c in configs})
-    run_ladders(options, plan)
-    write_report(Path(options.out), configs)
+                      20.0 if options.quick else 60.0, n_caps={c.label: ladder_cap(c, options.quick, n_max) for c in configs})
+    return run_and_report(options, plan, write_report)
+
+
+def run_and_report(options: ExperimentOptions, plan: LadderPlan, write_report, columns=None) -> Path:
+    """Climb the ladders of ``plan`` (:func:`run_ladders`), then ``write_report(out, configs)``; returns the folder."""
+    run_ladders(options, plan, columns)
+    write_report(Path(options.out), plan.configs)
     return Path(options.out)
 
 
-def write_report(out: Path, configs) -> None:
-    """``summary.md``, ``findings.md`` and ``fig7_validation.png`` from ``out/runs.csv``."""
+def write_ladder_report(out: Path, configs, summary_markdown, findings_markdown, figure, figure_name: str) -> None:
+    """``summary.md``, ``findings.md`` and the figure ``figure_name`` of a ladder experiment from ``out/runs.csv``:
+    ``summary_markdown(rows, table)``, ``findings_markdown(rows, table)``, ``figure(table, path)`` with the table of
+    :func:`ladder_table`.
+    """
     rows = load_runs(out / 'runs.csv')
     table = ladder_table(rows, configs)
     write_text(out / 'summary.md', summary_markdown(rows, table))
     write_text(out / 'findings.md', findings_markdown(rows, table))
-    figure(table, out / 'fig7_validation.png')
+    figure(table, out / figure_name)
+
+
+def write_report(out: Path, configs) -> None:
+    """``summary.md``, ``findings.md`` and ``fig7_validation.png`` from ``out/runs.csv``."""
+    write_ladder_report(out, configs, summary_markdown, findings_markdown, figure, 'fig7_validation.png')
 
 
 def ladder_table(rows: list[dict], configs) -> list[dict]:
