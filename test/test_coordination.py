@@ -144,6 +144,51 @@ def test_lockstep_schedule_waits_for_the_slowest_drone():
     assert np.allclose(s.targets(pos)[0], path[-1])
 
 
+def test_the_tracking_law_follows_the_moving_reference_and_holds_its_end():
+    """u_ref = k_p (P(s) - p) + k_v (dP/dt - v), written out here from the path: on the reference at its speed it is
+    0; behind it, it pulls forward; at the end of the plan it holds the final vertex; it never exceeds u_max."""
+    from drone_density_ros.core.coordination.schedule import TRACK_KP, TRACK_KV
+
+    path = np.array([[[0.0, 0, 0], [5.0, 0, 0]], [[1.0, 0, 0], [5.0, 1, 0]], [[2.0, 0, 0], [5.0, 2, 0]]])
+    s = LockstepSchedule(path, tolerance_m=0.5, speed_mps=1.0, dt=0.1)
+    s.targets(path[0])                                    # the clock runs: 1 m/s along x for drone 0, y for drone 1
+    v_path = np.array([[1.0, 0, 0], [0, 1.0, 0]])
+    assert np.allclose(s.velocity, v_path)
+    on = np.hstack([s.at(s.clock), v_path])
+    assert np.allclose(s.tracking_inputs(on, 3.0), 0.0, atol=1e-12)
+    behind = on.copy()
+    behind[0, 0] -= 0.2
+    behind[1, 4] = 0.0                                    # drone 1 at rest on the reference
+    u = s.tracking_inputs(behind, 10.0)
+    assert np.allclose(u[0], [TRACK_KP * 0.2, 0, 0]) and np.allclose(u[1], [0, TRACK_KV * 1.0, 0])
+    far = on.copy()
+    far[0, :3] -= 10.0
+    assert np.linalg.norm(s.tracking_inputs(far, 3.0)[0]) == pytest.approx(3.0)
+    while not s.complete:
+        s.targets(s.at(s.clock))
+    s.targets(path[-1])
+    assert np.allclose(s.velocity, 0.0)
+    assert np.allclose(s.tracking_inputs(np.hstack([path[-1], np.zeros((2, 3))]), 3.0), 0.0)
+
+
+def test_a_short_horizon_flies_the_plan_and_arrives():
+    """The default [0,5]^3 N = 6 swap with the layer at H = 1 (H = 2 alike, 49 s; left out for time): the paper's
+    cost barely moves the drones toward a goal one lattice step ahead (the MPC alone, and the layer before its
+    tracking input, ended at the 60 s limit still flying); with the plan's tracking law as the first input's
+    reference they arrive, separated in continuous time (the package-free checker on the trajectory)."""
+    import independent_ct_check as ict
+
+    data = load_scenario(CONFIG / 'default.yaml').to_dict()
+    data['mpc']['horizon'] = 1
+    sc = scenario_from_dict(data)
+    res = simulate(sc)
+    s = res.summary()
+    assert s['outcome'] == 'reached', (s['outcome'], s['sim_time_s'], s['coordination'])
+    assert s['coordination']['plans'] >= 1
+    assert ict.separation(res.states, sc.radii, sc.dt)['continuous_m'] >= -1e-9
+    assert ict.airspace(res.states, sc.radii, sc.domain.to_dict(), sc.dt)['continuous_m'] >= -1e-9
+
+
 def test_layer_turns_the_head_on_deadlock_into_an_arrival():
     sc = scenario_from_dict(HEAD_ON)
     alone = simulate(sc).summary()

@@ -37,9 +37,9 @@ class reference:
             setattr(self.tight.settings, name, 1e-10)
         self.tight.settings.max_iter = 200
 
-    def solve(self, *problem):
-        sol = self.tight.solve(*problem)
-        return sol if sol.status in ('Solved', 'PrimalInfeasible') else self.default.solve(*problem)
+    def solve(self, *problem, **options):
+        sol = self.tight.solve(*problem, **options)
+        return sol if sol.status in ('Solved', 'PrimalInfeasible') else self.default.solve(*problem, **options)
 
 
 def cost(prob, x0, goals, u):
@@ -184,6 +184,33 @@ def test_need_and_frozen_as_in_clarabelqp():
     assert np.all(sol.inputs[frozen] == 0.0)
     check_feasible(prob, (x0, goals, pairs, normals), sol.inputs, need=need)
     assert np.max(np.abs(sol.inputs - ref.inputs)) <= ABS_INPUT * max(1.0, prob.u_max)
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_an_input_reference_shifts_the_input_cost_as_in_clarabelqp(seed):
+    """With u_ref the first step's input cost is r ||u(0) - u_ref||^2 (written out here): both solvers reach its
+    optimum, and it differs from the one without a reference (the reference is not ignored)."""
+    prob, problem = random_problem(seed)
+    rng = np.random.default_rng(100 + seed)
+    uref = rng.uniform(-1, 1, (len(prob.radii), 3)) * prob.u_max / 2
+    x0, goals = problem[:2]
+    ref = reference(prob).solve(*problem, input_reference=uref)
+    sol = StructuredQP(prob).solve(*problem, input_reference=uref)
+    if ref.status == 'PrimalInfeasible':
+        assert sol.status == 'PrimalInfeasible'
+        return
+    assert ref.status == sol.status == 'Solved', (ref.status, sol.status)
+    check_feasible(prob, problem, sol.inputs)
+    qp, qv, r, qt = prob.weights
+
+    def shifted(u):
+        return cost(prob, x0, goals, u) - r * np.sum(u[:, 0] ** 2) + r * np.sum((u[:, 0] - uref) ** 2)
+
+    assert abs(shifted(sol.inputs) - shifted(ref.inputs)) <= REL_COST * (abs(shifted(ref.inputs)) + 1.0)
+    assert np.max(np.abs(sol.inputs - ref.inputs)) <= ABS_INPUT * max(1.0, prob.u_max)
+    plain = StructuredQP(prob).solve(*problem)
+    assert shifted(sol.inputs) <= shifted(plain.inputs) + 1e-9
+    assert np.max(np.abs(sol.inputs - plain.inputs)) > 1e-3
 
 
 @pytest.mark.parametrize('seed', range(12))

@@ -198,6 +198,11 @@ class Tick:
         The controller's counters (the parts add their events).
     brake_qp_tried : bool
         Whether the safety filter already ran a braking QP to certify a nominal plan this tick.
+    input_reference : array (N, 3) or None
+        The acceleration [m/s^2; world] the plans' input cost pulls toward at the first step, r_input
+        ||u_k(0) - u_ref,k||^2 instead of r_input ||u_k(0)||^2 (None: toward 0, the paper's cost); the coordination layer
+        sets it to the tracking law of the plan it flies (:mod:`.coordination.schedule`), so that a short
+        horizon, whose cost otherwise barely moves the drones, flies the plan. Frozen drones: 0.
     """
 
     problem: MPCProblem
@@ -212,6 +217,7 @@ class Tick:
     deadline_s: float | None
     counters: Counter
     brake_qp_tried: bool = False
+    input_reference: np.ndarray | None = None
 
     def past_deadline(self) -> bool:
         """Whether the deadline (if any) has passed."""

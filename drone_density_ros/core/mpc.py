@@ -146,15 +146,25 @@ class JointMPC:
         return u
 
     def tick_for(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None,
-                 deadline_s: float | None = None) -> Tick:
-        """The :class:`~.controller.Tick` of a call (validated states and goals, frozen drones at rest)."""
+                 deadline_s: float | None = None, input_reference: np.ndarray | None = None) -> Tick:
+        """The :class:`~.controller.Tick` of a call (validated states, goals and input reference, frozen drones at
+        rest).
+        """
         x, g = self._check_inputs(states, goals)
+        uref = None
+        if input_reference is not None:
+            uref = np.array(input_reference, dtype=float).reshape(-1)
+            if uref.size != 3 * self.n or not np.all(np.isfinite(uref)):
+                raise ValueError(f'input_reference: expected {self.n} finite 3-vectors [m/s^2]')
+            uref = uref.reshape(self.n, 3)
         frz = np.zeros(self.n, bool) if frozen is None else np.asarray(frozen, bool).reshape(self.n)
         if frz.any():
             x = x.copy()
             g = g.copy()
             x[frz, 3:] = 0.0
             g[frz] = x[frz, :3]
+            if uref is not None:
+                uref[frz] = 0.0
         i, j = self.pairs.index[:, 0], self.pairs.index[:, 1]
         dist = np.linalg.norm(x[i, :3] - x[j, :3], axis=1)
         relaxed = None
@@ -194,12 +204,16 @@ class JointMPC:
         clear = p.domain.clearance(x[:, :3]) - 2 * SEPARATION_TOL_M
         radii = np.minimum(p.planning_radii, np.maximum(p.radii, p.domain.clearance(g) + FUNNEL_FRACTION * to_goal))
         radii = np.where(clear < radii, np.maximum(p.radii, clear), radii)
-        return Tick(p, self.pairs, x, g, frz, relaxed, planning, radii, self.kept_pairs(x), deadline_s, self.counters)
+        return Tick(p, self.pairs, x, g, frz, relaxed, planning, radii, self.kept_pairs(x), deadline_s, self.counters,
+                    input_reference=uref)
 
     # -- the tick ------------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None,
-              deadline_s: float | None = None) -> MPCResult:
+              deadline_s: float | None = None, input_reference: np.ndarray | None = None) -> MPCResult:
         """One control tick: plan from ``states`` (N, 6) [m, m/s] toward ``goals`` (N, 3) [m].
+
+        ``input_reference`` (N, 3) [m/s^2], optional: what the first step's input cost pulls toward
+        (:attr:`.controller.Tick.input_reference`; None: 0, the paper's cost).
 
         ``frozen`` (N,) marks drones to treat as static obstacles (e.g. whose odometry went
         stale): held at their last position at rest, their inputs fixed to zero in every
@@ -212,7 +226,7 @@ class JointMPC:
         non-finite input (before any solver runs).
         """
         t0 = time.perf_counter()
-        tick = self.tick_for(states, goals, frozen, deadline_s)
+        tick = self.tick_for(states, goals, frozen, deadline_s, input_reference)
         x, u_max = tick.states, self.problem.u_max
         self.ticks += 1
         proposal = self.backend.propose(tick, self._guess(x))

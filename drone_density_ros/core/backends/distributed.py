@@ -82,6 +82,7 @@ class DistributedBackend:
 
         def solve(lin):
             return self.qp.solve(tick.states, tick.goals, no_pairs, no_normals, None, frozen,
-                                 obstacles=self.planes(lin, tick.kept, need, tick.goals), airspace_radii=tick.planning_radii)
+                                 obstacles=self.planes(lin, tick.kept, need, tick.goals), airspace_radii=tick.planning_radii,
+                                 input_reference=tick.input_reference)
 
         return convexified_rounds(tick, guess, self.settings, self.problem.dt, solve)

@@ -35,6 +35,7 @@ class ExactBackend:
 
     def propose(self, tick, guess: np.ndarray) -> Proposal:
         """One NLP solve from ``guess``."""
-        sol = self.nlp.solve(tick.states, tick.goals, guess, self.pairs.index, tick.kept, need=tick.planning_need)
+        sol = self.nlp.solve(tick.states, tick.goals, guess, self.pairs.index, tick.kept, need=tick.planning_need,
+                             input_reference=tick.input_reference)
         cands = [(sol.inputs, sol.status == 'Solve_Succeeded')] if sol.inputs is not None else []
         return Proposal(cands, sol.status, sol.iterations, 1)

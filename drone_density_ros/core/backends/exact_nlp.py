@@ -124,7 +124,8 @@ class ExactNLP:
         qp, qv, r, qt = prob.weights
         npair = len(self.pairs)
         z = ca.SX.sym('z', self.nz)
-        par = ca.SX.sym('par', 9 * n + npair)               # x0 (N*6), goals (N*3), tie-break weight per pair
+        par = ca.SX.sym('par', 12 * n + npair)              # x0 (N*6), goals (N*3), tie-break weight per pair,
+        #                                                     input reference (N*3)
         Z = ca.reshape(z, 9, n * H)                          # column k*H + h = [u(h); p(h+1); v(h+1)]
         cost = 0
         dyn, unorm, vnorm, sph, sep = [], [], [], [], []
@@ -133,6 +134,7 @@ class ExactNLP:
         for k in range(n):
             p_prev, v_prev = par[6 * k:6 * k + 3], par[6 * k + 3:6 * k + 6]
             goal = par[6 * n + 3 * k:6 * n + 3 * k + 3]
+            uref = par[9 * n + npair + 3 * k:9 * n + npair + 3 * k + 3]
             for h in range(H):
                 col = Z[:, k * H + h]
                 u, p, v = col[0:3], col[3:6], col[6:9]
@@ -140,7 +142,7 @@ class ExactNLP:
                 dyn.append(p - p_prev - dt * v_prev - 0.5 * dt * dt * u)
                 dyn.append(v - v_prev - dt * u)
                 wp = qp + (qt if h == H - 1 else 0.0)
-                cost += wp * ca.sumsqr(p - goal) + qv * ca.sumsqr(v) + r * ca.sumsqr(u)
+                cost += wp * ca.sumsqr(p - goal) + qv * ca.sumsqr(v) + r * ca.sumsqr(u - uref if h == 0 else u)
                 unorm.append(ca.sumsqr(u))
                 vnorm.append(ca.sumsqr(v))
                 if centre is not None:
@@ -246,13 +248,14 @@ class ExactNLP:
 
     # -- the solve -----------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, guess_inputs: np.ndarray, pairs_all: np.ndarray,
-              pair_idx: np.ndarray, need: np.ndarray | None = None) -> QPSolution:
+              pair_idx: np.ndarray, need: np.ndarray | None = None,
+              input_reference: np.ndarray | None = None) -> QPSolution:
         """Solve from states (N, 6) toward goals (N, 3), warm-started from ``guess_inputs`` (N, H, 3).
 
         ``pairs_all`` (P, 2) must be all pairs i < j in ``numpy.triu_indices`` order (the rows
         the NLP was built with); ``pair_idx`` indexes the pairs whose separation is enforced;
         ``need`` (P,) replaces their required distances [m] (default r_k + r_l + the problem's
-        separation margin).
+        separation margin); ``input_reference`` (N, 3) [m/s^2] what the first step's input cost pulls toward (default 0).
         Returns a :class:`~.qp.solution.QPSolution`: ``status`` is IPOPT's return status,
         ``iterations`` counts every IPOPT iteration of this call (a cold retry included),
         ``inputs`` is IPOPT's last point whenever it is finite (the controller verifies it
@@ -273,7 +276,8 @@ class ExactNLP:
         if len(self.pairs):
             lbg[self._rows['sep']] = np.repeat(np.where(kept, row_need ** 2, -np.inf), self.h)
         z0 = self.initial_point(x0, guess)
-        args = {'x0': z0, 'p': np.concatenate([x0.ravel(), goal.ravel(), self.bias_weights(z0, kept)]),
+        uref = np.zeros(3 * self.n) if input_reference is None else np.asarray(input_reference, float).ravel()
+        args = {'x0': z0, 'p': np.concatenate([x0.ravel(), goal.ravel(), self.bias_weights(z0, kept), uref]),
                 'lbx': self._lbx, 'ubx': self._ubx, 'lbg': lbg, 'ubg': self._ubg}
         iters = 0
         if self._solver_warm is not None and self._lam is not None:

@@ -53,7 +53,8 @@ class SQPBackend:
         def solve(lin):
             normals = self.pairs.normals(lin, tick.kept, self.settings.symmetry_break, need, tick.goals)
             return self.qp.solve(tick.states, tick.goals, pairs, normals, need, frozen,
-                                 airspace_radii=tick.planning_radii)
+                                 airspace_radii=tick.planning_radii,
+                                 input_reference=tick.input_reference)
 
         return convexified_rounds(tick, guess, self.settings, self.problem.dt, solve)
 

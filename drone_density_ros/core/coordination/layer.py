@@ -18,13 +18,19 @@ make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, ea
 3. flies the plan on one clock (:mod:`.schedule`): each drone's goal handed to the MPC is a point a
    little ahead of the plan clock on its own path, and the clock waits for a drone that falls off its
    path; at the end of the plan the drones are at their goals (the plan's last vertices are the goals
-   themselves) and the MPC has the true goals again;
+   themselves) and the MPC has the true goals again. With the goals, the MPC gets the plan's tracking law
+   as the reference of its first input (:meth:`.schedule.LockstepSchedule.tracking_inputs`,
+   :attr:`..controller.Tick.input_reference`): a PD law toward the plan clock's reference with its velocity,
+   after the plan toward its end (the goals) until the goals change, a drone is frozen or a new plan is taken.
+   Its cost pulls the first input toward it; a short horizon, whose own cost barely moves a drone toward a
+   goal one lattice step ahead (at H = 1 the position's leverage on the input is dt^2 / 2), then flies the
+   plan at its speed. Without a plan the reference is none: the MPC alone is the paper's;
 4. replans from where the drones are when, the clock standing still, the drones make no progress toward
    where they are sent for a stall window (the same deadlock definition); after k failed plans in a row
    (none found, or the flight stalled) the next waits 2^k - 1 stall windows longer.
 
 The inner controller (with its certified safety filter) decides every input, so safety is the MPC's,
-unchanged; the layer only changes the goals it is given. Where the guarantee of arrival ends: a plan
+unchanged; the layer only changes the goals and the input reference it is given. Where the guarantee of arrival ends: a plan
 exists on the lattice or the search ran out of budget (:mod:`.lacam`), and the MPC is assumed to bring
 the drones along the plan when it leaves them room (the moves are short, and the plan keeps pairs a
 buffer farther apart than the MPC does); when it does not, the execution stalls and the layer replans. What it did is counted in
@@ -271,6 +277,7 @@ class CoordinatedController(ControllerWrapper):
         self.goals: np.ndarray | None = None
         self.tracker: ProgressTracker | None = None
         self.schedule: LockstepSchedule | None = None
+        self.arrival: LockstepSchedule | None = None    # the completed plan: its tracking law holds the goals
         self._pending = None                            # real time: (the search under way, the goals then)
         self.exec_tracker: ProgressTracker | None = None
         self.calls = 0
@@ -289,7 +296,7 @@ class CoordinatedController(ControllerWrapper):
         if self.goals is None or g.shape != self.goals.shape or not np.array_equal(g, self.goals):
             self.goals = g.copy()
             self.tracker = ProgressTracker(g, self._stall_run, self.dt)
-            self.schedule = None
+            self.schedule = self.arrival = None
         pos = x[:, :3] if x.ndim == 2 and x.shape[1:] == (6,) and np.all(np.isfinite(x)) else None
         any_frozen = frozen is not None and bool(np.any(frozen))
         plan_s = 0.0
@@ -322,9 +329,15 @@ class CoordinatedController(ControllerWrapper):
         elif any_frozen and self.schedule is not None:
             self.schedule = None                        # a drone held as an obstacle: its plan no longer holds
             self.counters['coordination_dropped_frozen'] += 1
+        if any_frozen:
+            self.arrival = None
         targets, mode = g, ('planning' if self._pending is not None else 'mpc')
+        uref = None
+        if self.schedule is None and self.arrival is not None and pos is not None:
+            uref = self.arrival.tracking_inputs(x, self.inner.problem.u_max)   # the plan's end, its goals, held
         if self.schedule is not None and pos is not None:
             targets, completed = self.schedule.targets(pos)
+            uref = self.schedule.tracking_inputs(x, self.inner.problem.u_max)
             if self.exec_tracker is None or not np.array_equal(targets, self.exec_tracker.goals):
                 # the clock moved: the stall window of the execution starts again at the new targets
                 self.exec_tracker = ProgressTracker(targets, self._stall_run, self.dt)
@@ -332,12 +345,13 @@ class CoordinatedController(ControllerWrapper):
             self.moves_completed += completed
             mode = 'executing'
             if self.schedule.complete:
-                self.schedule = None
+                self.arrival, self.schedule = self.schedule, None
                 self.failures = 0
                 self.tracker.reset(g)
                 targets, mode = g, 'released'
         self.calls += 1
-        res = self.inner.solve(states, targets, frozen, deadline_s)
+        res = (self.inner.solve(states, targets, frozen, deadline_s) if uref is None else
+               self.inner.solve(states, targets, frozen, deadline_s, input_reference=uref))
         res.coordination = {'mode': mode, 'targets': np.array(targets, float), 'plans': self.plans,
                             'reason': self.last_reason, 'plan_s': plan_s,
                             'moves_completed': self.moves_completed,
@@ -364,6 +378,7 @@ class CoordinatedController(ControllerWrapper):
         else:
             self.plans += 1
             self.counters['coordination_plans'] += 1
+            self.arrival = None
             s = self.settings
             self.schedule = LockstepSchedule(outcome.positions, s.track_tolerance_m,
                                              s.track_speed_fraction * self.inner.problem.v_max, self.dt)

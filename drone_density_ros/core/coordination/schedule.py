@@ -20,7 +20,13 @@ import numpy as np
 
 from ..segments import segment_distances
 
-__all__ = ['LockstepSchedule']
+__all__ = ['LockstepSchedule', 'TRACK_KP', 'TRACK_KV']
+
+TRACK_KP = 4.0
+"""Position gain of the tracking law [1/s^2] (:meth:`LockstepSchedule.tracking_inputs`)."""
+
+TRACK_KV = 4.0
+"""Velocity gain of the tracking law [1/s]."""
 
 
 class LockstepSchedule:
@@ -33,6 +39,14 @@ class LockstepSchedule:
     the chord from P_i(s) to P_i(s + lead): the swarm stays within about one lead of one configuration of the
     lock-step motion, along which every pair keeps need_ij (:mod:`.lacam`); the rest is the MPC's (its safety
     filter certifies every input in any case). At the end each drone is sent to its final vertex, its goal.
+
+    :attr:`velocity` is the reference's velocity after the last call, dP/dt = (P(k+1) - P(k)) rate_k / dt
+    [m/s] on the step k the clock is on when it moved, 0 when it stood still or the plan is complete.
+    :meth:`tracking_inputs` turns it into the acceleration that tracks the reference, a PD law with feed-forward
+    velocity, u_ref = k_p (P(s) - p) + k_v (dP/dt - v) (clipped to u_max): the input the MPC's cost pulls toward
+    (:attr:`..controller.Tick.input_reference`), so that a short horizon, whose cost otherwise barely moves the
+    drones toward a goal one lattice step ahead, flies the plan at its speed. k_p = :data:`TRACK_KP`,
+    k_v = :data:`TRACK_KV` (critically damped, 2 rad/s).
     """
 
     def __init__(self, positions: np.ndarray, tolerance_m: float, speed_mps: float, dt: float,
@@ -46,6 +60,8 @@ class LockstepSchedule:
         self.lead_steps = float(lead_steps)
         self.clock = 0.0
         self.final = self.positions[-1]
+        self.dt = float(dt)
+        self.velocity = np.zeros((self.n, 3))
 
     def at(self, s: float) -> np.ndarray:
         """The lock-step reference P(s) (N, 3) [m] at plan clock ``s`` [steps]."""
@@ -64,6 +80,7 @@ class LockstepSchedule:
         """Where each drone is sent from ``positions`` (N, 3) [m], and how many steps the clock passed in this call."""
         p = np.asarray(positions, float)
         before = int(np.floor(self.clock))
+        self.velocity = np.zeros((self.n, 3))
         if self.clock >= self.steps:
             return self.final, 0
         ahead = self.at(self.clock + self.lead_steps)
@@ -72,4 +89,16 @@ class LockstepSchedule:
             rate = float(self.rate[int(np.floor(self.clock))])
             self.clock = min(float(self.steps), self.clock + rate)
             ahead = self.at(self.clock + self.lead_steps)
+            if self.clock < self.steps:
+                k = int(np.floor(self.clock))
+                self.velocity = (self.positions[k + 1] - self.positions[k]) * float(self.rate[k]) / self.dt
         return ahead, int(np.floor(self.clock)) - before
+
+    def tracking_inputs(self, states: np.ndarray, u_max: float) -> np.ndarray:
+        """u_ref (N, 3) [m/s^2] for states (N, 6) [m, m/s]: k_p (P(s) - p) + k_v (dP/dt - v), each clipped to
+        ``u_max`` (class docstring; P(s) and dP/dt as the last :meth:`targets` call left them).
+        """
+        x = np.asarray(states, float)
+        u = TRACK_KP * (self.at(self.clock) - x[:, :3]) + TRACK_KV * (self.velocity - x[:, 3:6])
+        norm = np.linalg.norm(u, axis=1, keepdims=True)
+        return np.where(norm > u_max, u * (u_max / np.maximum(norm, 1e-300)), u)

@@ -20,7 +20,8 @@ constraint of drone k reads ``y = T_i w_k + y_c`` for a row ``T_i`` of ``Tu = T`
 v(H) = 0 the last speed cone is void and dropped), and the cost is ``1/2 w'P w + q'w`` with
 
     Hs = Sp' Qp Sp + qv Sv'Sv + r I,      P = I_N (x) 2 T' Hs T (x) I_3,
-    q_k = 2 T'[Hs c_k + Sp' Qp (p_free,k - g_k) + qv Sv' 1 v0_k]      (per axis, g_k the goal [m]),
+    q_k = 2 T'[Hs c_k + Sp' Qp (p_free,k - g_k) + qv Sv' 1 v0_k - r e_0 u_ref,k]  (per axis, g_k the goal [m],
+                                                        u_ref,k the input reference of the first step, default 0),
 
 ``Qp = diag(q_position, ..., q_position, q_position + q_terminal)``, qv = q_velocity,
 r = r_input: P is block-diagonal, one identical 3H' x 3H' block per drone (r > 0 makes it
@@ -107,6 +108,7 @@ class AssemblyMixin:
         self.Lc = 2.0 * T.T @ Hs
         self.Lp = 2.0 * T.T @ Sp.T * qpos[None, :]
         self.Lv = 2.0 * qv * T.T @ Sv.T @ np.ones(H)
+        self.Lu = -2.0 * r * T[0]                              # the first step's input reference (per unit of u_ref)
         # SOC bounds t (N, nsoc)
         t = np.empty((n, self.nsoc))
         t[:, :H] = prob.u_max
@@ -183,7 +185,8 @@ class AssemblyMixin:
         self.tpl_cnt_obs = one.reshape(H, -1).sum(axis=1)
 
     # -- per-solve data ---------------------------------------------------------------------------------
-    def _setup(self, states, goals, pairs, normals, dist, frozen, obstacles=None, airspace_radii=None):
+    def _setup(self, states, goals, pairs, normals, dist, frozen, obstacles=None, airspace_radii=None,
+               input_reference=None):
         """Linear cost q, right-hand side h, the CSR matrix G and the separation data of one solve.
 
         ``dist`` (P,) are the required distances plus margin [m]; a ``frozen`` drone keeps w = 0:
@@ -192,6 +195,9 @@ class AssemblyMixin:
         normals (Q, H, 3), bounds (Q, H) [m], margin included) are one-drone rows
         ``n . p_k(h) >= bound``, placed after the pair rows. ``airspace_radii`` (N,) [m] replaces the
         problem's planning radii in the airspace rows for this solve and the next ones.
+        ``input_reference`` (N, 3) [m/s^2] shifts the first step's input cost to r_input ||u(0) - u_ref||^2: a
+        linear term -2 r T' e_0 u_ref (the quadratic part is the same). The first step only: with terminal rest
+        the inputs' sum is fixed, so a reference on every step would change nothing.
         """
         n, H, hw = self.n, self.h, self.hw
         if airspace_radii is not None:
@@ -206,6 +212,8 @@ class AssemblyMixin:
         pc = pf + self.Sp @ c                                  # positions at w = 0 (N, H, 3)
         self.c, self.pc = c, pc
         q = self.Lc @ c + self.Lp @ (pf - g[:, None, :]) + self.Lv[None, :, None] * v0
+        if input_reference is not None:
+            q = q + self.Lu[None, :, None] * np.asarray(input_reference, float).reshape(n, 1, 3)
         if frozen is not None:
             q[frozen] = 0.0
         self.q = q.ravel()

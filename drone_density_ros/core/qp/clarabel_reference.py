@@ -148,11 +148,17 @@ class ClarabelQP:
         self._diag = diag
 
     # -- per-tick parts ------------------------------------------------------------------------------
-    def linear_cost(self, goals: np.ndarray) -> np.ndarray:
-        """Q of the QP for goals (N, 3) [m]: -2 (qp + qt [h = H-1]) goal on the positions."""
+    def linear_cost(self, goals: np.ndarray, input_reference: np.ndarray | None = None) -> np.ndarray:
+        """Q of the QP for goals (N, 3) [m]: -2 (qp + qt [h = H-1]) goal on the positions, and -2 r u_ref on the
+        first step's inputs for an input reference (N, 3) [m/s^2].
+        """
         k, h, a = (x.ravel() for x in self._grid())
         q = np.zeros(self.nz)
         q[self.col(k, h, 3 + a)] = -self._diag[self.col(k, h, 3 + a)] * np.asarray(goals, float)[k, a]
+        if input_reference is not None:
+            first = h == 0
+            k0, a0 = k[first], a[first]
+            q[self.col(k0, 0, a0)] = -self._diag[self.col(k0, 0, a0)] * np.asarray(input_reference, float)[k0, a0]
         return q
 
     def separation_rows(self, pairs: np.ndarray, normals: np.ndarray, need: np.ndarray | None = None):
@@ -176,11 +182,13 @@ class ClarabelQP:
         return A, b
 
     def solve(self, states: np.ndarray, goals: np.ndarray, pairs: np.ndarray, normals: np.ndarray,
-              need: np.ndarray | None = None, frozen: np.ndarray | None = None) -> QPSolution:
+              need: np.ndarray | None = None, frozen: np.ndarray | None = None,
+              input_reference: np.ndarray | None = None) -> QPSolution:
         """Solve for states (N, 6), goals (N, 3), kept pairs (P, 2) with unit normals (P, H, 3).
 
         ``need`` (P,) optionally replaces r_k + r_l per pair (never larger); ``frozen`` (N,)
-        marks drones whose inputs are fixed to zero (their cone bound becomes 0).
+        marks drones whose inputs are fixed to zero (their cone bound becomes 0); ``input_reference``
+        (N, 3) [m/s^2] what the first step's input cost pulls toward (default 0).
         """
         t0 = time.perf_counter()
         x0 = np.asarray(states, float)
@@ -205,7 +213,8 @@ class ClarabelQP:
         if m_nonneg:
             cones.append(clarabel.NonnegativeConeT(m_nonneg))
         cones += self.soc_cones
-        solver = clarabel.DefaultSolver(self.P, self.linear_cost(goals), sp.vstack(blocks, format='csc'),
+        solver = clarabel.DefaultSolver(self.P, self.linear_cost(goals, input_reference),
+                                        sp.vstack(blocks, format='csc'),
                                         np.concatenate(rhs), cones, self.settings)
         sol = solver.solve()
         status = str(sol.status)

@@ -121,7 +121,8 @@ class StructuredQP(AssemblyMixin, NewtonMatrixMixin, ActiveSetMixin, InteriorPoi
     # -- solve -----------------------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, pairs: np.ndarray, normals: np.ndarray,
               need: np.ndarray | None = None, frozen: np.ndarray | None = None, accept=None,
-              obstacles=None, airspace_radii: np.ndarray | None = None) -> QPSolution:
+              obstacles=None, airspace_radii: np.ndarray | None = None,
+              input_reference: np.ndarray | None = None) -> QPSolution:
         """Solve for states (N, 6), goals (N, 3), kept pairs (P, 2) with unit normals (P, H, 3).
 
         Parameters
@@ -152,6 +153,10 @@ class StructuredQP(AssemblyMixin, NewtonMatrixMixin, ActiveSetMixin, InteriorPoi
         airspace_radii : array (N,), optional
             The radii [m] of the airspace rows (default the problem's planning radii): a drone
             already closer to the boundary than its planning radius keeps to where it is.
+
+        input_reference : array (N, 3), optional
+            The acceleration [m/s^2] the first step's input cost pulls toward, r_input ||u(0) - u_ref||^2
+            (default 0).
 
         Returns
         -------
@@ -184,7 +189,7 @@ class StructuredQP(AssemblyMixin, NewtonMatrixMixin, ActiveSetMixin, InteriorPoi
                    np.asarray(obstacles[2], float).reshape(len(ok), self.h) + SEP_MARGIN_M)
             if ok.min() < 0 or ok.max() >= self.n:
                 raise ValueError(f'obstacles: drone indices must be in [0, {self.n}), got {ok.min()}..{ok.max()}')
-        self._setup(x0, goals, pr, nr, d_in, fz, obs, airspace_radii)
+        self._setup(x0, goals, pr, nr, d_in, fz, obs, airspace_radii, input_reference)
         self._duals = None
         self._accept = accept
         if self.hw == 0:
