@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..dynamics import clamp_norm
 from ..segments import segment_distances
 
 __all__ = ['LockstepSchedule', 'TRACK_KP', 'TRACK_KV']
@@ -100,5 +101,4 @@ class LockstepSchedule:
         """
         x = np.asarray(states, float)
         u = TRACK_KP * (self.at(self.clock) - x[:, :3]) + TRACK_KV * (self.velocity - x[:, 3:6])
-        norm = np.linalg.norm(u, axis=1, keepdims=True)
-        return np.where(norm > u_max, u * (u_max / np.maximum(norm, 1e-300)), u)
+        return clamp_norm(u, u_max)[0]
