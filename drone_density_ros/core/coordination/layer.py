@@ -37,9 +37,9 @@ pairs a buffer farther apart than the MPC does); when it does not, the execution
 What it did is counted in ``counters`` (``coordination_plans``, ``coordination_no_plan``,
 ``coordination_stalled``) and reported per tick in ``MPCResult.coordination``. Deterministic for a given
 scenario and ``mpc.seed`` in lock-step (no deadline: the plan is made inside the tick). In real time (a
-deadline given) the search runs in a process of its own beside the ticks (mode ``planning``, the MPC steering to the true goals meanwhile; the
-same search with the same seed, so the same plan) and its plan is flown from where the drones are when it
-arrives.
+deadline given) the search runs in a process of its own beside the ticks (mode ``planning``, the MPC steering
+to the true goals meanwhile; the same search with the same seed, so the same plan) and its plan is flown from
+where the drones are when it arrives.
 """
 
 from __future__ import annotations
