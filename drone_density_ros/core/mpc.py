@@ -179,11 +179,8 @@ class JointMPC:
         # With ``speed_margin: braking`` a closing pair is planned its braking distance c^2 / (4 U) farther
         # (:mod:`.speed_margin`), and one already inside its planning distance at the distance it reaches when both
         # brake now (dist - b), not closer: the problem keeps the solution that brakes. Without it b = 0 (as before).
-        speed = self.problem.speed_margin == 'braking'
-        brake_m = speed_terms_m(x, i, j, self.problem.u_max) if speed else None
-        planning = self.pairs.need + self.problem.separation_margin_m
-        if speed:
-            planning = planning + brake_m
+        brake_m = speed_terms_m(x, i, j, self.problem.u_max) if self.problem.speed_margin == 'braking' else 0.0
+        planning = self.pairs.need + self.problem.separation_margin_m + brake_m
         # The goal funnel (FUNNEL_FRACTION): near goals that leave less than the planning margins, the pair is planned
         # no farther apart than its goal distance plus half its drones' distances to their goals (never below
         # r_k + r_l); where goals leave the margins, as under the scenario's own, it never acts. The funnel is at least
@@ -196,7 +193,7 @@ class JointMPC:
             pos = pair_positions(k, m, self.n)
             funnel = np.linalg.norm(g[k] - g[m], axis=1) + FUNNEL_FRACTION * (to_goal[k] + to_goal[m])
             planning[pos] = np.minimum(planning[pos], np.maximum(self.pairs.need[pos], funnel))
-        reach = dist - brake_m if speed else dist
+        reach = dist - brake_m
         planning = np.where(reach < planning, np.maximum(required, reach - 2 * SEPARATION_TOL_M), planning)
         # The same for the airspace (the funnel onto a goal near the boundary; a ball already inside the margin band
         # keeps the clearance it has).

@@ -16,7 +16,7 @@ from .report import mean, median
 
 __all__ = ['ENGINE_OUTCOMES', 'CONTROLLER_FAILURES', 'simulated', 'reached', 'controller_failures', 'group_by',
            'success', 'grid', 'success_text', 'cell_stat', 'cell_success',
-           'cell_count']
+           'cell_count', 'least_margin', 'unsafe']
 
 ENGINE_OUTCOMES = ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit')
 """Outcomes of a simulated run (the engine's classification in simulated time)."""
@@ -39,6 +39,20 @@ CONTROLLER_FAILURES = ('deadlock', 'infeasible', 'time_limit')
 def controller_failures(rows: Iterable[dict]) -> list[dict]:
     """Rows whose outcome is a failure of the controller (:data:`CONTROLLER_FAILURES`)."""
     return [r for r in rows if r['outcome'] in CONTROLLER_FAILURES]
+
+
+def least_margin(r: dict) -> float | None:
+    """The run's least continuous-time margin [m]: separation or airspace, whichever is smaller (None: neither)."""
+    vals = [v for v in (r.get('min_separation_margin_ct_m'), r.get('min_clearance_margin_ct_m')) if v is not None]
+    return min(vals) if vals else None
+
+
+def unsafe(r: dict) -> bool:
+    """Whether the run broke a separation or left the airspace, in continuous time (a violation counted, or a
+    negative least margin).
+    """
+    m = least_margin(r)
+    return bool((r.get('violations') or 0) or (r.get('airspace_violations') or 0) or (m is not None and m < -1e-9))
 
 
 def group_by(rows: Iterable[dict], *keys: str) -> dict[tuple, list[dict]]:

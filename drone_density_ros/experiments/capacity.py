@@ -34,7 +34,7 @@ from . import paper
 from .controllers import LAYER_CONTROLLERS, layer_text
 from .report import fmt, load_runs, md_table, outcome_sentence, write_text
 from .session import ExperimentOptions
-from .validation import (CONFIGS, COLUMNS, Config, LadderPlan, finite_packing, controller_comparison, figure_panel,
+from .validation import (CONFIGS, COLUMNS, Config, LadderPlan, finite_packing, controller_comparison, domain_figure,
                          ladder_table, run_and_report, select_configs)
 
 __all__ = ['NAME', 'DESCRIPTION', 'CUBE5', 'CAPACITY_CONFIGS', 'QUICK_CAPS', 'make_plan', 'run', 'write_report']
@@ -195,13 +195,7 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
 
 def figure(table: list[dict], path: Path) -> None:
     """Per domain: the analytic numbers, our finite packing, the paper's resolved counts and our capacities."""
-    from .figures import plot_validation
-
-    panels = []
-    for dom, title in (('cube5', '[0,5]^3, r = 1 m (Section 5.1 example)'), ('cube8', '[0,8]^3, r_s = 1 m'),
-                       ('cube9', '[0,9]^3, r_s in {1, 1.5, 2} m')):
-        sel = [t for t in table if t['domain'] == dom]
-        if sel:
-            panels.append(figure_panel(title, sel, {'finite packing': 'packing_finite', 'paper resolved': 'paper_resolved'}))
-    if panels:                          # no runs (e.g. --cached-only before the first finished): no figure
-        plot_validation(panels, path, title='Capacity: drones every seed resolves (hatched: the ladder reached its cap)')
+    domain_figure(table, path, (('cube5', '[0,5]^3, r = 1 m (Section 5.1 example)'), ('cube8', '[0,8]^3, r_s = 1 m'),
+                                ('cube9', '[0,9]^3, r_s in {1, 1.5, 2} m')),
+                  {'finite packing': 'packing_finite', 'paper resolved': 'paper_resolved'},
+                  title='Capacity: drones every seed resolves (hatched: the ladder reached its cap)')

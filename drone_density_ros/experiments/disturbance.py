@@ -34,6 +34,7 @@ import statistics
 from collections import Counter
 from pathlib import Path
 
+from .aggregate import least_margin, unsafe
 from .report import fmt, load_runs, md_table, outcome_sentence, write_text
 from .session import ExperimentOptions, run_fixed_plan
 from .spec import RunSpec, spread_subset, with_drones_listed
@@ -126,16 +127,6 @@ def run(options: ExperimentOptions) -> Path:
 # The report (pure functions of runs.csv)
 
 
-def _margin(r: dict):
-    vals = [v for v in (r.get('min_separation_margin_ct_m'), r.get('min_clearance_margin_ct_m')) if v is not None]
-    return min(vals) if vals else None
-
-
-def _unsafe(r: dict) -> bool:
-    m = _margin(r)
-    return bool((r.get('violations') or 0) or (r.get('airspace_violations') or 0) or (m is not None and m < -1e-9))
-
-
 def _arrival(r: dict):
     return r.get('time_to_goal_s') if r.get('outcome') == 'reached' else None
 
@@ -171,9 +162,9 @@ def _summary_of(cell: list[dict], ref: dict) -> dict:
     placed = [r for r in cell if r['outcome'] != NOT_PLACEABLE]
     reached = [r for r in placed if r['outcome'] == 'reached']
     delays = _delays(placed, ref)
-    margins = [m for m in (_margin(r) for r in placed) if m is not None]
+    margins = [m for m in (least_margin(r) for r in placed) if m is not None]
     return {'runs': len(cell), 'placed': len(placed), 'reached': len(reached),
-            'unsafe': sum(_unsafe(r) for r in placed),
+            'unsafe': sum(unsafe(r) for r in placed),
             'violations': sum((r.get('violations') or 0) + (r.get('airspace_violations') or 0) for r in placed),
             'delay': statistics.median(delays) if delays else None, 'margin': min(margins) if margins else None,
             'fallbacks': sum(r.get('fallbacks') or 0 for r in placed),
@@ -244,9 +235,9 @@ def findings_markdown(rows: list[dict]) -> str:
         sel = [r for r in sims if r['controller'] == c]
         if not sel:
             continue
-        unsafe = [r for r in sel if _unsafe(r)]
-        margins = [m for m in (_margin(r) for r in sel) if m is not None]
-        out.append(f'- {c}: {len(unsafe)} of {len(sel)} runs with a separation or airspace violation in continuous time'
+        bad = [r for r in sel if unsafe(r)]
+        margins = [m for m in (least_margin(r) for r in sel) if m is not None]
+        out.append(f'- {c}: {len(bad)} of {len(sel)} runs with a separation or airspace violation in continuous time'
                    + (f' (least margin {fmt(min(margins), 4)} m)' if margins else '') + '; reached '
                    f'{sum(r["outcome"] == "reached" for r in sel)} of {len(sel)}.')
     for w in sorted({r['w_max_mps2'] for r in sims}):
@@ -285,7 +276,7 @@ def figure(rows: list[dict], path: Path) -> None:
             if ws:
                 axes[0].plot(ws, [sum(r['outcome'] == 'reached' for r in s) / len(s) for s in sel], style,
                              label=f'{c}, {noise}: reached')
-                axes[0].plot(ws, [sum(_unsafe(r) for r in s) / len(s) for s in sel], style, alpha=0.4,
+                axes[0].plot(ws, [sum(unsafe(r) for r in s) / len(s) for s in sel], style, alpha=0.4,
                              label=f'{c}, {noise}: unsafe')
                 if c == 'robust':
                     axes[1].plot(ws, [statistics.median(d) if (d := _delays(s, ref)) else float('nan') for s in sel],

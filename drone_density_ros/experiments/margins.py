@@ -30,11 +30,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .aggregate import unsafe
 from .capacity import CUBE5
 from .controllers import MARGIN_CONTROLLERS
 from .report import fmt, md_table, median, outcome_sentence
 from .session import ExperimentOptions
-from .validation import (CONFIGS, COLUMNS, LadderPlan, figure_panel, ladder_cap, run_and_report, select_configs,
+from .validation import (CONFIGS, COLUMNS, LadderPlan, domain_figure, ladder_cap, run_and_report, select_configs,
                          write_ladder_report)
 
 __all__ = ['NAME', 'DESCRIPTION', 'MARGIN_CONFIGS', 'QUICK_CAPS', 'make_plan', 'run', 'write_report', 'paired']
@@ -142,8 +143,7 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
                f'{c}: ' + ' / '.join(f'{by[(c, a)]["resolved"]}{"+" if by[(c, a)]["capped"] else ""}'
                                      if (c, a) in by else '—' for a in arms) for c in configs)
            + ' ("+": the ladder hit its cap).']
-    unsafe = [r for r in rows if int(r.get('violations') or 0) + int(r.get('airspace_violations') or 0)]
-    out.append(f'- Separation or airspace violations in continuous time: {len(unsafe)} of {len(rows)} runs.')
+    out.append(f'- Separation or airspace violations in continuous time: {sum(map(unsafe, rows))} of {len(rows)} runs.')
     for a in arms:
         if a == 'mpc' or 'mpc' not in arms:
             continue
@@ -174,13 +174,6 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
 
 def figure(table: list[dict], path: Path) -> None:
     """Per domain: the analytic numbers and the resolved N of every controller."""
-    from .figures import plot_validation
-
-    panels = []
-    for dom, title in (('cube5', '[0,5]^3, r = 1 m'), ('cube8', '[0,8]^3, r_s = 1 m'),
-                       ('cube9', '[0,9]^3, r_s in {1, 1.5, 2} m')):
-        sel = [t for t in table if t['domain'] == dom]
-        if sel:
-            panels.append(figure_panel(title, sel, {}))
-    if panels:
-        plot_validation(panels, path, title='Margins: drones resolved, fixed vs speed-dependent (hatched: cap reached)')
+    domain_figure(table, path, (('cube5', '[0,5]^3, r = 1 m'), ('cube8', '[0,8]^3, r_s = 1 m'),
+                                ('cube9', '[0,9]^3, r_s in {1, 1.5, 2} m')), {},
+                  title='Margins: drones resolved, fixed vs speed-dependent (hatched: cap reached)')

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .disturbance import _margin, _unsafe
+from .aggregate import least_margin, unsafe
 from .report import fmt, load_runs, md_table, outcome_sentence, write_text
 from .session import ExperimentOptions, run_fixed_plan
 from .spec import RunSpec, spread_subset, with_drones_listed
@@ -76,8 +76,8 @@ def run(options: ExperimentOptions) -> Path:
 
 def _tally(sel: list[dict]) -> dict:
     placed = [r for r in sel if r['outcome'] != NOT_PLACEABLE]
-    margins = [m for m in (_margin(r) for r in placed) if m is not None]
-    return {'runs': len(placed), 'unsafe': sum(_unsafe(r) for r in placed),
+    margins = [m for m in (least_margin(r) for r in placed) if m is not None]
+    return {'runs': len(placed), 'unsafe': sum(unsafe(r) for r in placed),
             'pair': sum(bool(r.get('violations')) for r in placed),
             'airspace': sum(bool(r.get('airspace_violations')) for r in placed),
             'least': min(margins) if margins else None, 'reached': sum(r['outcome'] == 'reached' for r in placed)}

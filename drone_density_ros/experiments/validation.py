@@ -49,7 +49,7 @@ from .worker import ERROR, NOT_PLACEABLE, OUTCOMES_ALL, RESULT_FIELDS
 
 __all__ = ['NAME', 'DESCRIPTION', 'Config', 'CONFIGS', 'QUICK_CONFIGS', 'Ladder', 'LadderPlan', 'RULES',
            'level_verdict', 'finite_packing', 'run_ladders', 'run_and_report', 'write_ladder_report', 'ladder_cap',
-           'ladder_table', 'controller_comparison', 'figure_panel',
+           'ladder_table', 'controller_comparison', 'figure_panel', 'domain_figure',
            'COLUMNS', 'run']
 
 NAME = 'validation'
@@ -556,15 +556,21 @@ def controller_comparison(table: list[dict]) -> str:
 
 def figure(table: list[dict], path: Path) -> None:
     """Figure 7 layout: one panel per domain with the analytic numbers, the paper's counts and ours."""
+    domain_figure(table, path, (('cube8', '(a) [0,8]^3, r_s = 1 m'), ('cube9', '(b) [0,9]^3, r_s in {1, 1.5, 2} m')),
+                  {'paper expected': 'paper_expected', 'paper resolved': 'paper_resolved'})
+
+
+def domain_figure(table: list[dict], path: Path, domains, extra: dict, **plot_options) -> None:
+    """A ladder experiment's figure: one :func:`figure_panel` (with the ``extra`` bars) per (domain, title) of
+    ``domains`` that has rows, drawn by :func:`.figures.plot_validation` (``plot_options``, e.g. ``title``); none
+    without rows (e.g. ``--cached-only`` before the first run finished).
+    """
     from .figures import plot_validation
 
-    panels = []
-    for dom, title in (('cube8', '(a) [0,8]^3, r_s = 1 m'), ('cube9', '(b) [0,9]^3, r_s in {1, 1.5, 2} m')):
-        sel = [t for t in table if t['domain'] == dom]
-        if sel:
-            panels.append(figure_panel(title, sel, {'paper expected': 'paper_expected', 'paper resolved': 'paper_resolved'}))
-    if panels:                          # no runs (e.g. --cached-only before the first finished): no figure
-        plot_validation(panels, path)
+    panels = [figure_panel(title, sel, extra) for dom, title in domains
+              for sel in [[t for t in table if t['domain'] == dom]] if sel]
+    if panels:
+        plot_validation(panels, path, **plot_options)
 
 
 def figure_panel(title: str, table: list[dict], extra: dict) -> dict:

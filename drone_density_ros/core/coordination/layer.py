@@ -332,12 +332,8 @@ class CoordinatedController(ControllerWrapper):
         if any_frozen:
             self.arrival = None
         targets, mode = g, ('planning' if self._pending is not None else 'mpc')
-        uref = None
-        if self.schedule is None and self.arrival is not None and pos is not None:
-            uref = self.arrival.tracking_inputs(x, self.inner.problem.u_max)   # the plan's end, its goals, held
         if self.schedule is not None and pos is not None:
             targets, completed = self.schedule.targets(pos)
-            uref = self.schedule.tracking_inputs(x, self.inner.problem.u_max)
             if self.exec_tracker is None or not np.array_equal(targets, self.exec_tracker.goals):
                 # the clock moved: the stall window of the execution starts again at the new targets
                 self.exec_tracker = ProgressTracker(targets, self._stall_run, self.dt)
@@ -349,9 +345,10 @@ class CoordinatedController(ControllerWrapper):
                 self.failures = 0
                 self.tracker.reset(g)
                 targets, mode = g, 'released'
+        followed = self.schedule if self.schedule is not None else self.arrival   # the arrival: its end, the goals
+        uref = followed.tracking_inputs(x, self.inner.problem.u_max) if followed is not None and pos is not None else None
         self.calls += 1
-        res = (self.inner.solve(states, targets, frozen, deadline_s) if uref is None else
-               self.inner.solve(states, targets, frozen, deadline_s, input_reference=uref))
+        res = self.inner.solve(states, targets, frozen, deadline_s, input_reference=uref)
         res.coordination = {'mode': mode, 'targets': np.array(targets, float), 'plans': self.plans,
                             'reason': self.last_reason, 'plan_s': plan_s,
                             'moves_completed': self.moves_completed,
