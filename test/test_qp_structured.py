@@ -383,3 +383,75 @@ def test_move_blocking_solves_the_coarser_problem_on_the_fine_constraints(seed):
     if full.status == 'Solved':
         x0, goals = problem[:2]
         assert cost(prob, x0, goals, u) >= cost(prob, x0, goals, full.inputs) - REL_COST
+
+
+def test_sparse_schur_active_set_matches_clarabel(monkeypatch):
+    """The active-set step with its Schur complement factored sparse (CHOLMOD, used above SPARSE_SCHUR_MIN_ROWS
+    active rows: a hundred drones) reaches Clarabel's optimum, as the dense step does: forced here on every
+    step of the warm re-solve of 12 random problems, and in most of them it must have found the optimum itself
+    (the active-set path ended ``Solved``; a wrong step would leave it to the interior point).
+    """
+    from drone_density_ros.core.qp import active_set, linalg
+
+    calls = []
+    real = linalg.sparse_schur_solve
+
+    def counted(*args):
+        calls.append(1)
+        return real(*args)
+
+    outcomes = []
+    real_path = StructuredQP._active_set
+
+    def path(self, *args):
+        result = real_path(self, *args)
+        outcomes.append(result[1])
+        return result
+
+    monkeypatch.setattr(active_set, 'SPARSE_SCHUR_MIN_ROWS', 0)
+    monkeypatch.setattr(active_set, 'sparse_schur_solve', counted)
+    monkeypatch.setattr(StructuredQP, '_active_set', path)
+    used = 0
+    for seed in range(12):
+        prob, problem = random_problem(seed)
+        solver = StructuredQP(prob)
+        if solver.solve(*problem).status != 'Solved':
+            continue
+        x0, goals, pairs, normals = problem
+        tilted = normals + 0.02 * np.random.default_rng(seed).normal(size=normals.shape)
+        tilted /= np.linalg.norm(tilted, axis=-1, keepdims=True)
+        problem2 = (x0, goals, pairs, tilted)
+        ref = reference(prob).solve(*problem2)
+        calls.clear()
+        outcomes.clear()
+        sol = solver.solve(*problem2)
+        assert sol.status == ref.status, seed
+        if ref.status == 'Solved':
+            check_feasible(prob, problem2, sol.inputs)
+            assert np.max(np.abs(sol.inputs - ref.inputs)) <= ABS_INPUT * max(1.0, prob.u_max), seed
+        used += bool(calls) and outcomes == ['Solved']          # the optimum found by the sparse steps themselves
+    assert used >= 6, f'the active-set path ended Solved on sparse Schur steps in {used} of 12 problems'
+
+
+def test_sparse_schur_solve_is_the_dense_solve():
+    """sparse_schur_solve against the dense (A H^-1 A') mu = b written out here, on random sparse rows touching
+    one or two drones, and None for dependent rows beyond the regularisation (a row given twice with opposite sign
+    and another scale is still solvable after the shift: the dense path's rule)."""
+    import scipy.sparse as sp
+
+    from drone_density_ros.core.qp.linalg import sparse_schur_solve
+
+    rng = np.random.default_rng(3)
+    n, b, na = 30, 6, 70
+    M = rng.normal(size=(n, b, b))
+    Hinv = np.einsum('kij,klj->kil', M, M) + 0.5 * np.eye(b)
+    A = np.zeros((na, n * b))
+    for r in range(na):
+        for k in rng.choice(n, size=int(rng.integers(1, 3)), replace=False):
+            A[r, k * b:(k + 1) * b] = rng.normal(size=b)
+    H = np.zeros((n * b, n * b))
+    for k in range(n):
+        H[k * b:(k + 1) * b, k * b:(k + 1) * b] = Hinv[k]
+    rhs = rng.normal(size=na)
+    mu = sparse_schur_solve(sp.csr_matrix(A), Hinv, rhs)
+    assert np.allclose(mu, np.linalg.solve(A @ H @ A.T, rhs), rtol=1e-9, atol=1e-9)

@@ -18,7 +18,8 @@ units, ``a_c = -G1_c' y_c`` the gradient of (|y_c|^2 - 1)/2), solved by Newton s
     S mu = A H^-1 r + F,   S = A H^-1 A',   w+ = w + H^-1 (r - A' mu),   r = -(P w + q),
 
 with A the active gradients, F their residuals (``-s`` of the rows, ``(|y|^2 - 1)/2`` of the
-cones) and a dense Cholesky factor of S (:func:`.linalg.schur_blocks`). The active set is
+cones) and a Cholesky factor of S (dense, :func:`.linalg.schur_blocks`; sparse above
+``SPARSE_SCHUR_MIN_ROWS`` active rows, :func:`.linalg.sparse_schur_solve`). The active set is
 updated after each step; when the sets cycle (a degenerate optimum: separation rows of one
 pair at neighbouring steps) it changes one row or cone at a time (:func:`_one_change`).
 Once it settles, the point must pass the interior point's own ``Solved`` test on the *whole*
@@ -34,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dpotrf, dpotrs
 
-from .linalg import DIAG6, inf_norm, schur_blocks
+from .linalg import DIAG6, SPARSE_SCHUR_MIN_ROWS, inf_norm, schur_blocks, sparse_schur_solve
 
 __all__ = ['ActiveSetMixin']
 
@@ -168,13 +169,22 @@ class ActiveSetMixin:
                     break
             # active gradients A: orthant rows of G, and -sum_a y_a G1_a for the active cones
             na = iL.size + iQ.size
-            A = np.zeros((na, self.nx))
-            touch = np.zeros((na, n), bool)
-            G.dense_rows(iL, A[:iL.size], touch=touch[:iL.size], block=m3)
-            for a in range(3):
-                G.dense_rows(nc + a * nq + iQ, A[iL.size:], -y[a, iQ], touch[iL.size:], m3)
             r = -((Pm @ w.reshape(shp)).ravel() + q)
-            if na:
+            if na > SPARSE_SCHUR_MIN_ROWS:                     # many active rows: A and S sparse, S by CHOLMOD
+                A = G.sparse_rows(np.concatenate([iL, nc + iQ, nc + nq + iQ, nc + 2 * nq + iQ]),
+                                  np.concatenate([np.ones(iL.size), -y[0, iQ], -y[1, iQ], -y[2, iQ]]),
+                                  np.concatenate([np.arange(iL.size)] + [iL.size + np.arange(iQ.size)] * 3), na)
+                Hr = np.matmul(Hinv, r.reshape(n, m3, 1)).ravel()
+                mu = sparse_schur_solve(A, Hinv, A @ Hr + np.concatenate([-s[iL], 0.5 * (rho2[iQ] - 1.0)]))
+                if mu is None:
+                    return None, 'ActiveSetFailed', it
+                r -= A.T @ mu
+            elif na:
+                A = np.zeros((na, self.nx))
+                touch = np.zeros((na, n), bool)
+                G.dense_rows(iL, A[:iL.size], touch=touch[:iL.size], block=m3)
+                for a in range(3):
+                    G.dense_rows(nc + a * nq + iQ, A[iL.size:], -y[a, iQ], touch[iL.size:], m3)
                 S = schur_blocks(A.reshape(na, n, m3), Hinv, touch)  # A H^-1 A'
                 cS, info = dpotrf(S, lower=1, overwrite_a=0)
                 if info != 0:                                  # dependent active gradients: regularise once

@@ -45,7 +45,10 @@ Schur complement of the active-set method (:func:`schur_blocks`)
 ----------------------------------------------------------------
 ``S = A H^-1 A'`` for active gradients A (na, nx) and H^-1 block-diagonal per drone; each row
 of A touches one or two drones, so S is summed per drone over the rows that touch it instead
-of formed densely (na^2 n b flops).
+of formed densely (na^2 n b flops), and factored dense. Above ``SPARSE_SCHUR_MIN_ROWS`` active rows
+(a hundred drones and more) A and S stay sparse (:func:`sparse_schur_solve`): two rows couple in S
+only through a drone they share, so S has the sparsity of the pair graph and CHOLMOD factors it in
+time about linear in the rows, where the dense factor grows as na^3.
 """
 
 from __future__ import annotations
@@ -65,7 +68,8 @@ except ImportError:                                            # pragma: no cove
     _st = None
 
 __all__ = ['SparseOp', 'BlasThreads', 'NewtonMatrixMixin', 'schur_blocks', 'inf_norm', 'DIAG6', 'SYM_A', 'SYM_B',
-           'DenseCholesky', 'BlockCholesky', 'SparseCholesky', 'BLOCK_MIN_VARS', 'SPARSE_MIN_VARS']
+           'DenseCholesky', 'BlockCholesky', 'SparseCholesky', 'BLOCK_MIN_VARS', 'SPARSE_MIN_VARS',
+           'SPARSE_SCHUR_MIN_ROWS', 'sparse_schur_solve']
 
 BLOCK_MIN_VARS = 240
 """A Newton matrix without coupling is factored per drone block beyond this many variables (nx)."""
@@ -205,6 +209,52 @@ class SparseOp:
         out[rid, col] += val                                   # (row, column) pairs are unique within a row set
         if touch is not None:
             touch[rid, col // block] = True
+
+
+    def sparse_rows(self, rows, scale, out_row, n_out):
+        """The matrix (n_out, n), CSR, whose row ``out_row[i]`` sums ``scale[i]`` times row ``rows[i]`` of G."""
+        rows = np.asarray(rows, dtype=np.int64)
+        start = self.indptr[rows]
+        cnt = self.indptr[rows + 1] - start
+        total = int(cnt.sum())
+        rid = np.repeat(np.arange(rows.size), cnt)
+        idx = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt - start, cnt)
+        val = self.data[idx] * np.asarray(scale, float)[rid]
+        return sp.csr_matrix((val, (np.asarray(out_row, np.int64)[rid], self.indices[idx])), shape=(n_out, self.n))
+
+
+def sparse_schur_solve(A, Hinv, rhs):
+    """mu with ``(A H^-1 A') mu = rhs`` for sparse active gradients A (na, nx) and H^-1 block-diagonal (n, b, b), or None
+    when ``A H^-1 A'`` is not positive definite even after the dense path's regularisation (dependent gradients).
+
+    The same system as :func:`schur_blocks` and ``dpotrf`` solve, for many active rows: S is as sparse as the rows'
+    drones are (two rows couple only through a drone they share), and CHOLMOD factors it without forming it densely
+    (analysis and factor per call: the active set changes the pattern).
+    """
+    from cvxopt import cholmod, matrix, spmatrix
+
+    n, b, _ = Hinv.shape
+    Hb = sp.bsr_matrix((Hinv, np.arange(n), np.arange(n + 1)), shape=(n * b, n * b))
+    S = ((A @ Hb) @ A.T).tocoo()
+    low = S.row >= S.col
+    rr, cc, vv = S.row[low].astype(np.int64), S.col[low].astype(np.int64), S.data[low]
+    na = A.shape[0]
+    for shift in (0.0, 1e-10 * float(vv[rr == cc].max(initial=0.0))):
+        M = spmatrix(matrix(np.where(rr == cc, vv + shift, vv)), matrix(rr), matrix(cc), (na, na))
+        try:
+            F = cholmod.symbolic(M, uplo='L')
+            cholmod.numeric(M, F)
+        except ArithmeticError:
+            continue
+        x = matrix(np.ascontiguousarray(rhs, dtype=float))
+        cholmod.solve(F, x)
+        return np.array(x).ravel()
+    return None
+
+
+SPARSE_SCHUR_MIN_ROWS = 300
+"""The active-set step factors ``A H^-1 A'`` sparse (:func:`sparse_schur_solve`) above this many active rows, dense
+(``dpotrf``) up to it."""
 
 
 class BlasThreads:
