@@ -8,6 +8,7 @@ the size of all pairs times the steps is allocated.
 """
 
 import tracemalloc
+import types
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ from drone_density_ros.core.mpc import JointMPC
 from drone_density_ros.core.pairs import CANDIDATE_MIN_DRONES, PairGeometry, candidate_pairs, pair_positions
 from drone_density_ros.core.prediction import rollout
 from drone_density_ros.core.safety import (SEPARATION_TOL_M, check_plan, min_separation, pair_margins_over_steps,
-                                           plan_pairs, plan_reach, step_margins)
+                                           pairs_that_can_matter, plan_pairs, plan_reach, step_margins)
 from drone_density_ros.core.scenario import scenario_from_dict
 
 V, U, DT = 2.5, 3.0, 0.1
@@ -77,8 +78,41 @@ FAR = cube(10.0 ** 5)
 
 
 def reference_check(x, u, r, need=None, domain=FAR):
-    """The all-pairs check: every pair given explicitly."""
-    return check_plan(x, u, r, domain, V, U, DT, pairs=all_pairs(len(r)), need=need)
+    """The all-pairs check: the exact margins of every pair over every step (no candidates, no pair left out),
+    with check_plan's other constraints (speed, input, airspace) from a check on no pairs."""
+    traj = rollout(x, u, DT)
+    ai, aj = np.triu_indices(len(r), 1)
+    req = r[ai] + r[aj] if need is None else np.minimum(need, r[ai] + r[aj])
+    least = float(pair_margins_over_steps(traj, u, ai, aj, req, DT).min(initial=np.inf))
+    rest = check_plan(x, u, r, domain, V, U, DT, pairs=np.zeros((0, 2), int))
+    return types.SimpleNamespace(ok=rest.ok and least >= -SEPARATION_TOL_M, min_separation_margin_m=least)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_a_check_on_given_pairs_drops_only_pairs_that_cannot_matter(seed):
+    """check_plan on a given pair list (the braking QP's checks) checks only the pairs that can come within their
+    need or hold the least margin (safety.pairs_that_can_matter): the same verdict and least margin as all of
+    them, on random and adversarial plans (pairs driven at each other just outside and inside the reach bound),
+    and every dropped pair's exact margin is positive."""
+    rng = np.random.default_rng(40 + seed)
+    if seed < 3:
+        x, u, r = random_plan(rng, N, [6.0, 12.0, 30.0][seed], horizon=[1, 5, 12][seed])
+    else:
+        x, u, r = adversarial_plan(rng, N, [3, 5, 12][seed - 3], delta=[1e-6, -0.5, 1e-3][seed - 3])
+    pairs = all_pairs(N)
+    need = (r[pairs[:, 0]] + r[pairs[:, 1]]) * rng.uniform(0.7, 1.0, len(pairs))
+    traj = rollout(x, u, DT)
+    i, j, d = pairs_that_can_matter(traj, u, pairs[:, 0], pairs[:, 1], need, DT)
+    assert len(i) < len(pairs)                                # something is dropped ...
+    kept = np.zeros(len(pairs), bool)
+    kept[pair_positions(i, j, N)] = True
+    exact = pair_margins_over_steps(traj, u, pairs[:, 0], pairs[:, 1], need, DT).min(axis=1)
+    assert np.all(exact[~kept] > 0.0)                          # ... only pairs that cannot violate
+    assert exact.min() == exact[kept].min()                    # ... nor hold the least margin
+    chk = check_plan(x, u, r, FAR, V, U, DT, pairs=pairs, need=need)
+    ref = reference_check(x, u, r, need)
+    assert chk.ok == ref.ok
+    assert chk.min_separation_margin_m == pytest.approx(ref.min_separation_margin_m, abs=1e-12)
 
 
 def assert_candidates_hold_every_violation(x, u, r, need=None):

@@ -52,7 +52,8 @@ from .prediction import rollout
 from .segments import chord_lower_bound, norm_extremes
 
 __all__ = ['SEPARATION_TOL_M', 'pairwise_distances', 'separation_margins', 'min_separation', 'PlanCheck', 'check_plan',
-           'violations', 'pair_margins_over_steps', 'StepMargins', 'step_margins', 'plan_reach', 'plan_pairs']
+           'violations', 'pair_margins_over_steps', 'StepMargins', 'step_margins', 'plan_reach', 'plan_pairs',
+           'pairs_that_can_matter']
 
 SEPARATION_TOL_M = 1e-9
 """Tolerance of every separation and airspace check [m]: a distance >= r_k + r_l - 1e-9 counts as separated
@@ -175,6 +176,23 @@ def plan_pairs(traj: np.ndarray, inputs: np.ndarray, radii: np.ndarray, dt: floa
     return cand[:, 0], cand[:, 1]
 
 
+def pairs_that_can_matter(traj: np.ndarray, inputs: np.ndarray, i: np.ndarray, j: np.ndarray, need: np.ndarray,
+                          dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs (i, j, need) among the given ones that can come within ``need`` [m] over the plan ``inputs`` (N, H, 3)
+    from its samples ``traj`` (N, H+1, 6), or hold the least margin: the candidate rule of the module docstring on a
+    given list (pair (k, l) kept iff ||c_k - c_l|| - R_k - R_l - need_kl <= E, E the pairs' least margin at the start,
+    or 0 when that is negative). A dropped pair stays more than max(E, 0) above its need at every time, so the
+    verdict and the least margin over the given pairs are those of checking them all (bit-identical: the same
+    numbers for the pairs kept).
+    """
+    start = traj[:, 0, :3]
+    d0 = np.linalg.norm(start[i] - start[j], axis=1) - need
+    least = max(float(d0.min()), 0.0)
+    reach = plan_reach(traj, inputs, dt)
+    keep = d0 - reach[i] - reach[j] <= least
+    return i[keep], j[keep], need[keep]
+
+
 @dataclass(frozen=True)
 class PlanCheck:
     """Result of checking a plan against the true constraints.
@@ -216,7 +234,8 @@ def check_plan(states: np.ndarray, inputs: np.ndarray, radii: np.ndarray, domain
     ``pairs``) where a pair may not be held to it (frozen drones, see
     :meth:`.mpc.JointMPC.solve`); it is never larger than r_k + r_l. Without ``pairs``, more
     than :data:`.pairs.CANDIDATE_MIN_DRONES` drones are checked on their candidate pairs
-    (:func:`plan_pairs`, module docstring): the same verdict and minimum.
+    (:func:`plan_pairs`, module docstring): the same verdict and minimum; with ``pairs``, those of them that can
+    matter by the same rule (:func:`pairs_that_can_matter`).
     """
     u = np.asarray(inputs, float)
     traj = rollout(states, u, dt)
@@ -230,6 +249,8 @@ def check_plan(states: np.ndarray, inputs: np.ndarray, radii: np.ndarray, domain
         if need is not None and candidates:
             need = np.asarray(need, float)[pair_positions(i, j, len(r))]
     d = r[i] + r[j] if need is None else np.minimum(need, r[i] + r[j])
+    if pairs is not None and finite and len(i):
+        i, j, d = pairs_that_can_matter(traj, u, i, j, d, dt)
     sep = pair_margins_over_steps(traj, u, i, j, d, dt)
     min_sep = float(sep.min()) if sep.size else float('inf')
     if candidates and not finite:                   # drones without a finite plan are in no candidate pair

@@ -19,7 +19,8 @@ units, ``a_c = -G1_c' y_c`` the gradient of (|y_c|^2 - 1)/2), solved by Newton s
 
 with A the active gradients, F their residuals (``-s`` of the rows, ``(|y|^2 - 1)/2`` of the
 cones) and a Cholesky factor of S (dense, :func:`.linalg.schur_blocks`; sparse above
-``SPARSE_SCHUR_MIN_ROWS`` active rows, :func:`.linalg.sparse_schur_solve`). The active set is
+``SPARSE_SCHUR_MIN_ROWS`` active rows or ``SPARSE_SCHUR_MIN_VARS`` variables, :func:`.linalg.sparse_schur_solve`).
+The active set is
 updated after each step; when the sets cycle (a degenerate optimum: separation rows of one
 pair at neighbouring steps) it changes one row or cone at a time (:func:`_one_change`).
 Once it settles, the point must pass the interior point's own ``Solved`` test on the *whole*
@@ -35,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dpotrf, dpotrs
 
-from .linalg import DIAG6, SPARSE_SCHUR_MIN_ROWS, inf_norm, schur_blocks, sparse_schur_solve
+from .linalg import DIAG6, SPARSE_SCHUR_MIN_ROWS, SPARSE_SCHUR_MIN_VARS, inf_norm, schur_blocks, sparse_schur_solve
 
 __all__ = ['ActiveSetMixin']
 
@@ -170,7 +171,7 @@ class ActiveSetMixin:
             # active gradients A: orthant rows of G, and -sum_a y_a G1_a for the active cones
             na = iL.size + iQ.size
             r = -((Pm @ w.reshape(shp)).ravel() + q)
-            if na > SPARSE_SCHUR_MIN_ROWS:                     # many active rows: A and S sparse, S by CHOLMOD
+            if na > SPARSE_SCHUR_MIN_ROWS or self.nx > SPARSE_SCHUR_MIN_VARS:   # large: A and S sparse, S by CHOLMOD
                 A = G.sparse_rows(np.concatenate([iL, nc + iQ, nc + nq + iQ, nc + 2 * nq + iQ]),
                                   np.concatenate([np.ones(iL.size), -y[0, iQ], -y[1, iQ], -y[2, iQ]]),
                                   np.concatenate([np.arange(iL.size)] + [iL.size + np.arange(iQ.size)] * 3), na)

@@ -46,9 +46,10 @@ Schur complement of the active-set method (:func:`schur_blocks`)
 ``S = A H^-1 A'`` for active gradients A (na, nx) and H^-1 block-diagonal per drone; each row
 of A touches one or two drones, so S is summed per drone over the rows that touch it instead
 of formed densely (na^2 n b flops), and factored dense. Above ``SPARSE_SCHUR_MIN_ROWS`` active rows
-(a hundred drones and more) A and S stay sparse (:func:`sparse_schur_solve`): two rows couple in S
-only through a drone they share, so S has the sparsity of the pair graph and CHOLMOD factors it in
-time about linear in the rows, where the dense factor grows as na^3.
+or ``SPARSE_SCHUR_MIN_VARS`` variables (a hundred drones and more) A and S stay sparse
+(:func:`sparse_schur_solve`): two rows couple in S only through a drone they share, so S has the
+sparsity of the pair graph and CHOLMOD factors it in time about linear in the rows, where the dense
+factor grows as na^3.
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ except ImportError:                                            # pragma: no cove
 
 __all__ = ['SparseOp', 'BlasThreads', 'NewtonMatrixMixin', 'schur_blocks', 'inf_norm', 'DIAG6', 'SYM_A', 'SYM_B',
            'DenseCholesky', 'BlockCholesky', 'SparseCholesky', 'BLOCK_MIN_VARS', 'SPARSE_MIN_VARS',
-           'SPARSE_SCHUR_MIN_ROWS', 'sparse_schur_solve']
+           'SPARSE_SCHUR_MIN_ROWS', 'SPARSE_SCHUR_MIN_VARS', 'sparse_schur_solve']
 
 BLOCK_MIN_VARS = 240
 """A Newton matrix without coupling is factored per drone block beyond this many variables (nx)."""
@@ -224,8 +225,9 @@ class SparseOp:
 
 
 def sparse_schur_solve(A, Hinv, rhs):
-    """mu with ``(A H^-1 A') mu = rhs`` for sparse active gradients A (na, nx) and H^-1 block-diagonal (n, b, b), or None
-    when ``A H^-1 A'`` is not positive definite even after the dense path's regularisation (dependent gradients).
+    """The multipliers mu of ``(A H^-1 A') mu = rhs`` for sparse active gradients A (na, nx) and H^-1 block-diagonal
+    (n, b, b), or None when ``A H^-1 A'`` is not positive definite even after the dense path's regularisation
+    (dependent gradients).
 
     The same system as :func:`schur_blocks` and ``dpotrf`` solve, for many active rows: S is as sparse as the rows'
     drones are (two rows couple only through a drone they share), and CHOLMOD factors it without forming it densely
@@ -253,8 +255,10 @@ def sparse_schur_solve(A, Hinv, rhs):
 
 
 SPARSE_SCHUR_MIN_ROWS = 300
-"""The active-set step factors ``A H^-1 A'`` sparse (:func:`sparse_schur_solve`) above this many active rows, dense
-(``dpotrf``) up to it."""
+SPARSE_SCHUR_MIN_VARS = 4000
+"""The active-set step factors ``A H^-1 A'`` sparse (:func:`sparse_schur_solve`) above ``SPARSE_SCHUR_MIN_ROWS``
+active rows or ``SPARSE_SCHUR_MIN_VARS`` variables (where the dense A alone would be large), dense (``dpotrf``)
+otherwise."""
 
 
 class BlasThreads:

@@ -82,12 +82,13 @@ class StructuredQP(AssemblyMixin, NewtonMatrixMixin, ActiveSetMixin, InteriorPoi
         optimum is over the coarser inputs.
     active_set_max_vars, active_set_iter : int
         The warm active-set path is tried when N 3 H' <= ``active_set_max_vars`` (0: never;
-        the braking QP, whose active set changes much from tick to tick, runs it off). The default
-        4000 covers N = 266 at H = 5: measured at N = 25 it halves the nominal solve (median 46 ->
-        13 ms); at N = 100 (hundreds of active rows, whose Schur complement is then factored sparse,
-        :func:`.linalg.sparse_schur_solve`) the whole tick's median 1020-1121 -> 564-634 ms random,
-        513-624 -> 434-441 ms antipodal (first 30 ticks, both cores busy with other work; the
-        interior point alone was the default up to 800 variables before),
+        the braking QP, whose active set changes much from tick to tick, runs it off). The default,
+        no limit, covers every problem the package accepts (N <= 1000): measured at N = 25 it halves
+        the nominal solve (median 46 -> 13 ms); with its Schur complement factored sparse for many
+        active rows or variables (:func:`.linalg.sparse_schur_solve`) the whole tick's median at
+        N = 100, H = 5 (first 30 ticks, both cores busy with other work) fell 1020-1121 -> 564-634 ms
+        random and 513-624 -> 434-441 ms antipodal, and at N = 1000 random (4 ticks) 8.6 -> 1.4 s;
+        before, the interior point alone ran above 800 variables,
         with at most ``active_set_iter`` Newton steps before the interior-point method takes over;
         when the sets cycle, up to ``active_set_single_iter`` more with one change per step.
 
@@ -103,7 +104,7 @@ class StructuredQP(AssemblyMixin, NewtonMatrixMixin, ActiveSetMixin, InteriorPoi
     def __init__(self, problem: MPCProblem, *, max_iter: int = 80, tol_feas: float = 1e-8, tol_gap: float = 1e-8,
                  tol_feas_reduced: float = 1e-4, tol_gap_reduced: float = 5e-5, warm_start: bool = True,
                  warm_mu: float = 1e-2, warm_margin: float = 1e-3, blas_threads: int | None = 1,
-                 active_set_max_vars: int = 4000, active_set_iter: int = 12, active_set_single_iter: int = 12,
+                 active_set_max_vars: int = 10 ** 9, active_set_iter: int = 12, active_set_single_iter: int = 12,
                  input_block: int = 1):
         self.input_block = int(input_block)
         if self.input_block < 1:
