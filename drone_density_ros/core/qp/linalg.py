@@ -211,7 +211,6 @@ class SparseOp:
         if touch is not None:
             touch[rid, col // block] = True
 
-
     def sparse_rows(self, rows, scale, out_row, n_out):
         """The matrix (n_out, n), CSR, whose row ``out_row[i]`` sums ``scale[i]`` times row ``rows[i]`` of G."""
         rows = np.asarray(rows, dtype=np.int64)
