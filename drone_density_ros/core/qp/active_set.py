@@ -18,7 +18,7 @@ units, ``a_c = -G1_c' y_c`` the gradient of (|y_c|^2 - 1)/2), solved by Newton s
     S mu = A H^-1 r + F,   S = A H^-1 A',   w+ = w + H^-1 (r - A' mu),   r = -(P w + q),
 
 with A the active gradients, F their residuals (``-s`` of the rows, ``(|y|^2 - 1)/2`` of the
-cones) and a Cholesky factor of S (dense, :func:`.linalg.schur_blocks`; sparse above
+cones) and a Cholesky factor of S (dense, :func:`.linalg.dense_schur_solve`; sparse above
 ``SPARSE_SCHUR_MIN_ROWS`` active rows or ``SPARSE_SCHUR_MIN_VARS`` variables, :func:`.linalg.sparse_schur_solve`).
 The active set is
 updated after each step; when the sets cycle (a degenerate optimum: separation rows of one
@@ -34,9 +34,9 @@ settling within ``active_set_iter`` steps, dependent active gradients) the inter
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dpotrs
 
-from .linalg import DIAG6, SPARSE_SCHUR_MIN_ROWS, SPARSE_SCHUR_MIN_VARS, inf_norm, schur_blocks, sparse_schur_solve
+from .linalg import (DIAG6, SPARSE_SCHUR_MIN_ROWS, SPARSE_SCHUR_MIN_VARS, dense_schur_solve, inf_norm,
+                     sparse_schur_solve)
 
 __all__ = ['ActiveSetMixin']
 
@@ -171,30 +171,23 @@ class ActiveSetMixin:
             # active gradients A: orthant rows of G, and -sum_a y_a G1_a for the active cones
             na = iL.size + iQ.size
             r = -((Pm @ w.reshape(shp)).ravel() + q)
-            if na > SPARSE_SCHUR_MIN_ROWS or self.nx > SPARSE_SCHUR_MIN_VARS:   # large: A and S sparse, S by CHOLMOD
-                A = G.sparse_rows(np.concatenate([iL, nc + iQ, nc + nq + iQ, nc + 2 * nq + iQ]),
-                                  np.concatenate([np.ones(iL.size), -y[0, iQ], -y[1, iQ], -y[2, iQ]]),
-                                  np.concatenate([np.arange(iL.size)] + [iL.size + np.arange(iQ.size)] * 3), na)
+            if na:
+                residual = np.concatenate([-s[iL], 0.5 * (rho2[iQ] - 1.0)])
                 Hr = np.matmul(Hinv, r.reshape(n, m3, 1)).ravel()
-                mu = sparse_schur_solve(A, Hinv, A @ Hr + np.concatenate([-s[iL], 0.5 * (rho2[iQ] - 1.0)]))
-                if mu is None:
+                if na > SPARSE_SCHUR_MIN_ROWS or self.nx > SPARSE_SCHUR_MIN_VARS:   # large: A and S sparse (CHOLMOD)
+                    A = G.sparse_rows(np.concatenate([iL, nc + iQ, nc + nq + iQ, nc + 2 * nq + iQ]),
+                                      np.concatenate([np.ones(iL.size), -y[0, iQ], -y[1, iQ], -y[2, iQ]]),
+                                      np.concatenate([np.arange(iL.size)] + [iL.size + np.arange(iQ.size)] * 3), na)
+                    mu = sparse_schur_solve(A, Hinv, A @ Hr + residual)
+                else:
+                    A = np.zeros((na, self.nx))
+                    touch = np.zeros((na, n), bool)
+                    G.dense_rows(iL, A[:iL.size], touch=touch[:iL.size], block=m3)
+                    for a in range(3):
+                        G.dense_rows(nc + a * nq + iQ, A[iL.size:], -y[a, iQ], touch[iL.size:], m3)
+                    mu = dense_schur_solve(A, Hinv, touch, A @ Hr + residual)
+                if mu is None:                                 # dependent active gradients, even regularised
                     return None, 'ActiveSetFailed', it
-                r -= A.T @ mu
-            elif na:
-                A = np.zeros((na, self.nx))
-                touch = np.zeros((na, n), bool)
-                G.dense_rows(iL, A[:iL.size], touch=touch[:iL.size], block=m3)
-                for a in range(3):
-                    G.dense_rows(nc + a * nq + iQ, A[iL.size:], -y[a, iQ], touch[iL.size:], m3)
-                S = schur_blocks(A.reshape(na, n, m3), Hinv, touch)  # A H^-1 A'
-                cS, info = dpotrf(S, lower=1, overwrite_a=0)
-                if info != 0:                                  # dependent active gradients: regularise once
-                    S.flat[::na + 1] += 1e-10 * float(S.diagonal().max())
-                    cS, info = dpotrf(S, lower=1, overwrite_a=1)
-                    if info != 0:
-                        return None, 'ActiveSetFailed', it
-                Hr = np.matmul(Hinv, r.reshape(n, m3, 1)).ravel()
-                mu = dpotrs(cS, A @ Hr + np.concatenate([-s[iL], 0.5 * (rho2[iQ] - 1.0)]), lower=1)[0]
                 r -= A.T @ mu
             else:
                 mu = np.zeros(0)

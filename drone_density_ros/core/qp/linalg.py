@@ -70,7 +70,7 @@ except ImportError:                                            # pragma: no cove
 
 __all__ = ['SparseOp', 'BlasThreads', 'NewtonMatrixMixin', 'schur_blocks', 'inf_norm', 'DIAG6', 'SYM_A', 'SYM_B',
            'DenseCholesky', 'BlockCholesky', 'SparseCholesky', 'BLOCK_MIN_VARS', 'SPARSE_MIN_VARS',
-           'SPARSE_SCHUR_MIN_ROWS', 'SPARSE_SCHUR_MIN_VARS', 'sparse_schur_solve']
+           'SPARSE_SCHUR_MIN_ROWS', 'SPARSE_SCHUR_MIN_VARS', 'dense_schur_solve', 'sparse_schur_solve']
 
 BLOCK_MIN_VARS = 240
 """A Newton matrix without coupling is factored per drone block beyond this many variables (nx)."""
@@ -191,20 +191,24 @@ class SparseOp:
             kernel(n_out, n_in, self.indptr, self.indices, self.data, np.ascontiguousarray(v[i]), y[i])
         return y
 
+    def _entries(self, rows):
+        """For rows ``rows`` of G: the position in ``rows`` (rid) and the storage index (idx) of each stored entry."""
+        rows = np.asarray(rows, dtype=np.int64)
+        start = self.indptr[rows]
+        cnt = self.indptr[rows + 1] - start
+        rid = np.repeat(np.arange(rows.size), cnt)
+        idx = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt - start, cnt)
+        return rid, idx
+
     def dense_rows(self, rows, out, scale=None, touch=None, block=1):
         """Add rows ``rows`` of G (times ``scale`` per row, if given) into the dense ``out`` (len(rows), n).
 
         ``touch`` (len(rows), n // block), if given, is set True where a row has an entry in a
         column block.
         """
-        rows = np.asarray(rows, dtype=np.int64)
-        start = self.indptr[rows]
-        cnt = self.indptr[rows + 1] - start
-        total = int(cnt.sum())
-        if total == 0:
+        rid, idx = self._entries(rows)
+        if idx.size == 0:
             return
-        rid = np.repeat(np.arange(rows.size), cnt)
-        idx = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt - start, cnt)
         val = self.data[idx] if scale is None else self.data[idx] * np.asarray(scale, float)[rid]
         col = self.indices[idx]
         out[rid, col] += val                                   # (row, column) pairs are unique within a row set
@@ -213,22 +217,34 @@ class SparseOp:
 
     def sparse_rows(self, rows, scale, out_row, n_out):
         """The matrix (n_out, n), CSR, whose row ``out_row[i]`` sums ``scale[i]`` times row ``rows[i]`` of G."""
-        rows = np.asarray(rows, dtype=np.int64)
-        start = self.indptr[rows]
-        cnt = self.indptr[rows + 1] - start
-        total = int(cnt.sum())
-        rid = np.repeat(np.arange(rows.size), cnt)
-        idx = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt - start, cnt)
+        rid, idx = self._entries(rows)
         val = self.data[idx] * np.asarray(scale, float)[rid]
         return sp.csr_matrix((val, (np.asarray(out_row, np.int64)[rid], self.indices[idx])), shape=(n_out, self.n))
 
 
+def dense_schur_solve(A, Hinv, touch, rhs):
+    """The multipliers mu of ``(A H^-1 A') mu = rhs`` for dense active gradients A (na, nx) touching the drone blocks
+    ``touch`` (na, n) and H^-1 block-diagonal (n, b, b): S by :func:`schur_blocks`, a dense Cholesky factor, the
+    diagonal shifted by 1e-10 of its largest entry once when S is not positive definite (dependent gradients);
+    None when it still is not.
+    """
+    na, (n, b, _) = A.shape[0], Hinv.shape
+    S = schur_blocks(A.reshape(na, n, b), Hinv, touch)
+    cS, info = dpotrf(S, lower=1, overwrite_a=0)
+    if info != 0:
+        S.flat[::na + 1] += 1e-10 * float(S.diagonal().max())
+        cS, info = dpotrf(S, lower=1, overwrite_a=1)
+        if info != 0:
+            return None
+    return dpotrs(cS, rhs, lower=1)[0]
+
+
 def sparse_schur_solve(A, Hinv, rhs):
     """The multipliers mu of ``(A H^-1 A') mu = rhs`` for sparse active gradients A (na, nx) and H^-1 block-diagonal
-    (n, b, b), or None when ``A H^-1 A'`` is not positive definite even after the dense path's regularisation
+    (n, b, b), or None when ``A H^-1 A'`` is not positive definite even after :func:`dense_schur_solve`'s shift
     (dependent gradients).
 
-    The same system as :func:`schur_blocks` and ``dpotrf`` solve, for many active rows: S is as sparse as the rows'
+    The same system as :func:`dense_schur_solve`, for many active rows: S is as sparse as the rows'
     drones are (two rows couple only through a drone they share), and CHOLMOD factors it without forming it densely
     (analysis and factor per call: the active set changes the pattern).
     """
