@@ -9,7 +9,8 @@ import pytest
 
 from drone_density_ros.core.config_checks import ConfigError
 from drone_density_ros.core.controller import make_controller
-from drone_density_ros.core.coordination.lacam import plan_moves, shortcut
+from drone_density_ros.core.coordination.lacam import plan_moves
+from drone_density_ros.core.coordination.smoothing import plan_duration_s, shortcut, smooth, straighten
 from drone_density_ros.core.coordination.layer import CoordinatedController
 from drone_density_ros.core.coordination.roadmap import Roadmap
 from drone_density_ros.core.coordination.schedule import LockstepSchedule
@@ -108,6 +109,64 @@ def test_plans_keep_every_pair_apart_between_the_configurations(n):
     rows = [next(k for k in range(len(x)) if np.array_equal(x[k], c)) for c in short]
     assert rows == sorted(rows)
     _assert_moves_valid(short, need)
+
+
+def _path_lengths(x):
+    return np.linalg.norm(np.diff(x, axis=0), axis=-1).sum(axis=0)
+
+
+@pytest.mark.parametrize('n', [6, 7])
+def test_smoothed_plans_are_shorter_and_every_move_stays_valid(n):
+    sc = load_scenario(CONFIG / f'paper_cube5_n{n}.yaml')
+    rm, res, need, clearance = _plan(sc)
+    assert res.status == 'found', res.reason
+    x = rm.points[np.array(res.configurations)]
+    short = shortcut(x, need)
+    smoothed = smooth(x, need)
+    # the ends are the plan's, the moves valid by the sampled check, the points admissible
+    assert np.array_equal(smoothed[0], x[0]) and np.array_equal(smoothed[-1], x[-1])
+    _assert_moves_valid(smoothed, need)
+    for i in range(n):
+        assert np.all(sc.domain.clearance(smoothed[:, i]) >= sc.radii[i] - 1e-9)
+    # no drone flies farther, and the plan is no longer in moves or in time than the temporal shortcut's
+    assert np.all(_path_lengths(smoothed) <= _path_lengths(x) + 1e-9)
+    assert len(smoothed) <= len(short)
+    assert plan_duration_s(smoothed, 2.0) <= plan_duration_s(short, 2.0) + 1e-9
+    assert plan_duration_s(smoothed, 2.0) < plan_duration_s(x, 2.0)
+
+
+def test_straightening_keeps_a_detour_around_a_drone_and_drops_one_in_free_space():
+    # drone 1 holds the origin; drone 0 goes round it at 3 m. The chord through the origin would pass at 0 m:
+    # straightening may cut corners of the detour only as far as 2.5 m from drone 1 (sampled, not the planner's rule)
+    angles = np.linspace(np.pi, 0.0, 9)
+    detour = np.stack([3.0 * np.cos(angles), 3.0 * np.sin(angles), np.zeros(9)], axis=1)
+    x = np.stack([detour, np.zeros((9, 3))], axis=1)                       # (9, 2, 3)
+    need = np.array([[0.0, 2.5], [2.5, 0.0]])
+    y = straighten(x, need)
+    assert np.array_equal(y[0], x[0]) and np.array_equal(y[-1], x[-1])
+    _assert_moves_valid(y, need)
+    assert _path_lengths(y)[0] <= _path_lengths(x)[0] + 1e-9
+    t = np.linspace(0, 1, 201)[:, None]
+    least = min(np.linalg.norm(y[k, 0] + t * (y[k + 1, 0] - y[k, 0]), axis=1).min() for k in range(8))
+    assert least >= 2.5 - 1e-9
+    # the same wander 20 m away from drone 1 becomes the straight segment between its ends
+    far = x.copy()
+    far[:, 1] = [0.0, 20.0, 0.0]
+    z = straighten(far, need)
+    assert np.isclose(_path_lengths(z)[0], 6.0)
+    _assert_moves_valid(z, need)
+
+
+def test_a_creep_too_slow_for_the_time_limit_counts_as_a_stall():
+    # 1 drone, 10 m from its goal, creeping 0.05 m per 0.1 s tick (0.5 m/s): never a deadlock by the 0.3 m per 3 s
+    # threshold, yet behind time when less than 20 s are left, and not while more are
+    run = RunSettings(deadlock_window_s=3.0, deadlock_progress_m=0.3)
+    tracker = ProgressTracker(np.zeros((1, 3)), run, dt=0.1)
+    for k in range(31):
+        tracker.update(np.array([[10.0 - 0.05 * k, 0.0, 0.0]]))
+    assert not tracker.deadlocked()
+    assert tracker.behind_time(16.9) and not tracker.behind_time(17.1)   # 8.5 m left at 0.5 m/s: 17 s
+    assert not ProgressTracker(np.zeros((1, 3)), run, dt=0.1).behind_time(0.0)   # no window yet: no verdict
 
 
 def test_no_plan_where_geometry_forbids_the_swap():
@@ -410,20 +469,28 @@ def test_conflicts_are_those_of_the_straight_lockstep_flight_checked_by_sampling
 
 
 def test_a_slow_final_approach_is_no_jam_and_is_flown_as_without_the_layer():
-    """[0,5]^3, N = 3, H = 3: the MPC creeps to its goals (stalls of the short window near the end); the layer sees
-    no conflict left and does not plan, so the run is the MPC's own (a plan there used to miss the time limit)."""
+    """[0,5]^3, N = 3, H = 3: the MPC creeps to its goals (27.4 s; stalls of the short window near the end). With time
+    to spare (a 1000 s limit) the layer sees no conflict left at those stalls and does not plan, so the run is the
+    MPC's own (a plan there used to miss the time limit). Under a 40 s limit the creep at 5-6 s is too slow to
+    arrive in time while pairs still conflict: the layer plans, and the swarm arrives sooner than alone."""
     from drone_density_ros.experiments.spec import scenario_spec
 
-    sc = scenario_from_dict(scenario_spec('slow_n3', {'type': 'cube', 'side': 5.0}, 3, 1.0, 2.5, 3.0, 0, horizon=3,
-                                          time_limit_s=40.0))
-    alone = simulate(sc)
-    lay = sc.replace(coordination={'method': 'mapf'})
-    ctl = make_controller(lay)
-    run = simulate(lay, controller=ctl)
+    def runs(limit_s):
+        sc = scenario_from_dict(scenario_spec('slow_n3', {'type': 'cube', 'side': 5.0}, 3, 1.0, 2.5, 3.0, 0, horizon=3,
+                                              time_limit_s=limit_s))
+        lay = sc.replace(coordination={'method': 'mapf'})
+        ctl = make_controller(lay)
+        return simulate(sc), simulate(lay, controller=ctl), ctl
+
+    alone, run, ctl = runs(1000.0)
     assert alone.outcome == run.outcome == 'reached'
     assert ctl.counters['coordination_stall_without_conflict'] >= 1 and ctl.counters['coordination_plans'] == 0
     assert np.array_equal(run.states, alone.states)
     assert run.summary()['coordination']['plans'] == 0
+    alone, run, ctl = runs(40.0)
+    assert alone.outcome == run.outcome == 'reached' and ctl.counters['coordination_plans'] == 1
+    assert run.times[-1] < alone.times[-1]
+    assert run.summary()['violations'] == 0 and run.summary()['min_separation_margin_ct_m'] >= 0.0
 
 
 def test_a_buffer_is_cut_where_the_goals_are_closer_so_buffered_plans_exist():

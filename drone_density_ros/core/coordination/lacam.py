@@ -56,7 +56,7 @@ import numpy as np
 from ..segments import origin_distance, segment_distances
 from .roadmap import Roadmap
 
-__all__ = ['MapfResult', 'plan_moves', 'joint_moves_valid', 'shortcut']
+__all__ = ['MapfResult', 'plan_moves', 'joint_moves_valid']
 
 _TOL_M = 1e-9
 REFINE_FACTOR = 3
@@ -116,33 +116,6 @@ def joint_moves_valid(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nda
             fine[rest] = segment_distances(x0[rest], x1[rest], y0[rest], y1[rest]) >= nb[rest]
         ok.reshape(-1)[both] = fine
     return ok
-
-
-def shortcut(positions: np.ndarray, need: np.ndarray) -> np.ndarray:
-    """A plan (T+1, N, 3) [m] with configurations dropped where the direct move stays valid (temporal shortcut).
-
-    From configuration k the move goes on to the farthest m = k+1, k+2, ... such that every move k -> k+1 ...
-    k -> m taken straight is valid for every pair (:func:`joint_moves_valid`, ``need`` (N, N) [m]); the moves
-    of the plan are valid, so m = k+1 always is. A drone then flies straight from its vertex at k to its vertex
-    at m, in step with the others, instead of along the lattice and waiting its turn: fewer, straighter steps
-    (the drones that moved in different steps move together). Every kept move obeys the same rule as the
-    search's, so the guarantee of :mod:`.lacam` holds for the shortened plan; the straight segments stay in
-    the admissible centres when both ends do, the set being convex for the airspaces there are (box, ball).
-    """
-    x = np.asarray(positions, float)
-    steps, n = len(x) - 1, x.shape[1]
-    if steps < 2 or n < 2:
-        return x
-    i, j = np.triu_indices(n, 1)
-    need_ij = np.asarray(need, float)[i, j]
-    keep, k = [0], 0
-    while k < steps:
-        m = k + 1
-        while m < steps and joint_moves_valid(x[k, i], x[m + 1, i], x[k, j], x[m + 1, j], need_ij).all():
-            m += 1
-        keep.append(m)
-        k = m
-    return x[keep]
 
 
 class _Node:

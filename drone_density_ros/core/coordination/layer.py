@@ -5,7 +5,9 @@ the others and the swarm stalls, though the airspace has room (the paper's Secti
 make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, each tick:
 
 1. watches progress with the run's own deadlock definition (:class:`..metrics.ProgressTracker`) on the
-   shorter ``coordination.stall_window_s`` and its own threshold ``coordination.stall_progress_m``;
+   shorter ``coordination.stall_window_s`` and its own threshold ``coordination.stall_progress_m``, and against
+   the run's time limit (:meth:`..metrics.ProgressTracker.behind_time`: at the window's rate the swarm would not
+   arrive before it; a jammed swarm that creeps faster than the stall threshold counts as stalled);
 2. when the swarm stalls and its conflicts are real (:meth:`CoordinatedController.conflicting`: some pair
    would come closer than r_i + r_j + margin if every drone flew straight to its goal, all arriving
    together -- a slow final approach is no coordination problem, and a plan there only adds its clock's
@@ -13,8 +15,8 @@ make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, ea
    conflicts than the horizon's budget kappa(H)), plans a joint discrete motion from the
    drones' positions to their goals on a lattice over the admissible centres (:mod:`.roadmap`) with
    LaCAM over PIBT (:mod:`.lacam`), coarse lattice first; pairs keep r_i + r_j + the MPC's separation
-   margin along every move, in continuous time; the plan found is shortened where the direct joint move
-   obeys the same rule (``shortcut``, :func:`.lacam.shortcut`);
+   margin along every move, in continuous time; the plan found is made straighter and shorter where the
+   moves that result obey the same rule (``shortcut``, :func:`.smoothing.smooth`);
 3. flies the plan on one clock (:mod:`.schedule`): each drone's goal handed to the MPC is a point a
    little ahead of the plan clock on its own path, and the clock waits for a drone that falls off its
    path; at the end of the plan the drones are at their goals (the plan's last vertices are the goals
@@ -53,10 +55,11 @@ from .. import bounds as B
 from ..controller import ControllerWrapper, MPCResult
 from ..metrics import ProgressTracker
 from ..segments import origin_distance
-from .lacam import plan_moves, shortcut
+from .lacam import plan_moves
 from .roadmap import Roadmap
 from .schedule import LockstepSchedule
 from .settings import CoordinationSettings
+from .smoothing import smooth
 
 __all__ = ['CoordinatedController', 'PlanOutcome', 'buffered_need']
 
@@ -144,7 +147,7 @@ class JointPlanner:
                     if res.configurations is not None:
                         pos = rm.points[np.array(res.configurations)]           # (T+1, N, 3)
                         if self.settings.shortcut:
-                            pos = shortcut(pos, need)
+                            pos = smooth(pos, need)
                         return PlanOutcome(pos, attempts, time.perf_counter() - t0)
         return PlanOutcome(None, attempts, time.perf_counter() - t0)
 
@@ -268,6 +271,7 @@ class CoordinatedController(ControllerWrapper):
         self._stall_run = dataclasses.replace(run, deadlock_window_s=settings.stall_window_s,
                                               deadlock_progress_m=settings.stall_progress_m)
         self.stall_ticks = max(1, int(round(settings.stall_window_s / self.dt)))
+        self.time_limit_s = float(run.time_limit_s)
         self.reset()
 
     # -- the Controller interface (counters, infeasible_streak, problem, safety_filter: the inner one's) -------------
@@ -275,6 +279,7 @@ class CoordinatedController(ControllerWrapper):
         """Forget the plan, the progress and the inner controller's state."""
         self.inner.reset()
         self.goals: np.ndarray | None = None
+        self.goals_call = 0                             # the call at which the goals were set
         self.tracker: ProgressTracker | None = None
         self.schedule: LockstepSchedule | None = None
         self.arrival: LockstepSchedule | None = None    # the completed plan: its tracking law holds the goals
@@ -295,6 +300,7 @@ class CoordinatedController(ControllerWrapper):
         g = np.asarray(goals, float)
         if self.goals is None or g.shape != self.goals.shape or not np.array_equal(g, self.goals):
             self.goals = g.copy()
+            self.goals_call = self.calls
             self.tracker = ProgressTracker(g, self._stall_run, self.dt)
             self.schedule = self.arrival = None
         pos = x[:, :3] if x.ndim == 2 and x.shape[1:] == (6,) and np.all(np.isfinite(x)) else None
@@ -310,7 +316,7 @@ class CoordinatedController(ControllerWrapper):
                 self.counters['coordination_stalled'] += 1
                 self.schedule = None
                 self._back_off()
-            stalled = self.schedule is None and self.tracker.deadlocked()
+            stalled = self.schedule is None and (self.tracker.deadlocked() or self.tracker.behind_time(self.time_left_s))
             if stalled and not first and not self.conflicting(pos, g):
                 self.counters['coordination_stall_without_conflict'] += 1
                 self.tracker.reset(g)                   # the MPC goes on alone; a new window before asking again
@@ -358,6 +364,13 @@ class CoordinatedController(ControllerWrapper):
                             'steps': int(self.schedule.steps) if self.schedule is not None else 0}
         res.solve_time_s = time.perf_counter() - t0
         return res
+
+    @property
+    def time_left_s(self) -> float:
+        """Simulated time [s] left of the run's time limit, counted from the tick the goals were set (one call per
+        control period).
+        """
+        return self.time_limit_s - (self.calls - self.goals_call) * self.dt
 
     def _back_off(self) -> None:
         """A plan failed (none found, or its flight stalled): the next attempt waits 2^k - 1 stall windows more

@@ -24,8 +24,9 @@ class CoordinationSettings:
         stalls, a joint discrete plan on a lattice (:mod:`.lacam`) gives the MPC intermediate goals.
     engage : str
         When the first plan is made. ``'stall'``: when the swarm's progress over ``stall_window_s`` falls
-        below the run's ``deadlock_progress_m`` (the deadlock definition of :mod:`..metrics` on a shorter
-        window; the default: swaps the MPC resolves alone are flown exactly as without the layer);
+        below ``stall_progress_m`` (the deadlock definition of :mod:`..metrics` on a shorter window), or is
+        too slow to arrive within the run's time limit at that rate (the default: swaps the MPC resolves
+        alone are flown exactly as without the layer);
         ``'start'``: at the first tick; ``'auto'``: at the first tick when Theorem 5's test says the
         horizon cannot resolve the conflicts (the conflict graph's largest degree at the start exceeds
         kappa(H), :func:`..bounds.horizon_infeasible`), else on a stall. (At the paper's limits kappa(H)
@@ -65,9 +66,11 @@ class CoordinationSettings:
     track_speed_fraction : float
         The plan's reference moves at most this fraction of v_max.
     shortcut : bool
-        Shorten every plan found (:func:`.lacam.shortcut`: configurations dropped where the direct joint move
-        obeys the same move rule), so drones fly straight and together instead of along the lattice one
-        after another (the jammed [0,5]^3 N = 6 / 7 / 8 plans: 34 / 61 / 48 steps -> 16 / 33 / 37).
+        Shorten every plan found (:func:`.smoothing.smooth`: each drone's path straightened where the others'
+        moves let it, and configurations dropped where the direct joint move obeys the same move rule), so drones
+        fly straight and together instead of along the lattice one after another (the jammed [0,5]^3 N = 6 / 7 /
+        8 plans with configurations dropped only: 34 / 61 / 48 steps -> 16 / 33 / 37; the N = 8 plan of the sweep
+        case at H = 2: 90 moves, 64.7 s at 0.8 v_max -> dropped only 61, 45.4 s -> smoothed 48, 31.8 s).
     """
 
     method: str = 'none'
