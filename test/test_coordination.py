@@ -166,6 +166,8 @@ def test_a_creep_too_slow_for_the_time_limit_counts_as_a_stall():
         tracker.update(np.array([[10.0 - 0.05 * k, 0.0, 0.0]]))
     assert not tracker.deadlocked()
     assert tracker.behind_time(16.9) and not tracker.behind_time(17.1)   # 8.5 m left at 0.5 m/s: 17 s
+    assert tracker.behind_time(8.4, factor=2.0) and not tracker.behind_time(8.6, factor=2.0)   # twice the time left
+    assert not tracker.behind_time(0.0, factor=0.0)                       # 0: the test is off
     assert not ProgressTracker(np.zeros((1, 3)), run, dt=0.1).behind_time(0.0)   # no window yet: no verdict
 
 
@@ -284,6 +286,7 @@ def test_without_a_layer_the_controller_is_the_mpc_itself():
     ({'track_speed_fraction': 1.5}, 'coordination.track_speed_fraction'),
     ({'planner': 'x'}, 'coordination.planner'),
     ({'shortcut': 'yes'}, 'coordination.shortcut'),
+    ({'behind_factor': -1}, 'coordination.behind_factor'),
 ])
 def test_bad_coordination_settings_name_the_field(section, field):
     data = dict(HEAD_ON, coordination=section)
@@ -472,13 +475,14 @@ def test_a_slow_final_approach_is_no_jam_and_is_flown_as_without_the_layer():
     """[0,5]^3, N = 3, H = 3: the MPC creeps to its goals (27.4 s; stalls of the short window near the end). With time
     to spare (a 1000 s limit) the layer sees no conflict left at those stalls and does not plan, so the run is the
     MPC's own (a plan there used to miss the time limit). Under a 40 s limit the creep at 5-6 s is too slow to
-    arrive in time while pairs still conflict: the layer plans, and the swarm arrives sooner than alone."""
+    arrive in time while pairs still conflict (`behind_factor: 1`; not twice too slow, so not with the default 2):
+    the layer plans, and the swarm arrives sooner than alone."""
     from drone_density_ros.experiments.spec import scenario_spec
 
-    def runs(limit_s):
+    def runs(limit_s, behind_factor=2.0):
         sc = scenario_from_dict(scenario_spec('slow_n3', {'type': 'cube', 'side': 5.0}, 3, 1.0, 2.5, 3.0, 0, horizon=3,
                                               time_limit_s=limit_s))
-        lay = sc.replace(coordination={'method': 'mapf'})
+        lay = sc.replace(coordination={'method': 'mapf', 'behind_factor': behind_factor})
         ctl = make_controller(lay)
         return simulate(sc), simulate(lay, controller=ctl), ctl
 
@@ -487,7 +491,8 @@ def test_a_slow_final_approach_is_no_jam_and_is_flown_as_without_the_layer():
     assert ctl.counters['coordination_stall_without_conflict'] >= 1 and ctl.counters['coordination_plans'] == 0
     assert np.array_equal(run.states, alone.states)
     assert run.summary()['coordination']['plans'] == 0
-    alone, run, ctl = runs(40.0)
+    assert runs(40.0)[2].counters['coordination_plans'] == 0
+    alone, run, ctl = runs(40.0, behind_factor=1.0)
     assert alone.outcome == run.outcome == 'reached' and ctl.counters['coordination_plans'] == 1
     assert run.times[-1] < alone.times[-1]
     assert run.summary()['violations'] == 0 and run.summary()['min_separation_margin_ct_m'] >= 0.0

@@ -191,18 +191,19 @@ class ProgressTracker:
         """Full window elapsed and progress below ``deadlock_progress_m``."""
         return len(self.history) > self.window_ticks and self.progress() < self.run.deadlock_progress_m
 
-    def behind_time(self, time_left_s: float) -> bool:
-        """Full window elapsed and the swarm, progressing at the window's rate, would not close the distance left
-        within ``time_left_s`` [s]: progress / W * time_left < sum_i b_i(t) (b_i the best distance so far [m]).
+    def behind_time(self, time_left_s: float, factor: float = 1.0) -> bool:
+        """Full window elapsed and the swarm, progressing at the window's rate, would need more than ``factor``
+        times ``time_left_s`` [s] to close the distance left: factor * progress / W * time_left < sum_i b_i(t) (b_i
+        the best distance so far [m]). ``factor`` <= 0: never.
 
         The run's time limit seen from the progress rate: a swarm that creeps faster than the deadlock threshold
         but would still end at the time limit (the [0,5]^3 N = 8 swaps at H = 1 of the horizon sweep: 0.3-1 m per
         3 s summed over 8 drones, 28 m to go).
         """
-        if len(self.history) <= self.window_ticks:
+        if factor <= 0.0 or len(self.history) <= self.window_ticks:
             return False
         rate_mps = self.progress() / max(self.elapsed_s, 1e-12)
-        return rate_mps * max(float(time_left_s), 0.0) < self.history[-1]
+        return float(factor) * rate_mps * max(float(time_left_s), 0.0) < self.history[-1]
 
 
 def classify(states: np.ndarray, goals: np.ndarray, t: float, run: RunSettings, tracker: ProgressTracker,

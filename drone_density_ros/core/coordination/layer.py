@@ -6,8 +6,9 @@ make room for inner ones"). :class:`CoordinatedController` wraps the MPC and, ea
 
 1. watches progress with the run's own deadlock definition (:class:`..metrics.ProgressTracker`) on the
    shorter ``coordination.stall_window_s`` and its own threshold ``coordination.stall_progress_m``, and against
-   the run's time limit (:meth:`..metrics.ProgressTracker.behind_time`: at the window's rate the swarm would not
-   arrive before it; a jammed swarm that creeps faster than the stall threshold counts as stalled);
+   the run's time limit (:meth:`..metrics.ProgressTracker.behind_time`: at the window's rate the swarm would need
+   more than ``coordination.behind_factor`` times the time left to arrive; a jammed swarm that creeps faster than
+   the stall threshold counts as stalled);
 2. when the swarm stalls and its conflicts are real (:meth:`CoordinatedController.conflicting`: some pair
    would come closer than r_i + r_j + margin if every drone flew straight to its goal, all arriving
    together -- a slow final approach is no coordination problem, and a plan there only adds its clock's
@@ -316,7 +317,8 @@ class CoordinatedController(ControllerWrapper):
                 self.counters['coordination_stalled'] += 1
                 self.schedule = None
                 self._back_off()
-            stalled = self.schedule is None and (self.tracker.deadlocked() or self.tracker.behind_time(self.time_left_s))
+            stalled = self.schedule is None and (self.tracker.deadlocked() or
+                                                 self.tracker.behind_time(self.time_left_s, self.settings.behind_factor))
             if stalled and not first and not self.conflicting(pos, g):
                 self.counters['coordination_stall_without_conflict'] += 1
                 self.tracker.reset(g)                   # the MPC goes on alone; a new window before asking again

@@ -25,8 +25,8 @@ class CoordinationSettings:
     engage : str
         When the first plan is made. ``'stall'``: when the swarm's progress over ``stall_window_s`` falls
         below ``stall_progress_m`` (the deadlock definition of :mod:`..metrics` on a shorter window), or is
-        too slow to arrive within the run's time limit at that rate (the default: swaps the MPC resolves
-        alone are flown exactly as without the layer);
+        too slow to arrive within the run's time limit at that rate (``behind_factor``) (the default: swaps
+        the MPC resolves alone are flown exactly as without the layer);
         ``'start'``: at the first tick; ``'auto'``: at the first tick when Theorem 5's test says the
         horizon cannot resolve the conflicts (the conflict graph's largest degree at the start exceeds
         kappa(H), :func:`..bounds.horizon_infeasible`), else on a stall. (At the paper's limits kappa(H)
@@ -44,6 +44,12 @@ class CoordinationSettings:
         instead of 28.8, N = 7 at H = 10 17.5 instead of 17.9; the default swap under the plan contract
         at symmetry_break 0.1 (the default) never stalls either way (the MPC alone's run), at 0 it
         planned and arrived at 29.9 s instead of the MPC's 26.9, at 0.3 at 27.9 instead of 30.6.
+    behind_factor : float
+        The swarm also stalls when, at its rate over the stall window, it would need more than this many times
+        the time left of the run's limit to arrive (:meth:`..metrics.ProgressTracker.behind_time`); 0: never.
+        2 rather than 1: the rate over 3 s is noisy, and a jam the MPC comes out of has slow phases (in the
+        horizon sweep, with 1, eleven 3.1 m sphere swaps of 7-8 drones that the MPC alone resolves in 20-30 s
+        planned at 3-4 s and arrived up to 1.6x later; the H = 1 creeps it is for need 4x and more).
     lattice_divisions : tuple of int
         Lattice spacings tried, coarse first: the smallest pair distance divided by each (a coarse
         lattice is a small search space, a fine one has room where the coarse one has none).
@@ -77,6 +83,7 @@ class CoordinationSettings:
     engage: str = 'stall'
     stall_window_s: float = 3.0
     stall_progress_m: float = 0.3
+    behind_factor: float = 2.0
     lattice_divisions: tuple = (2, 3)
     max_successors: int = 20000
     buffers_m: tuple = (0.25, 0.0)
@@ -106,6 +113,7 @@ COORDINATION_CHECKS = {
     'engage': lambda v, f: expect_choice(v, f, ENGAGE_MODES),
     'stall_window_s': lambda v, f: expect_number(v, f, positive=True, maximum=1000.0),
     'stall_progress_m': lambda v, f: expect_number(v, f, positive=True, maximum=1e6),
+    'behind_factor': lambda v, f: expect_number(v, f, nonnegative=True, maximum=1000.0),
     'lattice_divisions': _list_of('integers from 1 to 8', lambda v, f: expect_int(v, f, minimum=1, maximum=8)),
     'max_successors': lambda v, f: expect_int(v, f, minimum=1, maximum=10_000_000),
     'buffers_m': _list_of('distances [m]', lambda v, f: expect_number(v, f, nonnegative=True, maximum=100.0)),
