@@ -475,11 +475,11 @@ def test_a_slow_final_approach_is_no_jam_and_is_flown_as_without_the_layer():
     """[0,5]^3, N = 3, H = 3: the MPC creeps to its goals (27.4 s; stalls of the short window near the end). With time
     to spare (a 1000 s limit) the layer sees no conflict left at those stalls and does not plan, so the run is the
     MPC's own (a plan there used to miss the time limit). Under a 40 s limit the creep at 5-6 s is too slow to
-    arrive in time while pairs still conflict (`behind_factor: 1`; not twice too slow, so not with the default 2):
+    arrive in time while pairs still conflict (`behind_factor: 1`, the default; not twice too slow, so not with 2):
     the layer plans, and the swarm arrives sooner than alone."""
     from drone_density_ros.experiments.spec import scenario_spec
 
-    def runs(limit_s, behind_factor=2.0):
+    def runs(limit_s, behind_factor=1.0):
         sc = scenario_from_dict(scenario_spec('slow_n3', {'type': 'cube', 'side': 5.0}, 3, 1.0, 2.5, 3.0, 0, horizon=3,
                                               time_limit_s=limit_s))
         lay = sc.replace(coordination={'method': 'mapf', 'behind_factor': behind_factor})
@@ -491,8 +491,8 @@ def test_a_slow_final_approach_is_no_jam_and_is_flown_as_without_the_layer():
     assert ctl.counters['coordination_stall_without_conflict'] >= 1 and ctl.counters['coordination_plans'] == 0
     assert np.array_equal(run.states, alone.states)
     assert run.summary()['coordination']['plans'] == 0
-    assert runs(40.0)[2].counters['coordination_plans'] == 0
-    alone, run, ctl = runs(40.0, behind_factor=1.0)
+    assert runs(40.0, behind_factor=2.0)[2].counters['coordination_plans'] == 0
+    alone, run, ctl = runs(40.0)
     assert alone.outcome == run.outcome == 'reached' and ctl.counters['coordination_plans'] == 1
     assert run.times[-1] < alone.times[-1]
     assert run.summary()['violations'] == 0 and run.summary()['min_separation_margin_ct_m'] >= 0.0

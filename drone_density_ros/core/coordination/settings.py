@@ -47,9 +47,11 @@ class CoordinationSettings:
     behind_factor : float
         The swarm also stalls when, at its rate over the stall window, it would need more than this many times
         the time left of the run's limit to arrive (:meth:`..metrics.ProgressTracker.behind_time`); 0: never.
-        2 rather than 1: the rate over 3 s is noisy, and a jam the MPC comes out of has slow phases (in the
-        horizon sweep, with 1, eleven 3.1 m sphere swaps of 7-8 drones that the MPC alone resolves in 20-30 s
-        planned at 3-4 s and arrived up to 1.6x later; the H = 1 creeps it is for need 4x and more).
+        Measured on the 25 horizon-sweep runs the layer failed before this test existed: with 1, 24 arrive; with
+        2, at least 3 fewer (the plan is asked for later, in a tighter jam, and the search runs out of budget:
+        [0,5]^3 N = 8, V 2.5 U 5 H 2 and V 3 U 5 H 8, seed 0). The price of 1: the rate over 3 s is noisy, and a
+        jam the MPC comes out of alone has slow phases; in 939 of the sweep's runs, eleven 3.1 m sphere swaps of
+        7-8 drones that the MPC alone resolves in 20-30 s planned at 3-4 s and arrived 7-61 % later (none lost).
     lattice_divisions : tuple of int
         Lattice spacings tried, coarse first: the smallest pair distance divided by each (a coarse
         lattice is a small search space, a fine one has room where the coarse one has none).
@@ -83,7 +85,7 @@ class CoordinationSettings:
     engage: str = 'stall'
     stall_window_s: float = 3.0
     stall_progress_m: float = 0.3
-    behind_factor: float = 2.0
+    behind_factor: float = 1.0
     lattice_divisions: tuple = (2, 3)
     max_successors: int = 20000
     buffers_m: tuple = (0.25, 0.0)
