@@ -13,4 +13,8 @@ dt: 0.1
 drones: {count: 6, radius: 1.0, generator: antipodal, seed: 0}
 mpc: {horizon: 5, q_position: 6.0, q_velocity: 1.0, r_input: 1.0, solver: fast, terminal: none}
 run: {time_limit_s: 60.0, goal_tolerance_m: 0.1}
-coordination: {method: mapf}
+# behind_factor 0: the layer plans on a stall only, not when the swarm's pace would miss the time limit (the layer's
+# default, 1, plans here at 4.9 s and the drones arrive at 19.4 s instead of 25.7 s; but `make run` is lock-step,
+# where the plan is made inside a tick, and a tick of more than about 3 s of wall time -- this search under load --
+# is taken by the monitor for a lost coordinator).
+coordination: {method: mapf, behind_factor: 0}
