@@ -48,10 +48,11 @@ class CoordinationSettings:
         The swarm also stalls when, at its rate over the stall window, it would need more than this many times
         the time left of the run's limit to arrive (:meth:`..metrics.ProgressTracker.behind_time`); 0: never.
         Measured on the 25 horizon-sweep runs the layer failed before this test existed: with 1, 24 arrive; with
-        2, at least 3 fewer (the plan is asked for later, in a tighter jam, and the search runs out of budget:
-        [0,5]^3 N = 8, V 2.5 U 5 H 2 and V 3 U 5 H 8, seed 0). The price of 1: the rate over 3 s is noisy, and a
-        jam the MPC comes out of alone has slow phases; in 939 of the sweep's runs, eleven 3.1 m sphere swaps of
-        7-8 drones that the MPC alone resolves in 20-30 s planned at 3-4 s and arrived 7-61 % later (none lost).
+        2, of 20 of them re-run, 3 stayed deadlocked, 2 of them runs that 1 brings home (the plan asked for later,
+        in a tighter jam, and the search out of budget: [0,5]^3 N = 8, V 2.5 U 5 H 2 and V 3 U 5 H 8, seed 0).
+        The price of 1: the rate over 3 s is noisy, and a jam the MPC comes out of alone has slow phases; in 1433
+        of the sweep's runs, 14 3.1 m sphere swaps of 7-8 drones that the MPC alone resolves in 15-30 s planned
+        early and arrived 7-60 % later (none lost; README, "Coordination above the MPC").
     lattice_divisions : tuple of int
         Lattice spacings tried, coarse first: the smallest pair distance divided by each (a coarse
         lattice is a small search space, a fine one has room where the coarse one has none).
