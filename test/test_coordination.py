@@ -10,10 +10,10 @@ import pytest
 from drone_density_ros.core.config_checks import ConfigError
 from drone_density_ros.core.controller import make_controller
 from drone_density_ros.core.coordination.lacam import plan_moves
-from drone_density_ros.core.coordination.smoothing import plan_duration_s, shortcut, smooth, straighten
+from drone_density_ros.core.coordination.schedule import LockstepSchedule, plan_duration_s
+from drone_density_ros.core.coordination.smoothing import shortcut, smooth, straighten
 from drone_density_ros.core.coordination.layer import CoordinatedController
 from drone_density_ros.core.coordination.roadmap import Roadmap
-from drone_density_ros.core.coordination.schedule import LockstepSchedule
 from drone_density_ros.core.domain import cube
 from drone_density_ros.core.engine import simulate
 from drone_density_ros.core.metrics import ProgressTracker

@@ -21,13 +21,28 @@ import numpy as np
 from ..dynamics import clamp_norm
 from ..segments import segment_distances
 
-__all__ = ['LockstepSchedule', 'TRACK_KP', 'TRACK_KV']
+__all__ = ['LockstepSchedule', 'TRACK_KP', 'TRACK_KV', 'longest_moves_m', 'plan_duration_s']
 
 TRACK_KP = 4.0
 """Position gain of the tracking law [1/s^2] (:meth:`LockstepSchedule.tracking_inputs`)."""
 
 TRACK_KV = 4.0
 """Velocity gain of the tracking law [1/s]."""
+
+
+def longest_moves_m(positions: np.ndarray) -> np.ndarray:
+    """The longest segment [m] of each step of the plan (T+1, N, 3) [m]: (T,), the pace of the plan clock."""
+    x = np.asarray(positions, float)
+    if len(x) < 2:
+        return np.zeros(0)
+    return np.linalg.norm(np.diff(x, axis=0), axis=-1).max(axis=1)
+
+
+def plan_duration_s(positions: np.ndarray, speed_mps: float) -> float:
+    """The time [s] the plan (T+1, N, 3) [m] takes on :class:`LockstepSchedule`'s clock when no drone lags: each step
+    at the pace of its longest segment at ``speed_mps`` [m/s].
+    """
+    return float(longest_moves_m(positions).sum() / float(speed_mps))
 
 
 class LockstepSchedule:
@@ -55,7 +70,7 @@ class LockstepSchedule:
         self.positions = np.asarray(positions, float)
         self.n = self.positions.shape[1]
         self.steps = len(self.positions) - 1
-        seg = np.linalg.norm(np.diff(self.positions, axis=0), axis=-1).max(axis=1) if self.steps else np.zeros(0)
+        seg = longest_moves_m(self.positions)
         self.rate = np.where(seg > 0, float(speed_mps) * float(dt) / np.maximum(seg, 1e-12), 1.0)   # steps per tick
         self.tolerance_m = float(tolerance_m)
         self.lead_steps = float(lead_steps)

@@ -25,8 +25,8 @@ class CoordinationSettings:
     engage : str
         When the first plan is made. ``'stall'``: when the swarm's progress over ``stall_window_s`` falls
         below ``stall_progress_m`` (the deadlock definition of :mod:`..metrics` on a shorter window), or is
-        too slow to arrive within the run's time limit at that rate (``behind_factor``) (the default: swaps
-        the MPC resolves alone are flown exactly as without the layer);
+        too slow to arrive within the run's time limit at that rate (``behind_factor``) (the default: a swap
+        the MPC resolves alone without such a stall is flown exactly as without the layer);
         ``'start'``: at the first tick; ``'auto'``: at the first tick when Theorem 5's test says the
         horizon cannot resolve the conflicts (the conflict graph's largest degree at the start exceeds
         kappa(H), :func:`..bounds.horizon_infeasible`), else on a stall. (At the paper's limits kappa(H)

@@ -26,7 +26,7 @@ import numpy as np
 
 from .lacam import joint_moves_valid
 
-__all__ = ['shortcut', 'straighten', 'smooth', 'plan_duration_s']
+__all__ = ['shortcut', 'straighten', 'smooth']
 
 SMOOTH_ROUNDS = 4
 """At most this many rounds of straighten-then-shortcut (:func:`smooth`; a round that removes no step ends it)."""
@@ -84,17 +84,17 @@ def straighten(positions: np.ndarray, need: np.ndarray) -> np.ndarray:
         need_i = need[i, others][None, :]
         a = 0
         while a < steps - 1:
-            best = None
+            best, best_chord = None, None
             for b in range(a + 2, steps + 1):
                 chord = _chord(x, i, a, b)
                 if not joint_moves_valid(chord[:-1, None, :], chord[1:, None, :], x[a:b, others],
                                          x[a + 1:b + 1, others], need_i).all():
                     break
-                best = b
+                best, best_chord = b, chord
             if best is None:
                 a += 1
                 continue
-            x[a:best + 1, i] = _chord(x, i, a, best)
+            x[a:best + 1, i] = best_chord
             a = best
     return x
 
@@ -103,8 +103,8 @@ def smooth(positions: np.ndarray, need: np.ndarray, rounds: int = SMOOTH_ROUNDS)
     """:func:`straighten` then :func:`shortcut`, repeated while a round removes a step (at most ``rounds``).
 
     Measured on the plan of the [0,5]^3 N = 8 swap at H = 2 (r = 1 m, V = 2.5 m/s, the first plan of the sweep case
-    ``hs_cube5_r1_v2.5_u3_n8_h2_s1``): 90 moves, 64.7 s at 0.8 v_max (:func:`plan_duration_s`); :func:`shortcut`
-    alone 61 moves, 45.4 s; smoothed 50 moves, 32.0 s, the drones' paths 17-40 m instead of 45-63 m.
+    ``hs_cube5_r1_v2.5_u3_n8_h2_s1``): 90 moves, 64.7 s at 0.8 v_max (:func:`.schedule.plan_duration_s`);
+    :func:`shortcut` alone 61 moves, 45.4 s; smoothed 48 moves, 31.8 s, the drones' paths 17-43 m instead of 45-63 m.
     """
     x = np.asarray(positions, float)
     for _ in range(max(0, int(rounds))):
@@ -113,13 +113,3 @@ def smooth(positions: np.ndarray, need: np.ndarray, rounds: int = SMOOTH_ROUNDS)
         if len(x) >= before:
             break
     return x
-
-
-def plan_duration_s(positions: np.ndarray, speed_mps: float) -> float:
-    """The time [s] the plan (T+1, N, 3) [m] takes flown on one clock with each step at the pace of its longest
-    segment at ``speed_mps`` [m/s] (:class:`.schedule.LockstepSchedule`'s clock when no drone lags).
-    """
-    x = np.asarray(positions, float)
-    if len(x) < 2:
-        return 0.0
-    return float(np.linalg.norm(np.diff(x, axis=0), axis=-1).max(axis=1).sum() / float(speed_mps))
