@@ -29,6 +29,26 @@ def test_a_setpoint_receiver_holds_the_latest_command_then_brakes_after_the_time
     assert r.input_at(500 * MS)[2] == 1.0                          # a new command ends the failsafe
 
 
+def test_a_setpoint_drone_switches_at_the_command_s_own_time_within_a_physics_step():
+    """A 0.1 s physics step is cut where a command takes effect and where the failsafe starts (without it a command
+    applied 5 ms after a step began took effect 95 ms later, outside the contract's 50 ms)."""
+    r = SetpointReceiver(300 * MS)
+    a, b, c = np.array([1.0, 0, 0]), np.array([0, 2.0, 0]), np.array([0, 0, 3.0])
+    r.receive(0, a)
+    r.receive(130 * MS, b)
+    r.receive(165 * MS, c)
+    def as_lists(pieces):
+        return [(d, None if u is None else u.tolist()) for d, u in pieces]
+
+    assert as_lists(r.pieces(0, 100 * MS)) == [(100 * MS, a.tolist())]
+    got = r.pieces(100 * MS, 200 * MS)
+    assert [d for d, _ in got] == [30 * MS, 35 * MS, 35 * MS]
+    assert [u.tolist() for _, u in got] == [a.tolist(), b.tolist(), c.tolist()]
+    assert as_lists(r.pieces(200 * MS, 400 * MS)) == [(200 * MS, c.tolist())]
+    got = r.pieces(400 * MS, 500 * MS)                                 # failsafe T = 0.3 s after 165 ms
+    assert as_lists(got) == [(65 * MS, c.tolist()), (35 * MS, None)] and r.failsafes == 1
+
+
 def test_the_graph_declares_the_drones_contract_to_the_coordinator():
     sc = load_scenario('config/paper_cube5_n4.yaml')
     for drones in ('plan', 'setpoint'):
@@ -87,10 +107,17 @@ def test_the_graph_with_setpoint_drones_arrives_separated(tmp_path):
     # Arrival in real time needs the machine: with others' load (or two busy loops beside it) the coordinator withholds
     # the ticks it cannot publish in time (measured 2026-12-24: 193 of 275 withheld, a deadlock at 28 s; on a quiet
     # machine 1-9 of 140-155). The drones then hold their last certified commands: safe, but not promised to arrive;
-    # arrival is the benchmark's number (bench_graph --only interop). A run that does not arrive must have been starved.
-    assert s['outcome'] == 'reached' or (s['outcome'] in ('deadlock', 'time_limit') and s['late_ticks'] >= 0.2 * s['ticks']), s
-    assert s['violations'] == 0 and s['airspace_violations'] == 0 and s['bounds_live']['violations'] == 0, s
-    assert s['min_separation_margin_ct_m'] >= 0 and s['min_clearance_margin_ct_m'] >= 0, s
+    # arrival is the benchmark's number (bench_graph --only interop). Starved further (the graph on one core beside
+    # two busy loops: 2-73 % of ticks on time), late odometry widens the certificate's tubes and some ticks certify no
+    # command (1-5 per run, measured 2026-12-24); 10 in a row end the run 'infeasible'. (Before drone_sim applied
+    # setpoints at their own time rather than at its next 0.1 s physics step, 1 of 3 such runs ended so, 8 ticks
+    # inside r_i + r_j, and CI saw one.) A run that does not arrive must have been starved.
+    brief = {k: s.get(k) for k in ('outcome', 'ticks', 'late_ticks', 'ticks_on_time_fraction', 'statuses',
+                                   'fallback_kinds', 'violations', 'min_separation_margin_ct_m', 'step_ms_p95')}
+    starved = s['late_ticks'] >= 0.2 * s['ticks'] or s['ticks_on_time_fraction'] < 0.8
+    assert s['outcome'] == 'reached' or (s['outcome'] in ('deadlock', 'time_limit', 'infeasible') and starved), brief
+    assert s['violations'] == 0 and s['airspace_violations'] == 0 and s['bounds_live']['violations'] == 0, brief
+    assert s['min_separation_margin_ct_m'] >= 0 and s['min_clearance_margin_ct_m'] >= 0, brief
     # withheld ticks are safe (the drones hold their last certified command); how many is a benchmark's number
     # (bench_graph): on a quiet machine none, on this shared one under others' load (2-3.7) 36-70 % were measured
     assert s['foreign_commands'] == 0 and s['rejected_commands'] == 0, s

@@ -543,6 +543,9 @@ class SetpointReceiver:
     says what the drone does at a time: the latest applied input, held until ``failsafe_timeout_ns`` after
     it was applied, then None (the failsafe: full braking along the velocity until rest). Before its first
     command the drone is in its failsafe too (at rest it stays there). Times are integer nanoseconds.
+    :meth:`pieces` cuts a physics step at every such change, so that a simulator applies each command at its
+    own time, not at the next step of its physics grid (which, with a 0.1 s step, would make commands up to
+    0.1 s later than the contract's ``latency_max_s``).
     """
 
     def __init__(self, failsafe_timeout_ns: int):
@@ -568,3 +571,25 @@ class SetpointReceiver:
             self.failsafes += 1
             return None
         return self.held
+
+    def pieces(self, t0_ns: int, t1_ns: int) -> list[tuple[int, np.ndarray | None]]:
+        """The drone's inputs over [t0_ns, t1_ns) [ns] in order: (duration [ns], input [m/s^2] or None = failsafe
+        braking), cut at each pending command's application and at the failsafe's start (the input does not change
+        within a piece). Consumes what it passes, as :meth:`input_at` does; calls must follow each other in time.
+        """
+        out: list[tuple[int, np.ndarray | None]] = []
+        t = int(t0_ns)
+        while t < t1_ns:
+            u = self.input_at(t)
+            ends = [int(t1_ns)]
+            if self.pending:
+                ends.append(self.pending[0][0])
+            if self.held is not None:
+                ends.append(self.since_ns + self.failsafe_timeout_ns)
+            end = max(t + 1, min(ends))
+            if out and out[-1][1] is u:
+                out[-1] = (out[-1][0] + end - t, u)
+            else:
+                out.append((end - t, u))
+            t = end
+        return out

@@ -353,7 +353,11 @@ class DroneSim(GraphNode):
             self.t_state = self._on_physics_grid(now)
             self.gate.reset()
         while self.t_state + self.physics_ns <= now:
-            u = self.active_command(self.t_state) if self.setpoint is None else self.setpoint.input_at(self.t_state)
+            if self.setpoint is not None:
+                self._fly_setpoint(self.t_state, self.t_state + self.physics_ns)
+                self._publish(self.t_state + self.physics_ns)
+                continue
+            u = self.active_command(self.t_state)
             if u is None:
                 if self.queue and np.linalg.norm(self.state[3:]) > 1e-6:   # a plan that ended at rest is no timeout
                     self.counts['braking_timeouts'] += 1
@@ -365,6 +369,27 @@ class DroneSim(GraphNode):
             else:
                 self._integrate(u, self.physics_ns)
             self._publish(self.t_state + self.physics_ns)
+
+    def _fly_setpoint(self, t0_ns: int, t1_ns: int) -> None:
+        """Setpoint drone, real time: integrate [t0_ns, t1_ns) [ns] exactly, each command from the time it was
+        applied and the failsafe braking from its start (:meth:`..core.setpoint.SetpointReceiver.pieces`), as an
+        autopilot whose inner loop is much faster than the physics step; the wind, if any, of the step's control
+        period over every piece.
+        """
+        for duration_ns, u in self.setpoint.pieces(t0_ns, t1_ns):
+            dt = ns_to_s(duration_ns)
+            if u is None and self.world is None:
+                self.state = brake_straight(self.state, dt, self.plant.u_max)
+                continue
+            plant = DoubleIntegrator(self.plant.v_max, self.plant.u_max, dt)
+            if u is None:                                 # braking in the wind: full deceleration along the velocity
+                u = braking_inputs(self.state[3:], plant.u_max, dt)[0]
+            if self.world is not None:
+                self._step_in_wind(u, plant)
+            else:
+                self.state, u_over, v_over = plant.step(self.state, u)
+                self.counts['accel_clamps'] += int(u_over)
+                self.counts['speed_clamps'] += int(v_over)
 
     def publish_diagnostics(self) -> None:
         """Counts of clamps, rejected, foreign and late commands and braking timeouts on /diagnostics."""
