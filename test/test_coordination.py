@@ -4,6 +4,8 @@ Plans are checked by sampling the lock-step motion between the configurations (n
 minimum), and the closed loop by the engine's continuous-time margins.
 """
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -341,6 +343,54 @@ def test_the_lockstep_graph_with_the_layer_equals_the_engine(tmp_path):
     traj = np.load(out / 'trajectory.npz')
     assert traj['states'].shape == engine.states.shape
     assert np.abs(traj['states'] - engine.states).max() <= 1e-9
+
+
+GRAPH_WITH_A_QUICK_MONITOR = """
+import dataclasses, json, sys
+from pathlib import Path
+import yaml
+from drone_density_ros.core.scenario import load_scenario
+from drone_density_ros.nodes.bringup import run_graph
+from drone_density_ros.nodes.graph import GraphOptions, graph_spec
+
+path, out, timeout_s, lost_s = Path(sys.argv[1]), Path(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+sc = load_scenario(str(path))
+spec = graph_spec(str(path), sc, GraphOptions(clock='lockstep', record=False, supervisor=True))
+quick = {'controller_timeout_s': timeout_s, 'controller_lost_s': lost_s}
+spec = dataclasses.replace(spec, nodes=tuple(dataclasses.replace(n, parameters={**n.parameters, **quick})
+                                             if n.executable == 'monitor' else n for n in spec.nodes))
+(out / 'logs').mkdir(parents=True)
+run = run_graph(spec, sc, composed=False, log_dir=out / 'logs', startup_timeout_s=90.0)
+s = run.supervisor.result(run.wall_s, 1.0, run.run_wall_s)[0].summary()
+plan_s = [(st.get('coordination') or {}).get('plan_s') or 0.0 for st in run.supervisor.stats]
+print(json.dumps({'outcome': s['outcome'], 'error': run.error, 'violations': s['violations'], 'plan_s_max': max(plan_s)}))
+"""
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_search_inside_a_lockstep_tick_is_not_taken_for_a_lost_coordinator(tmp_path):
+    """The default swap with the behind-time stall plans at 4.8 s, inside the tick (lock-step: ROS time waits). The
+    monitor, told to call the coordinator lost after 0.25 + 0.25 s of silence, hears its heartbeat instead and the run
+    arrives. (Before the heartbeat: controller_lost after 48 steps, measured 2026-12-24, the search 1.7 s.)"""
+    import json
+    import subprocess
+
+    import yaml
+    from rostest_util import isolated_env
+
+    data = yaml.safe_load((CONFIG / 'default.yaml').read_text())
+    data['coordination'] = {'method': 'mapf', 'behind_factor': 1}
+    path = tmp_path / 'default_behind.yaml'
+    path.write_text(yaml.safe_dump(data))
+    run = subprocess.run([sys.executable, '-c', GRAPH_WITH_A_QUICK_MONITOR, str(path), str(tmp_path / 'run'), '0.25', '0.25'],
+                         env=isolated_env(), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    got = json.loads(run.stdout.strip().splitlines()[-1])
+    assert got['plan_s_max'] > 0.6, got          # longer than the monitor's patience: the heartbeat was needed
+    assert got['outcome'] == 'reached' and got['error'] is None and got['violations'] == 0, got
+    log = (tmp_path / 'run' / 'logs' / 'monitor.log').read_text()
+    assert 'coordinator searching a joint plan inside the tick' in log and 'coordinator missing' not in log
 
 
 def test_auto_engages_at_the_start_only_when_theorem_5_finds_too_many_conflicts():

@@ -112,6 +112,12 @@ def test_controller_watch_needs_wall_time_and_owed_ticks_or_a_stopped_clock():
     assert watch.state(31.2, 6_100 * MS) == 'missing'             # one tick owed and ROS time stopped: a fault
     watch.heard(31.5, 6_100 * MS)
     assert watch.state(31.6, 6_100 * MS) == 'ok'                  # statistics back: cleared
+    assert watch.state(38.0, 6_200 * MS) == 'ok'                  # lock-step: ticked 6.1 s, the clock at 6.2 s ...
+    assert watch.state(39.0, 6_200 * MS) == 'missing'             # ... stopped there for 1 s
+    watch.alive(40.0)                                             # a heartbeat (a search in the tick): the silence
+    assert watch.state(40.5, 6_200 * MS) == 'ok'                  # counts from it ...
+    assert watch.silence(40.5, 6_200 * MS)[1] == pytest.approx(0.1)   # ... the tick still owed
+    assert watch.state(41.1, 6_200 * MS) == 'missing'             # and without more heartbeats the fault returns
 
 
 # -- real nodes over DDS -----------------------------------------------------------------------------------

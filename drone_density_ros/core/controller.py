@@ -161,6 +161,13 @@ class ControllerWrapper:
         """The inner controller's safety filter (it certifies every input; the coordinator configures it)."""
         return self.inner.safety_filter
 
+    @property
+    def searching(self) -> bool:
+        """Whether the controller is, right now, inside a call's budgeted search (the coordination layer's joint
+        plan in lock-step; read from another thread by the coordinator's heartbeat); the inner one's, else False.
+        """
+        return bool(getattr(self.inner, 'searching', False))
+
 
 @dataclass
 class Tick:

@@ -29,7 +29,9 @@ Definitions (all times are *simulated* seconds, never wall-clock):
   the clock waiting for a drone (``sim_clock`` declares it missing and goes on), not a missing
   controller. They are *lost* when they stay missing ``lost_after_s`` of wall time (2 s) longer;
   statistics that resume before then clear the fault. Wall time because a stopped ROS clock
-  measures nothing (:class:`ControllerWatch`).
+  measures nothing (:class:`ControllerWatch`). A heartbeat (``coordinator/heartbeat``: the
+  controller inside a tick's budgeted search, in lock-step) counts as statistics for the silence,
+  not as a tick.
 """
 
 from __future__ import annotations
@@ -81,6 +83,15 @@ class ControllerWatch:
         """Statistics of the tick at ROS time ``tick_ns`` [ns] arrived at wall time ``wall_s`` [s]."""
         self.last = (float(wall_s), int(tick_ns))
         self.missing_since = None
+
+    def alive(self, wall_s: float) -> None:
+        """The controller says at wall time ``wall_s`` [s] that it is inside a tick's long, self-bounded work (the
+        coordination layer's search in lock-step, where ROS time waits for it): its silence counts from now; the
+        ticks it owes stay owed (no tick is credited).
+        """
+        if self.last is not None:
+            self.last = (float(wall_s), self.last[1])
+            self.missing_since = None
 
     def silence(self, wall_s: float, ros_ns: int) -> tuple[float, float, bool]:
         """(wall time [s] since the last statistics, ROS time [s] past the last tick, whether ROS time stands

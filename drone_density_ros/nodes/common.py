@@ -26,7 +26,8 @@ from ..io.odom_cdr import OdomCodecError, decode_odom
 
 __all__ = [
     'GraphNode', 'WORLD_FRAME', 'ODOM', 'GROUND_TRUTH', 'ground_truth_topic', 'state_topic', 'CMD_ACCEL', 'CMD_PLAN',
-    'GOAL', 'PLAN', 'STATS_TOPIC', 'TICK_TOPIC', 'MISSING_TOPIC', 'INTERMEDIATE_GOALS_TOPIC',
+    'GOAL', 'PLAN', 'STATS_TOPIC', 'HEARTBEAT_TOPIC', 'HEARTBEAT_PERIOD_S', 'TICK_TOPIC', 'MISSING_TOPIC',
+    'INTERMEDIATE_GOALS_TOPIC',
     'SUMMARY_TOPIC', 'OUTCOME_TOPIC', 'drone_ns', 'odom_topic', 'cmd_topic', 'cmd_plan_topic', 'goal_topic', 'plan_topic',
     'base_frame',
     'RELIABLE', 'ODOM_LATEST', 'RELIABLE_DEEP',
@@ -91,6 +92,11 @@ PLAN = 'plan'
 """The coordinator's predicted positions of a drone, nav_msgs/Path (in its namespace)."""
 STATS_TOPIC = 'coordinator/stats'
 """The coordinator's per-tick statistics (its ``~/stats``), std_msgs/String JSON."""
+HEARTBEAT_TOPIC = 'coordinator/heartbeat'
+"""Lock-step: the coordinator is inside a tick's budgeted search (the coordination layer's joint plan) and ROS time
+waits for it (its ``~/heartbeat``), std_msgs/Header stamped with the last tick's time, every
+:data:`HEARTBEAT_PERIOD_S` of wall time while the search runs; the monitor takes it as a sign of life, not a tick."""
+HEARTBEAT_PERIOD_S = 0.1
 INTERMEDIATE_GOALS_TOPIC = 'coordinator/intermediate_goals'
 """The coordination layer's goals for the MPC while it flies a plan (the coordinator's ``~/intermediate_goals``),
 geometry_msgs/PoseArray in ``world``, one pose per drone in drone order; the true goals otherwise."""

@@ -31,6 +31,7 @@ same instants exactly).
 from __future__ import annotations
 
 import json
+import threading
 import time
 
 import numpy as np
@@ -48,8 +49,8 @@ from ..core.load import LoadMonitor
 from ..core.prediction import NS_PER_S, braking_inputs, command_in_force, propagate, rollout
 from ..core.setpoint import DelayEstimator, SetpointContract, schedule_errors, setpoint_settings
 from ..core.timing import ClockEstimate, CommandTiming, Tick, grid_phase_error_ns, ns_to_s, s_to_ns, whole_periods
-from .common import (CLOCK_SUB, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME, DiagnosticsRate,
-                     GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
+from .common import (CLOCK_SUB, HEARTBEAT_PERIOD_S, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME,
+                     DiagnosticsRate, GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
                      drone_sim_counters, drone_sim_statuses, goal_topic, heard, input_plan_msg, json_default, ns_to_stamp,
                      plan_topic, run_node, stamp_to_ns, subscribe_goal, subscribe_odom, take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
@@ -171,6 +172,9 @@ class Coordinator(GraphNode):
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
             self.create_subscription(String, MISSING_TOPIC, self.on_missing, LATCHED)
+            self.heartbeat_pub = self.create_publisher(Header, '~/heartbeat', 10)
+            self._heartbeat_stop = threading.Event()
+            threading.Thread(target=self._heartbeat, name='coordinator-heartbeat', daemon=True).start()
         else:
             if self.use_sim_time:
                 self.create_subscription(Clock, '/clock', self.on_clock_seen, CLOCK_SUB)
@@ -184,6 +188,28 @@ class Coordinator(GraphNode):
         warn_without_clock(self, self.diag_pub, 'coordinator/clock')
         self.get_logger().info(f'{self.n} drones, {sc.domain.kind}, H = {sc.mpc.horizon}, solver {sc.mpc.solver}, '
                                f'{"lock-step" if self.lockstep else f"every {self.dt:g} s"}')
+
+    def _heartbeat(self) -> None:
+        """Lock-step, a thread of its own: while the controller is inside a tick's budgeted search (ROS time waits for
+        the tick), a Header on ``~/heartbeat`` every HEARTBEAT_PERIOD_S of wall time, stamped with the last tick's
+        time, so the monitor does not take the search's silence for a lost coordinator (a search of more than 3 s
+        ended runs as ``controller_lost``). Only during the search: a solver that hangs elsewhere stays detected.
+        """
+        while not self._heartbeat_stop.wait(HEARTBEAT_PERIOD_S):
+            if not getattr(self.controller, 'searching', False):
+                continue
+            msg = Header(stamp=ns_to_stamp(self.last_tick_ns or 0), frame_id='searching')
+            try:
+                self.heartbeat_pub.publish(msg)
+            except Exception:                                # noqa: BLE001 -- the node is being destroyed
+                return
+
+    def destroy_node(self):
+        """Stop the heartbeat thread, then destroy the node."""
+        stop = getattr(self, '_heartbeat_stop', None)
+        if stop is not None:
+            stop.set()
+        return super().destroy_node()
 
     # -- inputs ----------------------------------------------------------------------------------
     def _goal_msg(self, g) -> PoseStamped:

@@ -41,7 +41,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
-from std_msgs.msg import ColorRGBA, Float64, String
+from std_msgs.msg import ColorRGBA, Float64, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core import bounds as B
@@ -49,9 +49,9 @@ from ..core.goals import GoalsInForce
 from ..core.metrics import ControllerWatch, ProgressTracker, classify, stale_drones
 from ..core.safety import SEPARATION_TOL_M, step_margins
 from ..core.timing import ns_to_s, s_to_ns
-from .common import (HISTORY_SUB, LATCHED, MISSING_TOPIC, RELIABLE_DEEP, STATS_TOPIC, WORLD_FRAME, DiagnosticsRate, GraphNode,
-                     Param, declare_parameters, heard, json_default, ns_to_stamp, report_ns, run_node, subscribe_goal,
-                     state_topic, subscribe_odom, take_goal, warn_without_clock)
+from .common import (HEARTBEAT_TOPIC, HISTORY_SUB, LATCHED, MISSING_TOPIC, RELIABLE_DEEP, STATS_TOPIC, WORLD_FRAME,
+                     DiagnosticsRate, GraphNode, Param, declare_parameters, heard, json_default, ns_to_stamp, report_ns,
+                     run_node, stamp_to_ns, subscribe_goal, state_topic, subscribe_odom, take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -144,6 +144,8 @@ class Monitor(GraphNode):
             subscribe_odom(self, i, self.on_odom, record_qos, topic=state_topic(i, sc))
             subscribe_goal(self, i, self.on_goal)
         self.create_subscription(String, STATS_TOPIC, self.on_stats, record_qos)
+        self.create_subscription(Header, HEARTBEAT_TOPIC, self.on_heartbeat, 10)
+        self.heartbeat_logged_ns: int | None = None     # the tick of the last search logged
         self.missing: set[int] = set()
         self.stale: set[int] = set()                       # as last evaluated (logged when it changes)
         self.create_subscription(String, MISSING_TOPIC, self.on_missing, LATCHED)
@@ -293,6 +295,15 @@ class Monitor(GraphNode):
         """
         if take_goal(self, self.goals_in_force, i, g, frame, self.diag_pub, 'monitor/goals'):
             self.tracker.reset(self.goals)
+
+    def on_heartbeat(self, msg: Header) -> None:
+        """The coordinator is inside a tick's budgeted search (lock-step): alive, though silent; logged once per search."""
+        self.watch.alive(time.monotonic())
+        t_ns = stamp_to_ns(msg.stamp)
+        if t_ns != self.heartbeat_logged_ns:
+            self.heartbeat_logged_ns = t_ns
+            self.get_logger().info(f'coordinator searching a joint plan inside the tick after t = {ns_to_s(t_ns):.2f} s '
+                                   '(lock-step: ROS time waits for it)')
 
     def on_stats(self, msg: String) -> None:
         """Coordinator statistics: the first tick starts the run clock; unverified ticks count."""

@@ -269,6 +269,7 @@ class CoordinatedController(ControllerWrapper):
         self.clearance_m = float(self.radii.max()) + float(p.airspace_margin_m) if self.radii.size else 0.0
         self.planner = JointPlanner(self.domain, self.clearance_m, self.need, settings)
         self._process = _PlanningProcess()
+        self._searching = False
         self._stall_run = dataclasses.replace(run, deadlock_window_s=settings.stall_window_s,
                                               deadlock_progress_m=settings.stall_progress_m)
         self.stall_ticks = max(1, int(round(settings.stall_window_s / self.dt)))
@@ -399,9 +400,20 @@ class CoordinatedController(ControllerWrapper):
         self.tracker.reset(self.goals)
         return outcome.wall_s
 
+    @property
+    def searching(self) -> bool:
+        """Whether :meth:`plan` is running (lock-step: the search inside the tick, bounded by its budget)."""
+        return self._searching
+
     def plan(self, positions: np.ndarray, goals: np.ndarray) -> PlanOutcome:
-        """The next plan's search from ``positions`` to ``goals`` (N, 3) [m], here and now (:class:`JointPlanner`)."""
-        return self.planner(positions, goals, self.seed + self.plans)
+        """The next plan's search from ``positions`` to ``goals`` (N, 3) [m], here and now (:class:`JointPlanner`);
+        :attr:`searching` while it runs.
+        """
+        self._searching = True
+        try:
+            return self.planner(positions, goals, self.seed + self.plans)
+        finally:
+            self._searching = False
 
     def _plan_in_background(self, positions: np.ndarray, goals: np.ndarray) -> None:
         """Real time: the search in the planning process (:class:`_PlanningProcess`), so a tick never waits for it."""
