@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 from .pairs import PairGeometry
+from .prediction import shift_plan
 from .problem import MPCProblem
 from .safety import PlanCheck, check_plan
 
@@ -210,6 +211,9 @@ class Tick:
         ||u_k(0) - u_ref,k||^2 instead of r_input ||u_k(0)||^2 (None: toward 0, the paper's cost); the coordination layer
         sets it to the tracking law of the plan it flies (:mod:`.coordination.schedule`), so that a short
         horizon, whose cost otherwise barely moves the drones, flies the plan. Frozen drones: 0.
+    last_backup : array (N, K, 3) or None
+        The safety filter's last certified backup [m/s^2] (from the state of the tick that certified it: the first
+        input then a verified stop), None before the first; :meth:`shifted_backup` is it from now.
     """
 
     problem: MPCProblem
@@ -225,6 +229,17 @@ class Tick:
     counters: Counter
     brake_qp_tried: bool = False
     input_reference: np.ndarray | None = None
+    last_backup: np.ndarray | None = None
+
+    def shifted_backup(self) -> np.ndarray | None:
+        """The last certified backup shifted by one step and padded with braking to the horizon (N, H, 3) [m/s^2]:
+        the filter's first fallback (``shifted_plan``), from these states. Where the drones flew the last tick's
+        command exactly, every step of it keeps every pair at r_k + r_l (it was verified so); None without a backup.
+        """
+        if self.last_backup is None:
+            return None
+        p = self.problem
+        return shift_plan(self.states, self.last_backup, 1, p.horizon, p.u_max, p.dt)
 
     def past_deadline(self) -> bool:
         """Whether the deadline (if any) has passed."""

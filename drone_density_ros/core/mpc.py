@@ -202,7 +202,7 @@ class JointMPC:
         radii = np.minimum(p.planning_radii, np.maximum(p.radii, p.domain.clearance(g) + FUNNEL_FRACTION * to_goal))
         radii = np.where(clear < radii, np.maximum(p.radii, clear), radii)
         return Tick(p, self.pairs, x, g, frz, relaxed, planning, radii, self.kept_pairs(x), deadline_s, self.counters,
-                    input_reference=uref)
+                    input_reference=uref, last_backup=self.safety_filter.backup)
 
     # -- the tick ------------------------------------------------------------------------------------
     def solve(self, states: np.ndarray, goals: np.ndarray, frozen: np.ndarray | None = None,

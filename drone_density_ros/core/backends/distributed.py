@@ -3,8 +3,9 @@ but information-equivalent MPC").
 
 Each drone k solves its own QP over its own inputs only: the cost of Section 3.2 for drone k,
 its limits and the airspace, and, for every neighbour l (a kept pair, :meth:`..pairs.PairGeometry.kept`),
-a half-space computed from the *last* plans of both, p_hat (the previous tick's combined plan,
-shifted by one step: what the neighbour broadcast). With the unit normal n(h) of
+a half-space computed from the *last* plans of both, p_hat: in the first round the previous tick's
+certified motion shifted by one step (:meth:`..controller.Tick.shifted_backup`: its first input,
+then its verified stop; what each drone broadcast and is committed to), else the warm start. With the unit normal n(h) of
 p_hat_k(h) - p_hat_l(h) (tilted by ``symmetry_break``, as the ``fast`` back-end does) and the
 midpoint m(h) = (p_hat_k(h) + p_hat_l(h)) / 2, drone k keeps to its side of the plane through
 m(h), half the pair's distance d_kl away,
@@ -16,7 +17,13 @@ plans keep along n where that is less (after a fallback), so that each drone's l
 its planes and no drone's problem is infeasible for them alone. Both together give
 n(h) . (p_k(h) - p_l(h)) >= e(h), hence ||p_k(h) - p_l(h)|| >= d_kl wherever the last plans had it: the
 plans the drones choose *independently* are jointly separated at the samples, the same inner
-approximation the joint convexified QP uses, with no exchange during the solve (Jacobi order:
+approximation the joint convexified QP uses, with no exchange during the solve. Where the last plans
+keep every pair at r_k + r_l at every step, e(h) >= r_k + r_l and the combined plan passes the check
+at every sample: the certified motion does (verified at r_k + r_l, and the drones flew its first
+input), the nominal plan shifted does not: its appended step is braking nobody checked, and there the
+planes admitted pairs closer than r_k + r_l, so the combined plan failed the check and the filter fell
+back in every other tick (15 of 40 ticks at N = 25, random; 0 with the certified motion, measured
+2026-12-24). The second round's last plans are the first round's combined plan, separated so too (Jacobi order:
 every drone uses the others' plans of the previous round; the separating planes are a
 buffered Voronoi partition of the last plans). A second round (``max_sqp_iterations``)
 re-linearises around the combined new plans, as the SQP does.
@@ -85,4 +92,5 @@ class DistributedBackend:
                                  obstacles=self.planes(lin, tick.kept, need, tick.goals), airspace_radii=tick.planning_radii,
                                  input_reference=tick.input_reference)
 
-        return convexified_rounds(tick, guess, self.settings, self.problem.dt, solve)
+        certified = tick.shifted_backup()
+        return convexified_rounds(tick, guess if certified is None else certified, self.settings, self.problem.dt, solve)
