@@ -171,8 +171,9 @@ def graph(tmp_path_factory):
         probe.collect(kind, topic, 1000)
     g.probe = probe
     try:
-        assert probe.wait(lambda: len(probe.msgs['/coordinator/stats']) >= 10 and probe.msgs['/monitor/summary'],
-                          timeout=120), g.log('coordinator')
+        # the tests read the probe's latest odometry: wait for it too (it can match after the statistics)
+        assert probe.wait(lambda: len(probe.msgs['/coordinator/stats']) >= 10 and probe.msgs['/monitor/summary']
+                          and probe.msgs['/drone_0/odom'], timeout=120), g.log('coordinator')
         yield g
     finally:
         probe.close()
