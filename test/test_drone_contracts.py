@@ -110,7 +110,7 @@ def test_the_graph_with_setpoint_drones_arrives_separated(tmp_path):
     # arrival is the benchmark's number (bench_graph --only interop). Starved further (the graph on one core beside
     # two busy loops: 2-73 % of ticks on time), late odometry widens the certificate's tubes and some ticks certify no
     # command (1-5 per run, measured 2026-12-24); 10 in a row end the run 'infeasible'. (Before drone_sim applied
-    # setpoints at their own time rather than at its next 0.1 s physics step, 1 of 3 such runs ended so, 8 ticks
+    # setpoints at their own time rather than at its next 0.1 s physics step, 2 of 7 such runs ended so, with pairs
     # inside r_i + r_j, and CI saw one.) A run that does not arrive must have been starved.
     brief = {k: s.get(k) for k in ('outcome', 'ticks', 'late_ticks', 'ticks_on_time_fraction', 'statuses',
                                    'fallback_kinds', 'violations', 'min_separation_margin_ct_m', 'step_ms_p95')}

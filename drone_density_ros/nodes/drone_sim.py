@@ -231,17 +231,27 @@ class DroneSim(GraphNode):
             self.tf_pub.publish(TFMessage(transforms=[tf]))
 
     def _integrate(self, u: np.ndarray, duration_ns: int) -> None:
-        if self.world is not None:
-            if duration_ns == self.control_ns and self.lockstep:
-                self._step_in_wind(u, self.world['control'])
-            else:
-                for _ in range(max(1, duration_ns // self.physics_ns)):
-                    self._step_in_wind(u, self.plant)
+        if self.world is not None and duration_ns == self.control_ns and self.lockstep:
+            self._step_in_wind(u, self.world['control'])
             return
         for _ in range(max(1, duration_ns // self.physics_ns)):
-            self.state, u_over, v_over = self.plant.step(self.state, u)
-            self.counts['accel_clamps'] += int(u_over)
-            self.counts['speed_clamps'] += int(v_over)
+            self._step(u, self.plant)
+
+    def _step(self, u: np.ndarray, plant: DoubleIntegrator) -> None:
+        """One step of ``plant.dt`` with the input ``u`` [m/s^2] (in the wind, if any), its clamps counted."""
+        if self.world is not None:
+            self._step_in_wind(u, plant)
+            return
+        self.state, u_over, v_over = plant.step(self.state, u)
+        self.counts['accel_clamps'] += int(u_over)
+        self.counts['speed_clamps'] += int(v_over)
+
+    def _brake(self, plant: DoubleIntegrator) -> None:
+        """One step of ``plant.dt`` braking at full deceleration: straight to rest, or in the wind along the velocity."""
+        if self.world is not None:
+            self._step_in_wind(braking_inputs(self.state[3:], plant.u_max, plant.dt)[0], plant)
+        else:
+            self.state = brake_straight(self.state, plant.dt, plant.u_max)
 
     # -- callbacks -----------------------------------------------------------------------------------
     def _reject(self, why: str) -> None:
@@ -362,10 +372,7 @@ class DroneSim(GraphNode):
                 if self.queue and np.linalg.norm(self.state[3:]) > 1e-6:   # a plan that ended at rest is no timeout
                     self.counts['braking_timeouts'] += 1
                     self.get_logger().warning(f'drone {self.i}: no command in force, braking', throttle_duration_sec=2.0)
-                if self.world is not None:                # braking in the wind: full deceleration along the velocity
-                    self._step_in_wind(braking_inputs(self.state[3:], self.plant.u_max, self.plant.dt)[0], self.plant)
-                else:
-                    self.state = brake_straight(self.state, self.plant.dt, self.plant.u_max)
+                self._brake(self.plant)
             else:
                 self._integrate(u, self.physics_ns)
             self._publish(self.t_state + self.physics_ns)
@@ -377,19 +384,11 @@ class DroneSim(GraphNode):
         period over every piece.
         """
         for duration_ns, u in self.setpoint.pieces(t0_ns, t1_ns):
-            dt = ns_to_s(duration_ns)
-            if u is None and self.world is None:
-                self.state = brake_straight(self.state, dt, self.plant.u_max)
-                continue
-            plant = DoubleIntegrator(self.plant.v_max, self.plant.u_max, dt)
-            if u is None:                                 # braking in the wind: full deceleration along the velocity
-                u = braking_inputs(self.state[3:], plant.u_max, dt)[0]
-            if self.world is not None:
-                self._step_in_wind(u, plant)
+            plant = DoubleIntegrator(self.plant.v_max, self.plant.u_max, ns_to_s(duration_ns))
+            if u is None:
+                self._brake(plant)
             else:
-                self.state, u_over, v_over = plant.step(self.state, u)
-                self.counts['accel_clamps'] += int(u_over)
-                self.counts['speed_clamps'] += int(v_over)
+                self._step(u, plant)
 
     def publish_diagnostics(self) -> None:
         """Counts of clamps, rejected, foreign and late commands and braking timeouts on /diagnostics."""
