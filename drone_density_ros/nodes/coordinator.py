@@ -172,9 +172,10 @@ class Coordinator(GraphNode):
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
             self.create_subscription(String, MISSING_TOPIC, self.on_missing, LATCHED)
-            self.heartbeat_pub = self.create_publisher(Header, '~/heartbeat', 10)
-            self._heartbeat_stop = threading.Event()
-            threading.Thread(target=self._heartbeat, name='coordinator-heartbeat', daemon=True).start()
+            if sc.coordination.enabled:                   # only the coordination layer searches inside a tick
+                self.heartbeat_pub = self.create_publisher(Header, '~/heartbeat', 10)
+                self._heartbeat_stop = threading.Event()
+                threading.Thread(target=self._heartbeat, name='coordinator-heartbeat', daemon=True).start()
         else:
             if self.use_sim_time:
                 self.create_subscription(Clock, '/clock', self.on_clock_seen, CLOCK_SUB)
@@ -196,7 +197,7 @@ class Coordinator(GraphNode):
         ended runs as ``controller_lost``). Only during the search: a solver that hangs elsewhere stays detected.
         """
         while not self._heartbeat_stop.wait(HEARTBEAT_PERIOD_S):
-            if not getattr(self.controller, 'searching', False):
+            if not self.controller.searching:
                 continue
             msg = Header(stamp=ns_to_stamp(self.last_tick_ns or 0), frame_id='searching')
             try:
