@@ -63,7 +63,7 @@ def test_closed_loop_is_safe_in_continuous_time():
 @pytest.mark.parametrize('n, side, generator', [(7, 5.6, 'random'), (7, 5.6, 'antipodal'), (25, 8.0, 'random')])
 def test_the_combined_plan_passes_the_joint_check_without_fallbacks(n, side, generator):
     """Planes around the certified motion keep r_k + r_l at every sample, so the joint check accepts the combined plan
-    (the filter fell back in 5-15 of 40 ticks when the planes were around the nominal plan shifted, whose appended step
+    (the filter fell back in 9-15 of these 40 ticks when the planes were around the nominal plan shifted, whose appended step
     nobody checked); the run is separated in continuous time by the test's own check."""
     sc = scenario_from_dict({'name': f'd{n}', 'domain': {'type': 'cube', 'side': side}, 'v_max': 2.5, 'u_max': 3.0,
                              'drones': {'count': n, 'radius': 1.0, 'generator': generator, 'seed': 0},
