@@ -143,6 +143,50 @@ def test_monitor_reports_which_pair_when_and_how_deep():
         mon.stop()
 
 
+def test_a_heartbeat_from_a_node_that_is_not_the_coordinator_keeps_nothing_alive():
+    """Lock-step monitor, told to call the coordinator lost after 0.5 + 0.5 s of silence. The node that sent the
+    statistics sends heartbeats (a search inside a tick): still running after 2.5 s. Then it stops and another node,
+    which publishes no statistics, sends heartbeats: named in the monitor's log, ignored, and the outcome is
+    controller_lost (before the check, its heartbeats kept the dead coordinator alive for as long as they came).
+    """
+    from std_msgs.msg import Header, String
+
+    from drone_density_ros.nodes.common import LATCHED, RELIABLE_DEEP
+    env = isolated_env()
+    mon = Proc([exe('monitor'), '--ros-args', '-p', f'scenario:={CONFIG / "default.yaml"}', '-p', 'lockstep:=true',
+                '-p', 'controller_timeout_s:=0.5', '-p', 'controller_lost_s:=0.5'], env)
+    coordinator, intruder = Probe('coordinator'), None
+    try:
+        coordinator.collect(String, '/monitor/outcome', LATCHED)
+        stats = coordinator.node.create_publisher(String, '/coordinator/stats', RELIABLE_DEEP)
+        beat = coordinator.node.create_publisher(Header, '/coordinator/heartbeat', 10)
+        assert coordinator.wait(lambda: stats.get_subscription_count() > 0 and beat.get_subscription_count() > 0,
+                                timeout=60), mon.output
+        outcomes = coordinator.msgs['/monitor/outcome']
+        t_ns = time.time_ns()                       # the monitor runs on system time here: ROS time moves on
+        stats.publish(String(data=json.dumps({'t_ns': t_ns, 'verified': True})))
+
+        def beats(pub, seconds, until=lambda: False):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end and not until() and not (outcomes and outcomes[-1].data == 'controller_lost'):
+                pub.publish(Header())
+                time.sleep(0.1)
+        beats(beat, 2.5)
+        assert [m.data for m in outcomes] == ['running'], mon.output
+        intruder = Probe('intruder')
+        foreign_beat = intruder.node.create_publisher(Header, '/coordinator/heartbeat', 10)
+        beats(beat, 60.0, until=lambda: foreign_beat.get_subscription_count() > 0)   # the coordinator dies once it is up
+        assert foreign_beat.get_subscription_count() > 0, mon.output
+        beats(foreign_beat, 8.0)
+        assert outcomes[-1].data == 'controller_lost', mon.output
+        assert 'published by /intruder, which does not publish coordinator/stats' in mon.output, mon.output
+    finally:
+        coordinator.close()
+        if intruder is not None:
+            intruder.close()
+        mon.stop()
+
+
 def test_clock_holds_at_zero_until_its_start_signal():
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Empty

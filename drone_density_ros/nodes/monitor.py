@@ -54,6 +54,9 @@ from .common import (HEARTBEAT_TOPIC, HISTORY_SUB, LATCHED, MISSING_TOPIC, RELIA
                      run_node, stamp_to_ns, subscribe_goal, state_topic, subscribe_odom, take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
+HEARTBEAT_TRUST_S = 1.0
+"""How often [s of wall time] the monitor looks up who publishes the heartbeat (:meth:`Monitor.heartbeat_trusted`)."""
+
 PARAMS = SWARM_PARAMS + [
     Param('rate_hz', 10.0, 'evaluation rate [Hz of ROS time] (real time)', 1e-3, 1000.0),
     Param('lockstep', False, 'evaluate once per complete tick (all states with the same stamp) instead of on a timer'),
@@ -146,6 +149,8 @@ class Monitor(GraphNode):
         self.create_subscription(String, STATS_TOPIC, self.on_stats, record_qos)
         self.create_subscription(Header, HEARTBEAT_TOPIC, self.on_heartbeat, 10)
         self.heartbeat_logged_ns: int | None = None     # the tick of the last search logged
+        self.heartbeat_checked_at = -math.inf              # wall time [s] of the last look at the heartbeat's publishers
+        self.heartbeat_ok, self.heartbeat_foreign = True, []
         self.missing: set[int] = set()
         self.stale: set[int] = set()                       # as last evaluated (logged when it changes)
         self.create_subscription(String, MISSING_TOPIC, self.on_missing, LATCHED)
@@ -297,13 +302,43 @@ class Monitor(GraphNode):
             self.tracker.reset(self.goals)
 
     def on_heartbeat(self, msg: Header) -> None:
-        """The coordinator is inside a tick's budgeted search (lock-step): alive, though silent; logged once per search."""
+        """The coordinator is inside a tick's budgeted search (lock-step): alive, though silent; logged once per search.
+
+        Taken only while every publisher of the heartbeat also publishes the statistics (:meth:`heartbeat_trusted`):
+        a node that sends heartbeats alone cannot keep a dead coordinator "alive".
+        """
+        if not self.heartbeat_trusted():
+            return
         self.watch.alive(time.monotonic())
         t_ns = stamp_to_ns(msg.stamp)
         if t_ns != self.heartbeat_logged_ns:
             self.heartbeat_logged_ns = t_ns
             self.get_logger().info(f'coordinator searching a joint plan inside the tick after t = {ns_to_s(t_ns):.2f} s '
                                    '(lock-step: ROS time waits for it)')
+
+    def heartbeat_trusted(self) -> bool:
+        """Whether the heartbeat's publishers are the coordinator's: every node publishing ``coordinator/heartbeat``
+        also publishes ``coordinator/stats`` (no node name is assumed: the coordinator may be renamed). Looked up
+        in the ROS graph at most once per :data:`HEARTBEAT_TRUST_S` of wall time; a foreign publisher is logged
+        once, with its name, and its presence stops every heartbeat from counting (rclpy does not tell which
+        publisher sent a message). A node that also imitates the statistics is not caught: that needs SROS2.
+        """
+        wall = time.monotonic()
+        if wall - self.heartbeat_checked_at < HEARTBEAT_TRUST_S:
+            return self.heartbeat_ok
+        self.heartbeat_checked_at = wall
+
+        def publishers(topic):
+            return {f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                    for i in self.get_publishers_info_by_topic(self.resolve_topic_name(topic))}
+
+        foreign = sorted(publishers(HEARTBEAT_TOPIC) - publishers(STATS_TOPIC))
+        self.heartbeat_ok = not foreign
+        if foreign and foreign != self.heartbeat_foreign:
+            self.get_logger().error(f'{HEARTBEAT_TOPIC}: published by {", ".join(foreign)}, which does not publish '
+                                    f'{STATS_TOPIC}: heartbeats are ignored while it is there')
+        self.heartbeat_foreign = foreign
+        return self.heartbeat_ok
 
     def on_stats(self, msg: String) -> None:
         """Coordinator statistics: the first tick starts the run clock; unverified ticks count."""
