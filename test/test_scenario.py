@@ -37,6 +37,20 @@ def test_every_shipped_config_loads():
         validate_drones(sc.domain, sc.drones)
 
 
+def test_the_yaml_form_of_every_scenario_is_plain_yaml_and_reloads_as_the_same_scenario(tmp_path):
+    # `swarm FILE --time-limit T` writes this form for its nodes; a file listing its drones once gave numpy floats
+    # here and the command died in yaml.safe_dump (found 2026-12-24)
+    listed = tmp_path / 'listed.yaml'
+    listed.write_text(yaml.safe_dump(load_scenario(CONFIG / 'default.yaml').to_dict()))
+    for f in [listed, *sorted(CONFIG.glob('*.yaml'))]:
+        sc = load_scenario(f)
+        again = tmp_path / 'again.yaml'
+        again.write_text(yaml.safe_dump(sc.to_dict(), sort_keys=False))
+        back = load_scenario(again)
+        assert np.array_equal(back.starts, sc.starts) and np.array_equal(back.goals, sc.goals), f
+        assert np.array_equal(back.radii, sc.radii) and back.mpc == sc.mpc and back.run == sc.run, f
+
+
 def test_default_is_the_papers_example():
     sc = load_scenario(CONFIG / 'default.yaml')
     assert sc.domain == cube(5.0) and sc.n == 6 and sc.mpc.horizon == 5

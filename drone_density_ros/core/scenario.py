@@ -233,7 +233,8 @@ class Scenario:
         return {
             'name': self.name, 'description': self.description, 'domain': self.domain.to_dict(),
             'v_max': self.v_max, 'u_max': self.u_max, 'dt': self.dt,
-            'drones': [{'radius': d.radius, 'start': list(d.start), 'goal': list(d.goal)} for d in self.drones],
+            'drones': [{'radius': float(d.radius), 'start': [float(v) for v in d.start], 'goal': [float(v) for v in d.goal]}
+                       for d in self.drones],
             'mpc': dataclasses.asdict(self.mpc), 'run': dataclasses.asdict(self.run),
             **({'coordination': {**dataclasses.asdict(self.coordination),
                                  'lattice_divisions': list(self.coordination.lattice_divisions)}}
