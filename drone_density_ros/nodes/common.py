@@ -23,6 +23,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..core.config_checks import shown
 from ..core.timing import s_to_ns
 from ..io.odom_cdr import OdomCodecError, decode_odom
+from ..io.plan_cdr import decode_plan, encode_plan
 
 __all__ = [
     'GraphNode', 'WORLD_FRAME', 'ODOM', 'GROUND_TRUTH', 'ground_truth_topic', 'state_topic', 'CMD_ACCEL', 'CMD_PLAN',
@@ -33,8 +34,9 @@ __all__ = [
     'RELIABLE', 'ODOM_LATEST', 'RELIABLE_DEEP',
     'LATCHED', 'START_HISTORY', 'HISTORY_PUB', 'HISTORY_SUB', 'SENSOR', 'CLOCK_SUB',
     'Param', 'ParameterError', 'declare_parameters', 'help_text', 'stamp_to_s', 'stamp_to_ns', 'ns_to_stamp',
-    's_to_stamp', 'report_ns', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_msg', 'input_plan_from_msg',
-    'plan_states_from_msg', 'drone_sim_counters', 'drone_sim_statuses', 'run_node', 'DIAGNOSTICS_PERIOD_S',
+    's_to_stamp', 'report_ns', 'subscribe_odom', 'fill_odom', 'heard', 'input_plan_bytes', 'input_plan_msg',
+    'input_plan_from_msg', 'plan_states_from_msg', 'plan_from_wire', 'drone_sim_counters', 'drone_sim_statuses',
+    'run_node', 'DIAGNOSTICS_PERIOD_S',
     'DiagnosticsRate', 'subscribe_goal', 'take_goal', 'NO_CLOCK_WAIT_S',
     'warn_without_clock', 'json_default',
 ]
@@ -313,8 +315,10 @@ def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):
     return msg
 
 
-def input_plan_msg(stamp_ns: int, inputs: np.ndarray, step_ns: int, child_frame: str, *, states=None):
-    """A certified input sequence as trajectory_msgs/MultiDOFJointTrajectory, optionally with its planned states.
+def input_plan_bytes(stamp_ns: int, inputs: np.ndarray, step_ns: int, child_frame: str, *, states=None) -> bytes:
+    """A certified input sequence as a serialized trajectory_msgs/MultiDOFJointTrajectory, optionally with its
+    planned states: the ``cmd_plan`` the coordinator publishes (written by :mod:`..io.plan_cdr`, the bytes rclpy
+    would write for the message; :func:`input_plan_msg` is the same as a message object).
 
     Header: stamp = when input 0 takes effect [ns of ROS time], frame ``world``; one joint,
     the drone's ``drone_<i>/base_link``; point k (k = 0..K-1): ``time_from_start`` = k step_ns [ns] and
@@ -333,10 +337,6 @@ def input_plan_msg(stamp_ns: int, inputs: np.ndarray, step_ns: int, child_frame:
 
     Raises ValueError for states of the wrong shape or not finite (the readers refuse such a message).
     """
-    from builtin_interfaces.msg import Duration
-    from geometry_msgs.msg import Transform, Twist, Vector3
-    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
-
     u_all = np.asarray(inputs, float).reshape(-1, 3)
     step_ns = operator.index(step_ns)
     x_all = None
@@ -348,74 +348,79 @@ def input_plan_msg(stamp_ns: int, inputs: np.ndarray, step_ns: int, child_frame:
         if not np.all(np.isfinite(x_all)):
             bad = int(np.flatnonzero(~np.isfinite(x_all).all(axis=1))[0])
             raise ValueError(f'non-finite planned state {x_all[bad].tolist()} (row {bad})')
-        x_all = x_all[:len(u_all)].tolist()
-    msg = MultiDOFJointTrajectory()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.header.frame_id = WORLD_FRAME
-    msg.joint_names = [child_frame]
-    for k, u in enumerate(u_all.tolist()):
-        ns = k * step_ns
-        pt = MultiDOFJointTrajectoryPoint(accelerations=[Twist(linear=Vector3(x=u[0], y=u[1], z=u[2]))],
-                                          time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))
-        if x_all is not None:
-            x = x_all[k]
-            pt.transforms = [Transform(translation=Vector3(x=x[0], y=x[1], z=x[2]))]     # rotation: identity
-            pt.velocities = [Twist(linear=Vector3(x=x[3], y=x[4], z=x[5]))]
-        msg.points.append(pt)
-    return msg
+        x_all = x_all[:len(u_all)]
+    return encode_plan(stamp_ns, WORLD_FRAME, [child_frame], u_all.tolist(), step_ns,
+                       None if x_all is None else x_all[:, :3].tolist(), None if x_all is None else x_all[:, 3:].tolist())
 
 
-def input_plan_from_msg(msg) -> tuple[int, np.ndarray, int]:
-    """(stamp [ns], inputs (K, 3) [m/s^2], step [ns]) of an input plan (:func:`input_plan_msg`), times in integers.
+def input_plan_msg(stamp_ns: int, inputs: np.ndarray, step_ns: int, child_frame: str, *, states=None):
+    """:func:`input_plan_bytes` as a trajectory_msgs/MultiDOFJointTrajectory object (for callers that want one)."""
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    return deserialize_message(input_plan_bytes(stamp_ns, inputs, step_ns, child_frame, states=states),
+                               MultiDOFJointTrajectory)
+
+
+def plan_from_wire(wire, with_states: bool) -> tuple[int, np.ndarray, int, np.ndarray | None]:
+    """(stamp [ns], inputs (K, 3) [m/s^2], step [ns], states (K, 6) or None) of a decoded ``cmd_plan``
+    (:class:`..io.plan_cdr.PlanWire`), times in integers: the one definition of a plan a drone obeys.
 
     Raises ValueError naming the problem: wrong frame, no points, a point without exactly one
-    acceleration, non-finite values, or points not evenly spaced from 0 to the nanosecond.
-    Planned states, when the message has them, are not read here (:func:`plan_states_from_msg`).
+    acceleration, non-finite values, or points not evenly spaced from 0 to the nanosecond. With
+    ``with_states``, ``states[k]`` = [position m, velocity m/s; world] planned for stamp + k step (point k's
+    transform translation and linear velocity; rotation and angular velocity are not read), None when no point
+    has a transform or a velocity (an input plan alone); also refused then: a point whose ``transforms`` or
+    ``velocities`` do not hold exactly one entry when another point's do (none anywhere, or one in every
+    point), non-finite positions or velocities. Without it the states are not read (None).
     """
-    if msg.header.frame_id != WORLD_FRAME:
-        raise ValueError(f"frame '{msg.header.frame_id}' (expected '{WORLD_FRAME}')")
-    if not msg.points:
+    if wire.frame_id != WORLD_FRAME:
+        raise ValueError(f"frame '{wire.frame_id}' (expected '{WORLD_FRAME}')")
+    pts = wire.points
+    if not pts:
         raise ValueError('no points')
-    if any(len(pt.accelerations) != 1 for pt in msg.points):
+    if any(len(pt.accelerations) != 1 for pt in pts):
         raise ValueError('every point needs exactly one acceleration')
-    u = np.array([[pt.accelerations[0].linear.x, pt.accelerations[0].linear.y, pt.accelerations[0].linear.z]
-                  for pt in msg.points], dtype=float)
+    u = np.array([pt.accelerations[0][:3] for pt in pts], dtype=float)
     if not np.all(np.isfinite(u)):
         raise ValueError('non-finite accelerations')
-    t = [stamp_to_ns(pt.time_from_start) for pt in msg.points]
+    t = [pt.time_from_start_ns for pt in pts]
     step = t[1] - t[0] if len(t) > 1 else 0
     if t[0] != 0 or (len(t) > 1 and (step <= 0 or any(b - a != step for a, b in zip(t, t[1:])))):
         raise ValueError('points must start at time_from_start 0 and be evenly spaced')
-    return stamp_to_ns(msg.header.stamp), u, step
-
-
-def plan_states_from_msg(msg) -> tuple[int, np.ndarray, int, np.ndarray | None]:
-    """(stamp [ns], inputs (K, 3) [m/s^2], step [ns], states (K, 6) or None) of a ``cmd_plan`` message.
-
-    ``states[k]`` = [position m, velocity m/s; world] planned for stamp + k step (point k's
-    ``transforms[0].translation`` and ``velocities[0].linear``; rotation and angular velocity are not
-    read); None when no point has a transform or a velocity (an input plan alone, :func:`input_plan_msg`
-    without ``states``). Raises ValueError naming the problem: anything :func:`input_plan_from_msg`
-    refuses, a point whose ``transforms`` or ``velocities`` do not hold exactly one entry when
-    another point's do (none anywhere, or one in every point), non-finite positions or velocities.
-    """
-    stamp, u, step = input_plan_from_msg(msg)
-    pts = msg.points
-    if all(not pt.transforms and not pt.velocities for pt in pts):
-        return stamp, u, step, None
+    if not with_states or all(not pt.transforms and not pt.velocities for pt in pts):
+        return wire.stamp_ns, u, step, None
     for k, pt in enumerate(pts):
         if len(pt.transforms) != 1 or len(pt.velocities) != 1:
             raise ValueError(f'point {k} of {len(pts)}: {len(pt.transforms)} transforms and {len(pt.velocities)} '
                              'velocities; a plan with planned states needs exactly one of each in every point')
-    x = np.array([[pt.transforms[0].translation.x, pt.transforms[0].translation.y, pt.transforms[0].translation.z,
-                   pt.velocities[0].linear.x, pt.velocities[0].linear.y, pt.velocities[0].linear.z] for pt in pts],
-                 dtype=float)
+    x = np.array([pt.transforms[0][:3] + pt.velocities[0][:3] for pt in pts], dtype=float)
     finite = np.isfinite(x)
     if not finite.all():
         k = int(np.flatnonzero(~finite.all(axis=1))[0])
         what = 'position' if not finite[k, :3].all() else 'velocity'
         raise ValueError(f'point {k}: non-finite planned {what} {x[k].tolist()}')
-    return stamp, u, step, x
+    return wire.stamp_ns, u, step, x
+
+
+def _wire_of(msg):
+    from rclpy.serialization import serialize_message
+
+    return decode_plan(serialize_message(msg))
+
+
+def input_plan_from_msg(msg) -> tuple[int, np.ndarray, int]:
+    """(stamp [ns], inputs (K, 3) [m/s^2], step [ns]) of an input plan (:func:`input_plan_msg`), times in integers
+    (:func:`plan_from_wire`; planned states, when the message has them, are not read here).
+    """
+    return plan_from_wire(_wire_of(msg), False)[:3]
+
+
+def plan_states_from_msg(msg) -> tuple[int, np.ndarray, int, np.ndarray | None]:
+    """(stamp [ns], inputs (K, 3) [m/s^2], step [ns], states (K, 6) or None) of a ``cmd_plan`` message
+    (:func:`plan_from_wire` with its states).
+    """
+    return plan_from_wire(_wire_of(msg), True)
 
 
 def drone_sim_statuses(msg) -> list:

@@ -51,7 +51,7 @@ from ..core.setpoint import DelayEstimator, SetpointContract, schedule_errors, s
 from ..core.timing import ClockEstimate, CommandTiming, Tick, grid_phase_error_ns, ns_to_s, s_to_ns, whole_periods
 from .common import (CLOCK_SUB, HEARTBEAT_PERIOD_S, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME,
                      DiagnosticsRate, GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
-                     drone_sim_counters, drone_sim_statuses, goal_topic, heard, input_plan_msg, json_default, ns_to_stamp,
+                     drone_sim_counters, drone_sim_statuses, goal_topic, heard, input_plan_bytes, json_default, ns_to_stamp,
                      plan_topic, run_node, stamp_to_ns, subscribe_goal, subscribe_odom, take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
@@ -499,7 +499,7 @@ class Coordinator(GraphNode):
                 backup = res.backup_inputs[i]
                 self.sent[i] = ([c for c in self.sent[i] if c[0] + len(c[1]) * c[2] > t_ns - 2 * NS_PER_S]
                                 + [(eff_ns, backup.copy(), self.dt_ns)])
-                self.cmd_plan_pubs[i].publish(input_plan_msg(eff_ns, backup, self.dt_ns, base_frame(i), states=planned[i]))
+                self.cmd_plan_pubs[i].publish(input_plan_bytes(eff_ns, backup, self.dt_ns, base_frame(i), states=planned[i]))
                 if self.contract is not None:
                     before = command_in_force(self.sent[i][:-1], eff_ns - 1)
                     self.delays[i].publish(now_ns, before, res.u0[i])

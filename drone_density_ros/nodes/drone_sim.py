@@ -63,8 +63,9 @@ from ..core.setpoint import SetpointReceiver
 from ..core.timing import ns_to_s, s_to_ns
 from ..core.uncertainty.world import GustProcess, OdometryChannel, OdometryProcess, state_at
 from ..io.odom_cdr import OdomEncoder
+from ..io.plan_cdr import decode_plan
 from .common import (CLOCK_SUB, CMD_ACCEL, CMD_PLAN, GROUND_TRUTH, HISTORY_PUB, ODOM, RELIABLE, WORLD_FRAME, GraphNode, Param,
-                     ParameterError, base_frame, declare_parameters, heard, input_plan_from_msg, ns_to_stamp, run_node,
+                     ParameterError, base_frame, declare_parameters, heard, ns_to_stamp, plan_from_wire, run_node,
                      stamp_to_ns, warn_without_clock)
 
 PARAMS = [
@@ -148,7 +149,7 @@ class DroneSim(GraphNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(AccelStamped, CMD_ACCEL, self.on_cmd, RELIABLE)
         if self.setpoint is None:                     # a setpoint drone takes cmd_accel only, as autopilots do
-            self.create_subscription(MultiDOFJointTrajectory, CMD_PLAN, self.on_plan, RELIABLE)
+            self.create_subscription(MultiDOFJointTrajectory, CMD_PLAN, self.on_plan, RELIABLE, raw=True)
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
         else:
@@ -300,15 +301,16 @@ class DroneSim(GraphNode):
             return
         self._schedule(t_cmd, u[None, :], self.cmd_timeout_ns)
 
-    def on_plan(self, msg: MultiDOFJointTrajectory) -> None:
+    def on_plan(self, buf: bytes) -> None:
         """Accept a certified input plan (real time): input k is in force over
         [stamp + k step, stamp + (k+1) step), then the drone brakes. Ignored in lock-step
-        (where the acceleration command of each tick is the step).
+        (where the acceleration command of each tick is the step). Read from the serialized
+        MultiDOFJointTrajectory (:mod:`..io.plan_cdr`; bytes that are not one are a bad plan).
         """
         if self.lockstep:
             return
         try:
-            t_cmd, inputs, step_ns = input_plan_from_msg(msg)
+            t_cmd, inputs, step_ns, _ = plan_from_wire(decode_plan(buf), False)
         except ValueError as exc:
             self._reject(f'a bad plan: {exc}')
             return
