@@ -187,6 +187,39 @@ def test_a_heartbeat_from_a_node_that_is_not_the_coordinator_keeps_nothing_alive
         mon.stop()
 
 
+RACE = textwrap.dedent("""
+    import sys
+    import rclpy
+    from std_msgs.msg import Header
+    from drone_density_ros.nodes.common import run_node
+
+    def make():
+        node = rclpy.create_node('racer')
+        pub = node.create_publisher(Header, 'x', 10)
+
+        def tick():
+            if sys.argv[1] == 'shutdown':
+                rclpy.shutdown()                 # what a SIGINT does while a tick is publishing its commands
+            else:
+                raise RuntimeError('a real fault in a callback')
+            pub.publish(Header())
+        node.create_timer(0.05, tick)
+        return node
+    sys.exit(run_node(make, argv=['racer']))
+""")
+
+
+@pytest.mark.parametrize('case, code', [('shutdown', 0), ('fault', 1)])
+def test_a_publish_that_meets_the_shutdown_ends_the_node_cleanly_a_fault_does_not(case, code):
+    """A lock-step coordinator stopped by SIGINT while it published a tick's commands exited 1 with rcl's "publisher's
+    context is invalid" (test_killed_drone..., 2026-12-24); that is the shutdown, not a fault. A callback's own error
+    still ends the node with a traceback and a non-zero status."""
+    res = subprocess.run([sys.executable, '-c', RACE, case], env=isolated_env(), capture_output=True, text=True,
+                         timeout=60)
+    assert (res.returncode != 0) == bool(code), res.stderr[-2000:]
+    assert ('Traceback' in res.stderr) == bool(code), res.stderr[-2000:]
+
+
 def test_clock_holds_at_zero_until_its_start_signal():
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Empty
