@@ -88,6 +88,10 @@ class MapfResult:
         self.steps = 0 if self.configurations is None else len(self.configurations) - 1
 
 
+MOVE_MEMO_MAX = 400_000
+"""Verdicts of pairs of moves a search keeps (:meth:`_Generator._clear`; about 60 MB); beyond, it starts afresh."""
+
+
 class _Budget(Exception):
     pass
 
@@ -143,6 +147,7 @@ class _Generator:
         self.calls_per_successor = calls_per_successor
         self.tie = rng.random((self.n, len(roadmap.points))) * 1e-6
         self.cands = {}
+        self.moves: dict = {}       # (v, u, a, b, need) -> joint_moves_valid of x[v] -> x[u] against x[a] -> x[b]
 
     def candidates(self, i: int, v: int) -> np.ndarray:
         """Vertices drone i may take from v, best first (shortest remaining path, seeded ties)."""
@@ -160,10 +165,24 @@ class _Generator:
         """Whether drone i moving v -> u is valid against each of ``others`` moving frm -> to, for every u of
         ``targets`` (K,): bool (K, M). Valid: the pair keeps its distance flown together (module docstring),
         and, when both move, also one after the other in some order or their segments are that far apart.
+
+        The verdict of a pair of moves depends on the four vertices and the distance only, and the search asks
+        the same ones again and again (most of a failing search's time went into them): each is computed once
+        per search (:func:`joint_moves_valid`, vectorised over those not seen yet) and remembered.
         """
-        x = self.x
-        return joint_moves_valid(x[v], x[targets][:, None, :], x[frm[others]][None], x[to[others]][None],
-                                 self.need[i, others][None, :])
+        x, memo = self.x, self.moves
+        a, b, need = frm[others].tolist(), to[others].tolist(), self.need[i, others].tolist()
+        keys = [(v, u, a[m], b[m], need[m]) for u in targets.tolist() for m in range(len(a))]
+        got = [memo.get(k) for k in keys]
+        new = [c for c, g in enumerate(got) if g is None]
+        if new:
+            if len(memo) > MOVE_MEMO_MAX:
+                memo.clear()
+            q = np.array([keys[c][:4] for c in new])
+            ok = joint_moves_valid(x[q[:, 0]], x[q[:, 1]], x[q[:, 2]], x[q[:, 3]], [keys[c][4] for c in new])
+            for c, r in zip(new, ok.tolist()):
+                memo[keys[c]] = got[c] = r
+        return np.array(got, bool).reshape(len(targets), len(a))
 
     def successor(self, frm: np.ndarray, order: np.ndarray, constraints: list) -> np.ndarray | None:
         """The next configuration from ``frm`` with ``constraints`` [(drone, vertex)], or None."""
