@@ -2,9 +2,10 @@
 
 The coordinator sends every drone a ``cmd_plan`` each tick (its certified input sequence to rest,
 with the planned states: :func:`..nodes.common.input_plan_msg`); with 25 drones at 10 Hz that is 250
-messages a second of 10-20 points, each point four nested Python message objects. rclpy takes about
-2 ms to build one and 0.6 ms to take one (profiled in the composed real-time graph, 2026-12-24);
-these functions write and read the same bytes directly (tens of microseconds), the layout being
+messages a second of 10-20 points, each point four nested Python message objects: about 2 ms to build
+one (profiled in the composed real-time graph, 2026-12-24) and 0.95 ms for rclpy to deserialize one of 15
+points. These functions write and read the same bytes directly: 175 us to write that plan, 370 us to read
+and check it (:func:`..nodes.common.plan_from_wire`), measured in the same (slow) hour; the layout being
 
     encapsulation (4 bytes: 0x00, 0x01 little endian | 0x00 big endian, options)
     header.stamp.sec int32, header.stamp.nanosec uint32, header.frame_id string,
