@@ -434,3 +434,44 @@ def test_the_supervisor_measures_the_run_by_the_goals_in_force():
     assert np.allclose(result.goal_distance_m[0], np.linalg.norm(sc.starts - sc.goals, axis=1))
     assert np.allclose(result.goal_distance_m[1], np.linalg.norm(sc.starts - new, axis=1))
     assert result.summary()['final_goal_distance_max_m'] == 0.0
+
+
+def test_the_supervisor_checks_between_ticks_only_where_no_period_was_skipped():
+    """Between two tick states the supervisor reconstructs the motion over one control period. Across a skipped
+    period (an overloaded coordinator) that motion is not the one flown: it invented a 0.7 mm violation in an
+    N = 100 run (2026-12-24) whose sampled states were 7.7 and 9.1 mm clear. Here drone 1 comes at drone 0 at
+    3 m/s and leaves at 3 m/s, 2.05 m from it at both samples: over one period the constant acceleration between
+    them takes it 2.5 cm too close (a violation, found); the same samples 0.2 s apart are not judged.
+    """
+    import rclpy
+
+    from drone_density_ros.nodes.supervisor import Supervisor
+
+    sc = load_scenario(N2)
+    need = float(sc.radii[0] + sc.radii[1])
+    x0 = np.array([1.2, 2.5, 2.5, 0.0, 0.0, 0.0])
+    near = 1.2 + need + 0.05
+    rclpy.init()
+    try:
+        found = {}
+        for gap_ns in (100_000_000, 200_000_000):
+            sup = Supervisor(sc)
+            try:
+                for t, x1, v1 in ((0, near, -3.0), (gap_ns, near, 3.0), (gap_ns + 100_000_000, near + 0.3, 3.0)):
+                    sup.odom[0][t] = x0
+                    sup.odom[1][t] = np.array([x1, 2.5, 2.5, v1, 0.0, 0.0])
+                for k, t in enumerate((0, gap_ns)):
+                    sup.stats.append({'tick': k, 't_ns': t, 't_start_ns': 0, 'u0': np.zeros((sc.n, 3)).tolist(),
+                                      'solve_time_ms': 1.0, 'status': 'solved', 'fallback': None, 'iterations': 1,
+                                      'pairs_kept': 1})
+                result, _ = sup.result(1.0)
+            finally:
+                sup.node.destroy_node()
+            found[gap_ns] = result
+    finally:
+        rclpy.try_shutdown()
+    one, skipped = found[100_000_000], found[200_000_000]
+    assert len(one.violations) == 1 and one.violations[0][3] == pytest.approx(0.025, abs=1e-6), one.violations
+    assert one.summary()['min_separation_margin_ct_m'] == pytest.approx(-0.025, abs=1e-6)
+    assert skipped.violations == [] and np.isnan(skipped.margins.separation_ct_m[0]), skipped.margins.separation_ct_m
+    assert skipped.summary()['min_separation_margin_m'] == pytest.approx(0.05, abs=1e-9)     # the samples are judged

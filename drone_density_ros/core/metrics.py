@@ -319,7 +319,8 @@ class ClosedLoopMargins:
 
 
 def closed_loop_margins(states: np.ndarray, inputs: np.ndarray | None, radii: np.ndarray, domain, dt: float,
-                        u_max: float | None = None, observed: np.ndarray | None = None) -> ClosedLoopMargins:
+                        u_max: float | None = None, observed: np.ndarray | None = None,
+                        steps_ok: np.ndarray | None = None) -> ClosedLoopMargins:
     """:class:`ClosedLoopMargins` of states (T+1, N, 6) [m, m/s] under ``inputs`` (T, N, 3) [m/s^2].
 
     The input of each step is what the plant applied: the commanded one clamped to ``u_max``
@@ -327,7 +328,10 @@ def closed_loop_margins(states: np.ndarray, inputs: np.ndarray | None, radii: np
     acceleration between the samples, (v_{k+1} - v_k) / dt (exact when the plant held one
     input over the step, an average otherwise). ``observed`` (T+1,) bool marks samples whose
     states were all seen (the bring-up's supervisor may miss some): steps touching another
-    are NaN and count no violation. :func:`.safety.step_margins` on every step.
+    are NaN and count no violation. ``steps_ok`` (T,) bool marks the steps that span exactly ``dt`` (the
+    supervisor's ticks when no period was skipped): the others are not checked in continuous time (NaN, no
+    violation), since a motion reconstructed over ``dt`` between samples further apart is not the motion flown
+    and can invent a violation or hide one; their end samples still are. :func:`.safety.step_margins` on every step.
     """
     st = np.asarray(states, float)
     t_steps = len(st) - 1
@@ -350,7 +354,7 @@ def closed_loop_margins(states: np.ndarray, inputs: np.ndarray | None, radii: np
             continue
         m = step_margins(st[k], acc[k], st[k + 1], radii, domain, dt)
         sep[k + 1], clear[k + 1] = m.separation_m, m.clearance_m
-        if not ok[k]:
+        if not ok[k] or (steps_ok is not None and not steps_ok[k]):
             continue
         sep_ct[k], clear_ct[k] = m.separation_ct_m, m.clearance_ct_m
         pairs += [(k + 1, a, b, d) for a, b, d in m.pair_violations]

@@ -160,8 +160,12 @@ class Supervisor:
         nan = (float('nan'), float('nan'))
         seps = [min_separation(s[:, :3], sc.radii) if ok else nan for s, ok in zip(st, exact)]
         # Between the ticks, in continuous time: the constant acceleration between two tick states (the input the
-        # drones held over the period, as they do on the control grid; an average where a drone braked mid-period).
-        margins = closed_loop_margins(st, None, sc.radii, sc.domain, sc.dt, observed=np.array(exact, bool))
+        # drones held over the period, as they do on the control grid; an average where a drone braked mid-period),
+        # only between ticks one period apart: across a skipped period (an overloaded coordinator) that motion is not
+        # the one flown (it invented a 0.7 mm violation in an N = 100 run, 2026-12-24); the monitor's live check
+        # (bounds_live: min_margin_ct_run_m, from every odometry message) covers those steps.
+        margins = closed_loop_margins(st, None, sc.radii, sc.domain, sc.dt, observed=np.array(exact, bool),
+                                      steps_ok=np.diff(np.array(tick_times, dtype=np.int64)) == dt_ns)
         res = RunResult(
             scenario=sc, outcome=self.outcome or 'unknown', times=(np.array(tick_times, dtype=np.int64) - t0) / 1e9, states=st,
             inputs=np.array([s['u0'] for s in stats], dtype=float).reshape(-1, sc.n, 3),
