@@ -243,6 +243,47 @@ def test_clock_holds_at_zero_until_its_start_signal():
         clock.stop()
 
 
+def test_a_long_tick_is_not_charged_to_the_drones_that_wait_for_its_commands():
+    """Lock-step clock, drones declared missing after 0.5 s of silence. The coordinator's tick takes 1.5 s (a search
+    inside it); its drone answers 0.3 s after the commands. The drone is not missing and the clock advances. (Before:
+    the wait counted from the clock's last advance, so after any tick longer than the timeout every drone was dropped
+    before it could answer -- in the composed graph the whole run then hung, 2026-12-24.)"""
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Header, String
+
+    from drone_density_ros.nodes.common import LATCHED, RELIABLE, base_frame, fill_odom, ns_to_stamp
+    env = isolated_env()
+    clock = Proc([exe('sim_clock'), '--ros-args', '-p', 'mode:=lockstep', '-p', 'num_drones:=1', '-p', 'control_dt:=0.1',
+                  '-p', 'lockstep_timeout_s:=0.5', '-p', 'heartbeat_s:=0.05'], env)
+    probe = Probe('lockstep_probe')
+    try:
+        probe.collect(Clock, '/clock')
+        probe.collect(String, '/sim_clock/missing', LATCHED)
+        tick = probe.node.create_publisher(Header, '/coordinator/tick', RELIABLE)
+        odom = probe.node.create_publisher(Odometry, '/drone_0/odom', RELIABLE)
+        assert probe.wait(lambda: tick.get_subscription_count() and odom.get_subscription_count()
+                          and probe.msgs['/clock'], timeout=60), clock.output
+
+        def now_ns():
+            m = probe.msgs['/clock'][-1].clock
+            return m.sec * 10 ** 9 + m.nanosec
+
+        def step(t_ns, search_s, answer_s):
+            time.sleep(search_s)                                   # the coordinator computes the tick of t_ns
+            tick.publish(Header(stamp=ns_to_stamp(t_ns), frame_id='world'))
+            time.sleep(answer_s)                                   # the drone steps on its commands
+            odom.publish(fill_odom(Odometry(), np.zeros(6), ns_to_stamp(t_ns + 100_000_000), base_frame(0)))
+            assert probe.wait(lambda: now_ns() == t_ns + 100_000_000, timeout=10), (now_ns(), clock.output)
+        step(0, 0.0, 0.0)
+        step(100_000_000, 1.5, 0.3)
+        assert 'no longer waited for' not in clock.output, clock.output
+        assert all(m.data == '[]' for m in probe.msgs['/sim_clock/missing']), [m.data for m in probe.msgs['/sim_clock/missing']]
+    finally:
+        probe.close()
+        clock.stop()
+
+
 def test_coordinator_answers_ros_args_and_params_file(tmp_path):
     env = isolated_env()
     c = Proc([exe('coordinator'), '--ros-args', '-p', f'scenario:={CONFIG / "default.yaml"}', '-p', 'horizon:=7'], env)

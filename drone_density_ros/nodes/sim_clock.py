@@ -167,8 +167,14 @@ class SimClock(GraphNode):
         self._maybe_advance()
 
     def on_tick(self, msg: Header) -> None:
-        """Lock-step: the coordinator published the commands of a tick."""
-        self.coord_t = stamp_to_ns(msg.stamp)
+        """Lock-step: the coordinator published the commands of a tick. The drones' wait
+        (``lockstep_timeout_s``) starts now: they step on these commands, so a tick that took long
+        (the coordination layer's search inside it) is not charged to them.
+        """
+        t = stamp_to_ns(msg.stamp)
+        if self.coord_t is None or t > self.coord_t:
+            self.wait_since = time.monotonic()
+        self.coord_t = t
         self._maybe_advance()
 
     def on_heartbeat(self) -> None:
