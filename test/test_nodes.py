@@ -166,9 +166,10 @@ def test_a_heartbeat_from_a_node_that_is_not_the_coordinator_keeps_nothing_alive
         t_ns = time.time_ns()                       # the monitor runs on system time here: ROS time moves on
         stats.publish(String(data=json.dumps({'t_ns': t_ns, 'verified': True})))
 
-        def beats(pub, seconds, until=lambda: False):
+        def beats(pub, seconds, until=None):
             end = time.monotonic() + seconds
-            while time.monotonic() < end and not until() and not (outcomes and outcomes[-1].data == 'controller_lost'):
+            stop = until or (lambda: outcomes and outcomes[-1].data == 'controller_lost')
+            while time.monotonic() < end and not stop():
                 pub.publish(Header())
                 time.sleep(0.1)
         beats(beat, 2.5)
@@ -179,7 +180,9 @@ def test_a_heartbeat_from_a_node_that_is_not_the_coordinator_keeps_nothing_alive
         assert foreign_beat.get_subscription_count() > 0, mon.output
         beats(foreign_beat, 8.0)
         assert outcomes[-1].data == 'controller_lost', mon.output
-        assert 'published by /intruder, which does not publish coordinator/stats' in mon.output, mon.output
+        named = 'published by /intruder, which does not publish coordinator/stats'
+        beats(foreign_beat, 8.0, until=lambda: named in mon.output)      # named once discovery knows its node
+        assert named in mon.output and '_NODE_NAME_UNKNOWN_' not in mon.output, mon.output
     finally:
         coordinator.close()
         if intruder is not None:

@@ -54,6 +54,9 @@ from .common import (HEARTBEAT_TOPIC, HISTORY_SUB, LATCHED, MISSING_TOPIC, RELIA
                      run_node, stamp_to_ns, subscribe_goal, state_topic, subscribe_odom, take_goal, warn_without_clock)
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+"""The node name rmw gives a discovered endpoint whose node it does not know yet."""
+
 HEARTBEAT_TRUST_S = 1.0
 """How often [s of wall time] the monitor looks up who publishes the heartbeat (:meth:`Monitor.heartbeat_trusted`)."""
 
@@ -326,7 +329,6 @@ class Monitor(GraphNode):
         wall = time.monotonic()
         if wall - self.heartbeat_checked_at < HEARTBEAT_TRUST_S:
             return self.heartbeat_ok
-        self.heartbeat_checked_at = wall
 
         def publishers(topic):
             return {f'{i.node_namespace.rstrip("/")}/{i.node_name}'
@@ -334,6 +336,9 @@ class Monitor(GraphNode):
 
         foreign = sorted(publishers(HEARTBEAT_TOPIC) - publishers(STATS_TOPIC))
         self.heartbeat_ok = not foreign
+        if any(UNKNOWN_NODE in name for name in foreign):
+            return False                                    # discovery has the endpoint, not yet its node: ask again
+        self.heartbeat_checked_at = wall
         if foreign and foreign != self.heartbeat_foreign:
             self.get_logger().error(f'{HEARTBEAT_TOPIC}: published by {", ".join(foreign)}, which does not publish '
                                     f'{STATS_TOPIC}: heartbeats are ignored while it is there')
