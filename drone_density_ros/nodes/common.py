@@ -601,9 +601,6 @@ def json_default(obj):
 TAKE_RACE = "Unable to convert call argument '0' to Python object"
 """What rclpy raises when a take_message runs into the context being shut down (a SIGINT, ros/joint_state_publisher#117)."""
 
-CONTEXT_GONE = ('context is invalid', 'context is not valid')
-"""What rcl says when a callback publishes, or the executor builds its wait set, after a SIGINT shut the context down."""
-
 MAX_TAKE_RACES = 100
 """A node that meets :data:`TAKE_RACE` this often without a shutdown gives up (re-raises)."""
 
@@ -612,16 +609,18 @@ def _spin(rclpy, node) -> None:
     """``rclpy.spin(node)``, surviving :data:`TAKE_RACE`: the executor is inside take_message when a SIGINT shuts the
     context down, and ``rclpy.ok()`` can still be True at that instant, so the error is not proof of a failure. Spin
     again: during a shutdown the next spin returns or raises ExternalShutdownException at once; otherwise one message
-    was lost and the node goes on (logged), up to :data:`MAX_TAKE_RACES` times. A publish or a wait set that meets
-    the context already shut down (:data:`CONTEXT_GONE`, with ``rclpy.ok()`` False) is that shutdown: return. Any
-    other error is raised.
+    was lost and the node goes on (logged), up to :data:`MAX_TAKE_RACES` times. An rcl error once the context is
+    shut down (``rclpy.ok()`` False: a publish, a wait set, a take that met the SIGINT's shutdown -- "context is
+    invalid", "context is not valid", ...) is that shutdown: return. Any other error is raised.
     """
+    from rclpy._rclpy_pybind11 import RCLError
+
     for _ in range(MAX_TAKE_RACES):
         try:
             rclpy.spin(node)
             return
         except RuntimeError as exc:
-            if any(text in str(exc) for text in CONTEXT_GONE) and not rclpy.ok():
+            if isinstance(exc, RCLError) and not rclpy.ok():
                 return
             if TAKE_RACE not in str(exc):
                 raise
