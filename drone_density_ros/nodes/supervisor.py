@@ -144,6 +144,8 @@ class Supervisor:
         t_end = stamp(self.outcome_summary) if self.outcome_summary else (stamp(stats[-1]) + dt_ns if stats else t0)
         stats = [s for s in stats if stamp(s) < t_end]
         tick_times = [stamp(s) for s in stats] + [t_end]                # [ns]
+        ticks_ns = np.array(tick_times, dtype=np.int64)
+        step_ns = np.diff(ticks_ns)                                         # [ns] between samples
         states, exact = [], []
         for key in tick_times:
             row, hit = [], True
@@ -165,9 +167,9 @@ class Supervisor:
         # the one flown (it invented a 0.7 mm violation in an N = 100 run, 2026-12-24); the monitor's live check
         # (bounds_live: min_margin_ct_run_m, from every odometry message) covers those steps.
         margins = closed_loop_margins(st, None, sc.radii, sc.domain, sc.dt, observed=np.array(exact, bool),
-                                      steps_ok=np.diff(np.array(tick_times, dtype=np.int64)) == dt_ns)
+                                      steps_ok=step_ns == dt_ns)
         res = RunResult(
-            scenario=sc, outcome=self.outcome or 'unknown', times=(np.array(tick_times, dtype=np.int64) - t0) / 1e9, states=st,
+            scenario=sc, outcome=self.outcome or 'unknown', times=(ticks_ns - t0) / 1e9, states=st,
             inputs=np.array([s['u0'] for s in stats], dtype=float).reshape(-1, sc.n, 3),
             step_s=np.array([s['solve_time_ms'] / 1000.0 for s in stats]), statuses=[s['status'] for s in stats],
             fallbacks=[s['fallback'] or '' for s in stats], iterations=np.array([s['iterations'] for s in stats]),
@@ -177,7 +179,7 @@ class Supervisor:
             goal_distance_m=np.linalg.norm(st[:, :, :3] - np.array([self.goals_at(t) for t in tick_times]), axis=-1),
             violations=margins.pair_violations, wall_time_s=wall_s, margins=margins,
             clamps={'accel': self.drone_count('accel_clamps'), 'speed': self.drone_count('speed_clamps')})
-        gaps = np.diff(tick_times[:-1]) if len(stats) > 1 else np.zeros(0, dtype=np.int64)     # [ns]
+        gaps = step_ns[:-1]                                                 # [ns] between ticks
         # On time: the tick took its slot (no period skipped before it), solved within a period of wall time, and
         # its commands went out (a tick finished too late for its effective time is withheld: not on time).
         on_time = sum(1 for k, s in enumerate(stats) if s['solve_time_ms'] <= sc.dt * 1000.0 / rate
