@@ -1,6 +1,8 @@
 """The two drone contracts in the graph, and the controller's load verdict (core/setpoint.py, core/load.py)."""
 
 import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -141,3 +143,67 @@ def test_a_setpoint_drone_under_a_plan_coordinator_is_reported():
         for p in (coord, *procs):
             p.stop()
     assert 'drone_1/sim declares' not in coord.output
+
+
+ONE_TICK_TWICE = textwrap.dedent('''
+    import json, rclpy
+    from geometry_msgs.msg import AccelStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from drone_density_ros.core.scenario import load_scenario
+    from drone_density_ros.nodes.common import RELIABLE, ns_to_stamp, stamp_to_ns
+    from drone_density_ros.nodes.coordinator import Coordinator
+    rclpy.init()
+    sc = load_scenario('config/paper_cube5_n3.yaml')
+    coord = Coordinator(parameter_overrides=[Parameter('scenario', value='config/paper_cube5_n3.yaml'),
+                                             Parameter('use_sim_time', value=True), Parameter('drone_contract', value='setpoint')])
+    probe = rclpy.create_node('probe')
+    clock = probe.create_publisher(Clock, '/clock', 10)
+    odom = [probe.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(sc.n)]
+    got = []
+    for i in range(sc.n):
+        probe.create_subscription(AccelStamped, f'/drone_{i}/cmd_accel',
+                                  lambda m, i=i: got.append([i, stamp_to_ns(m.header.stamp), m.accel.linear.x]), RELIABLE)
+    ex = SingleThreadedExecutor()
+    ex.add_node(coord)
+    ex.add_node(probe)
+    def at(t_ns):
+        clock.publish(Clock(clock=ns_to_stamp(t_ns)))
+        for i, pub in enumerate(odom):       # at rest at the start
+            m = Odometry()
+            m.header.stamp, m.header.frame_id, m.child_frame_id = ns_to_stamp(t_ns), 'world', f'drone_{i}/base_link'
+            m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(v) for v in sc.starts[i])
+            m.pose.pose.orientation.w = 1.0
+            pub.publish(m)
+        for _ in range(10):
+            ex.spin_once(timeout_sec=0.002)
+    while coord.count_subscribers('/drone_0/cmd_accel') < 1 or probe.count_subscribers('/drone_0/odom') < 1:
+        ex.spin_once(timeout_sec=0.05)
+    t = 1_003_000_000                        # 3 ms after tick 10: the aligned timer takes it when the clock gets here
+    at(t)
+    coord.on_timer()                         # a second call within the period (a late call and its catch-up)
+    while t < 1_350_000_000:
+        t += 2_000_000
+        at(t)
+    print(json.dumps(got), flush=True)
+''')
+
+
+@pytest.mark.ros
+def test_a_tick_is_planned_and_sent_once_when_the_timer_calls_twice_in_its_period(tmp_path):
+    """Setpoint drones: the coordinator sends a tick's commands L / 2 before they take effect, a period or more after
+    the tick began; a second timer call within the period (a late call and its catch-up, or a clock jump) planned the
+    tick again and sent every drone a second command for the same time (2026-12-24: the drones dropped them as foreign,
+    `test_the_graph_with_setpoint_drones_arrives_separated` failed once in ten). A real coordinator, its timer called
+    twice at one ROS time: one command per drone and stamp."""
+    import json
+
+    run = subprocess.run([sys.executable, '-c', ONE_TICK_TWICE], env=isolated_env(), capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr[-3000:]
+    got = json.loads(run.stdout.strip().splitlines()[-1])
+    stamps = [(i, stamp) for i, stamp, _ in got]
+    assert {i for i, _ in stamps} == {0, 1, 2}, got        # commands were sent (to every drone)
+    assert len(stamps) == len(set(stamps)), sorted(stamps)

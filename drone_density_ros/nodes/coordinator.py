@@ -143,7 +143,7 @@ class Coordinator(GraphNode):
         self.states = [None] * self.n              # latest (stamp [ns], state) per drone
         self.tick = 0
         self.last_tick_ns: int | None = None       # ROS time of the last tick [ns] (lock-step: of its /clock)
-        self.last_tick_k: int | None = None        # real time: index of the last tick
+        self.last_tick_k: int | None = None        # real time: index of the last tick begun (its send may wait)
         self.last_cmds: list | None = None
         self.clock_ns: int | None = None               # lock-step: no tick before the first /clock
         self.t_start_ns: int | None = None
@@ -347,6 +347,11 @@ class Coordinator(GraphNode):
             missing = [i for i, s in enumerate(self.states) if s is None]
             self.get_logger().warning(f'waiting for odometry of drones {missing}', throttle_duration_sec=2.0)
             return
+        # Taken now, not when sent: for setpoint drones the send waits (L / 2 before the effective time, a period or
+        # more ahead), and a second timer call within the same period (a late call and its catch-up) would otherwise
+        # plan tick k again and send the drones a second, different command for one time (seen 2026-12-24: the
+        # drones dropped it as foreign).
+        self.last_tick_k = k
         self._control(self.timing.tick(k))
 
     def _maybe_lockstep_tick(self) -> None:
@@ -510,7 +515,7 @@ class Coordinator(GraphNode):
             self.cmd_pubs[i].publish(m)
             cmds.append(m)
         self.last_cmds = cmds
-        self.last_tick_ns, self.last_tick_k = t_ns, tick.index
+        self.last_tick_ns = t_ns
         self.tick_pub.publish(Header(stamp=ns_to_stamp(t_ns), frame_id=WORLD_FRAME))
         self.tick += 1
         self._publish_plans(res, eff_ns)
