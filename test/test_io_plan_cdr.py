@@ -3,6 +3,7 @@ rclpy's own serialisation in both directions (messages built here field by field
 and against hostile bytes: every truncation, impossible counts, corrupted bytes."""
 
 import random
+import struct
 import time
 
 import numpy as np
@@ -129,3 +130,68 @@ def test_corrupted_bytes_give_a_message_or_a_codec_error_never_anything_else():
         except PlanCodecError:
             outcomes['refused'] += 1
     assert outcomes['decoded'] > 0 and outcomes['refused'] > 0, outcomes
+
+
+def _both_ways(buf):
+    """decode_plan's result (or its error message) reading the points at once where it can, and entry by entry."""
+    out = []
+    for fast in (True, False):
+        try:
+            out.append(decode_plan(buf, fast=fast))
+        except PlanCodecError as exc:
+            out.append(str(exc))
+    return out
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_reading_the_points_at_once_is_reading_them_one_by_one(seed):
+    """The regular layout's fast path against the entry-by-entry reader: random plans (the first point 8- or
+    4-aligned after frames and joint names of every length mod 8, with and without states), the same plans with
+    one point's counts changed (the layout breaks midway), cut short, and randomly corrupted: the same message
+    or the same error."""
+    rng = np.random.default_rng(seed)
+    rnd = random.Random(seed)
+    for case in range(40):
+        k = int(rng.integers(1, 25))
+        states = case % 2 == 0
+        buf = encode_plan(EPOCH_NS + case, 'w' * (case % 9), ['j' * (seed % 8)] * (case % 3), rng.normal(size=(k, 3)),
+                          10 ** 8, rng.normal(size=(k, 3)) if states else None, rng.normal(size=(k, 3)) if states else None)
+        fast, slow = _both_ways(buf)
+        assert fast == slow and not isinstance(fast, str)
+        variants = [buf[:rnd.randrange(len(buf))]]
+        for _ in range(6):
+            b = bytearray(buf)
+            for _ in range(rnd.randint(1, 3)):
+                b[rnd.randrange(len(b))] = rnd.randrange(256)
+            variants.append(bytes(b))
+        for b in variants:
+            fast, slow = _both_ways(b)
+            assert fast == slow, (case, fast, slow)
+
+
+def test_a_plan_whose_layout_changes_midway_reads_the_same_both_ways():
+    acc = [Twist(linear=Vector3(x=float(k), y=1.0, z=2.0)) for k in range(12)]
+    msg = MultiDOFJointTrajectory()
+    msg.header.frame_id = 'world'
+    for k in range(12):
+        pt = MultiDOFJointTrajectoryPoint(accelerations=[acc[k]] * (2 if k == 7 else 1),
+                                          time_from_start=Duration(sec=0, nanosec=k * 10 ** 8))
+        msg.points.append(pt)
+    fast, slow = _both_ways(serialize_message(msg))
+    assert fast == slow and len(fast.points[7].accelerations) == 2 and fast.points[11].accelerations[0][0] == 11.0
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_writing_the_points_at_once_writes_the_bytes_of_the_point_by_point_loop(seed):
+    rng = np.random.default_rng(seed)
+    for case in range(30):
+        k = int(rng.integers(1, 30))
+        states = case % 2 == 1
+        args = (EPOCH_NS + case, 'f' * (case % 11), ['j' * (seed + case % 7)] * (case % 3), rng.normal(0, 5, (k, 3)),
+                int(rng.integers(0, 4 * 10 ** 9)), rng.normal(size=(k, 3)) if states else None,
+                rng.normal(size=(k, 3)) if states else None)
+        assert encode_plan(*args) == encode_plan(*args, fast=False)
+    with pytest.raises(struct.error):            # seconds beyond int32, either way
+        encode_plan(0, 'world', [], np.zeros((3, 3)), 2 ** 62)
+    with pytest.raises(struct.error):
+        encode_plan(0, 'world', [], np.zeros((3, 3)), 2 ** 62, fast=False)
