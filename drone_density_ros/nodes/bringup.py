@@ -105,11 +105,13 @@ def make_composed(specs, executor) -> list:
 
     The simulators get no parameter and type-description services here (seven services per
     node that the one executor would poll on every wake-up; their parameters all come from the
-    scenario file, which the bag records); the coordinator, monitor and clock keep theirs.
+    scenario file, which the bag records); the coordinator, monitor and clock keep theirs. In real
+    time their physics runs on one timer (:class:`.drone_group.DroneGroup`).
     """
     from rclpy.parameter import Parameter
 
     from .coordinator import Coordinator
+    from .drone_group import DroneGroup
     from .drone_sim import DroneSim
     from .monitor import Monitor
     from .sim_clock import SimClock
@@ -127,6 +129,7 @@ def make_composed(specs, executor) -> list:
         node = classes[s.executable](namespace=s.namespace, parameter_overrides=overrides, **kwargs)
         executor.add_node(node)
         nodes.append(node)
+    DroneGroup([n for n in nodes if isinstance(n, DroneSim)])
     return nodes
 
 

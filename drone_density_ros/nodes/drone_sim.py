@@ -150,10 +150,11 @@ class DroneSim(GraphNode):
         self.create_subscription(AccelStamped, CMD_ACCEL, self.on_cmd, RELIABLE)
         if self.setpoint is None:                     # a setpoint drone takes cmd_accel only, as autopilots do
             self.create_subscription(MultiDOFJointTrajectory, CMD_PLAN, self.on_plan, RELIABLE, raw=True)
+        self.physics_timer = None                    # real time: the timer that steps the physics
         if self.lockstep:
             self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
         else:
-            self.create_timer(self.plant.dt, self.on_physics)
+            self.physics_timer = self.create_timer(self.plant.dt, self.on_physics)
         self.create_timer(1.0, self.publish_diagnostics)
         warn_without_clock(self, self.diag_pub, f'drone_{self.i}/clock')
         self.odom_encoder = OdomEncoder(WORLD_FRAME, self.child)
@@ -360,24 +361,50 @@ class DroneSim(GraphNode):
         and publish the state after each (a late timer catches up, the odometry keeps its declared rate in
         ROS time: one message per physics step, stamped on the physics grid).
         """
-        now = self.now_ns()
-        if self.t_state is None or now < self.t_state - NS_PER_S:      # first call, or the clock jumped back
-            self.t_state = self._on_physics_grid(now)
-            self.gate.reset()
+        now = self.sync_physics_clock()
         while self.t_state + self.physics_ns <= now:
             if self.setpoint is not None:
                 self._fly_setpoint(self.t_state, self.t_state + self.physics_ns)
                 self._publish(self.t_state + self.physics_ns)
                 continue
-            u = self.active_command(self.t_state)
+            u = self.physics_input()
             if u is None:
-                if self.queue and np.linalg.norm(self.state[3:]) > 1e-6:   # a plan that ended at rest is no timeout
-                    self.counts['braking_timeouts'] += 1
-                    self.get_logger().warning(f'drone {self.i}: no command in force, braking', throttle_duration_sec=2.0)
                 self._brake(self.plant)
             else:
                 self._integrate(u, self.physics_ns)
             self._publish(self.t_state + self.physics_ns)
+
+    def sync_physics_clock(self) -> int:
+        """Real time: ROS now [ns], the state's time put on the physics grid at the first call or when the clock
+        jumped back (more than a second: then the command order starts afresh)."""
+        now = self.now_ns()
+        if self.t_state is None or now < self.t_state - NS_PER_S:      # first call, or the clock jumped back
+            self.t_state = self._on_physics_grid(now)
+            self.gate.reset()
+        return now
+
+    @property
+    def steps_alone(self) -> bool:
+        """Whether a physics step needs this drone's own integration (a setpoint drone's pieces, the wind); if not,
+        it is ``plant.step`` with :meth:`physics_input`, which :class:`.drone_group.DroneGroup` does for many."""
+        return self.setpoint is not None or self.world is not None
+
+    def physics_input(self) -> np.ndarray | None:
+        """Plan contract, real time: the input [m/s^2] in force over the physics step from ``t_state``, or None
+        when none is (then the drone brakes; counted as a braking timeout unless its plan ended at rest)."""
+        u = self.active_command(self.t_state)
+        if u is None and self.queue and np.linalg.norm(self.state[3:]) > 1e-6:   # a plan that ended at rest is no timeout
+            self.counts['braking_timeouts'] += 1
+            self.get_logger().warning(f'drone {self.i}: no command in force, braking', throttle_duration_sec=2.0)
+        return u
+
+    def take_step(self, state: np.ndarray, accel_clamped: bool, speed_clamped: bool) -> None:
+        """Take the state after one physics step integrated elsewhere (:class:`.drone_group.DroneGroup`, with
+        ``plant.step`` of this drone's :meth:`physics_input`), count its clamps and publish it."""
+        self.state = state
+        self.counts['accel_clamps'] += int(accel_clamped)
+        self.counts['speed_clamps'] += int(speed_clamped)
+        self._publish(self.t_state + self.physics_ns)
 
     def _fly_setpoint(self, t0_ns: int, t1_ns: int) -> None:
         """Setpoint drone, real time: integrate [t0_ns, t1_ns) [ns] exactly, each command from the time it was
