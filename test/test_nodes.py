@@ -554,3 +554,46 @@ def test_replay_republishes_recorded_topics_relative_to_its_namespace():
     assert [republished_name(t) for t in ('/drone_0/odom', '/coordinator/stats', '/run2/monitor/summary')] == \
         ['drone_0/odom', 'coordinator/stats', 'run2/monitor/summary']
     assert [republished_name(t) for t in ('/tf', '/tf_static', '/diagnostics')] == ['/tf', '/tf_static', '/diagnostics']
+
+
+def test_a_clock_that_stands_still_at_the_last_tick_ends_the_run_as_clock_stopped():
+    """Lock-step monitor on ROS time, clock_stopped_s 1.5 s. A probe plays clock and coordinator: ticks with the
+    clock moving on for 3 s (running), then the clock keeps repeating the last tick's time, as sim_clock's heartbeat
+    does while it waits for drones that never answer (the composed lock-step graph once hung so, 2026-12-24): the
+    controller owes nothing, so it is no missing controller, but within seconds the outcome is clock_stopped, with
+    the reason in the log (before: running for ever)."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from drone_density_ros.nodes.common import LATCHED, RELIABLE_DEEP, ns_to_stamp
+    env = isolated_env()
+    mon = Proc([exe('monitor'), '--ros-args', '-p', f'scenario:={CONFIG / "default.yaml"}', '-p', 'lockstep:=true',
+                '-p', 'use_sim_time:=true', '-p', 'clock_stopped_s:=1.5', '-p', 'finite_packing:=false'], env)
+    probe = Probe('coordinator')
+    try:
+        probe.collect(String, '/monitor/outcome', LATCHED)
+        stats = probe.node.create_publisher(String, '/coordinator/stats', RELIABLE_DEEP)
+        clock = probe.node.create_publisher(Clock, '/clock', 10)
+        assert probe.wait(lambda: stats.get_subscription_count() > 0 and clock.get_subscription_count() > 0,
+                          timeout=60), mon.output
+        outcomes = probe.msgs['/monitor/outcome']
+        t_ns = 0
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:              # a tick every 0.1 s of wall time, the clock moving on
+            t_ns += 100_000_000
+            clock.publish(Clock(clock=ns_to_stamp(t_ns)))
+            time.sleep(0.02)
+            stats.publish(String(data=json.dumps({'t_ns': t_ns, 'verified': True})))
+            time.sleep(0.08)
+        assert [m.data for m in outcomes] == ['running'], mon.output
+        t_stop = time.monotonic()
+        while time.monotonic() < t_stop + 10.0 and outcomes[-1].data == 'running':
+            clock.publish(Clock(clock=ns_to_stamp(t_ns)))         # the heartbeat of a clock that waits
+            time.sleep(0.1)
+        assert outcomes[-1].data == 'clock_stopped', mon.output
+        assert 1.4 < time.monotonic() - t_stop < 4.0
+        assert f'clock stopped: ROS time has stood at t = {t_ns / 1e9:.2f} s' in mon.output
+        assert 'coordinator missing' not in mon.output
+    finally:
+        probe.close()
+        mon.stop()

@@ -95,6 +95,22 @@ def test_the_gate_drops_what_the_coordinator_never_sends():
     assert lock.foreign(0, u, 0, 0) is None and 'above the limit' in lock.foreign(0, u * 5, 0, 0)
 
 
+def test_a_clock_standing_at_the_last_tick_is_measured_from_when_it_stopped():
+    watch = ControllerWatch(0.1)
+    watch.state(0.0, 0)
+    assert watch.clock_stopped_for(5.0, 0) == 0.0 and 'clock_stopped' in OUTCOMES   # no statistics yet
+    watch.heard(10.0, 1_000 * MS)
+    watch.state(10.0, 1_000 * MS)                                 # the clock at the tick's time since 10.0 s
+    watch.state(12.5, 1_000 * MS)
+    assert watch.clock_stopped_for(12.5, 1_000 * MS) == pytest.approx(2.5)
+    watch.state(13.0, 1_100 * MS)                                 # it moved on: nothing stopped
+    assert watch.clock_stopped_for(13.0, 1_100 * MS) == 0.0
+    watch.state(20.0, 1_100 * MS)                                 # stands past the tick: a tick owed (the controller's)
+    assert watch.clock_stopped_for(20.0, 1_100 * MS) == 0.0
+    watch.heard(21.0, 1_100 * MS)                                 # a long tick at 1.1 s (a search): from its end on
+    assert watch.clock_stopped_for(24.0, 1_100 * MS) == pytest.approx(3.0)     # it is the clock that stands
+
+
 def test_controller_watch_needs_wall_time_and_owed_ticks_or_a_stopped_clock():
     watch = ControllerWatch(0.1, timeout_s=1.0, lost_after_s=2.0)
     assert watch.state(0.0, 0) == 'waiting' and 'controller_lost' in OUTCOMES

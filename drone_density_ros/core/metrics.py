@@ -32,6 +32,15 @@ Definitions (all times are *simulated* seconds, never wall-clock):
   measures nothing (:class:`ControllerWatch`). A heartbeat (``coordinator/heartbeat``: the
   controller inside a tick's budgeted search, in lock-step) counts as statistics for the silence,
   not as a tick.
+* **clock_stopped** (the ROS graph only, decided by the monitor): ROS time has stood still at the
+  controller's last tick for ``clock_stopped_s`` of wall time (15 s by default): the controller owes
+  nothing, and the clock does not move on (a lock-step clock that died, hung, or waits for drones
+  that never answer -- ``sim_clock`` gives up on a silent drone after its ``lockstep_timeout_s``, 5 s --
+  or a simulator's clock paused). A clock that stops anywhere else owes the controller ticks: that is
+  the *missing* controller above. :meth:`ControllerWatch.clock_stopped_for`.
+
+``controller_lost`` and ``clock_stopped`` are the graph's faults (:data:`FAULT_OUTCOMES`): a run that ends
+so failed, whatever its drones did.
 """
 
 from __future__ import annotations
@@ -46,11 +55,13 @@ from .reachability import unreachable_pairs
 from .safety import step_margins
 from .scenario import RunSettings
 
-__all__ = ['OUTCOMES', 'INFEASIBLE_TICKS', 'CONTROLLER_TIMEOUT_TICKS', 'ControllerWatch', 'stale_drones', 'goal_distances',
+__all__ = ['OUTCOMES', 'FAULT_OUTCOMES', 'INFEASIBLE_TICKS', 'CONTROLLER_TIMEOUT_TICKS', 'ControllerWatch', 'stale_drones', 'goal_distances',
            'is_reached', 'ProgressTracker', 'classify',
            'jerk_series', 'trajectory_metrics', 'ClosedLoopMargins', 'closed_loop_margins']
 
-OUTCOMES = ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit', 'controller_lost')
+OUTCOMES = ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit', 'controller_lost', 'clock_stopped')
+FAULT_OUTCOMES = ('controller_lost', 'clock_stopped')
+"""Outcomes that say the graph failed (the module docstring)."""
 INFEASIBLE_TICKS = 10
 """Consecutive ticks without a verified plan that end a run as ``infeasible`` (1 s at 10 Hz)."""
 CONTROLLER_TIMEOUT_TICKS = 5
@@ -101,6 +112,16 @@ class ControllerWatch:
             return 0.0, 0.0, False
         stopped = self.ros is not None and self.ros[0] == ros_ns and wall_s - self.ros[1] >= self.timeout_s
         return wall_s - self.last[0], (ros_ns - self.last[1]) * 1e-9, stopped
+
+    def clock_stopped_for(self, wall_s: float, ros_ns: int) -> float:
+        """Wall time [s] that ROS time ``ros_ns`` [ns] has stood still at the controller's last tick since that tick's
+        statistics (nothing owed: the clock is what stopped, ``clock_stopped`` in the module docstring), as of the
+        last :meth:`state` call; 0 when it moves, stands anywhere else, or before any statistics.
+        """
+        if self.last is None or self.ros is None or self.ros[0] != ros_ns or ros_ns != self.last[1]:
+            return 0.0
+        # from the later of: the clock reaching this time, the tick's statistics (a long tick is the controller's)
+        return max(0.0, float(wall_s) - max(self.ros[1], self.last[0]))
 
     def state(self, wall_s: float, ros_ns: int) -> str:
         """``waiting`` (no statistics yet), ``ok``, ``missing`` or ``lost`` at wall time ``wall_s`` [s], ROS time

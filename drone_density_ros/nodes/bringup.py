@@ -190,6 +190,7 @@ def run_graph(spec: GraphSpec, sc, *, composed: bool, log_dir: Path, startup_tim
     """
     import rclpy
 
+    from ..core.metrics import FAULT_OUTCOMES
     from .rclpy_adapter import ordered_executor, share_clock_subscription
     from .supervisor import Supervisor
 
@@ -230,6 +231,8 @@ def run_graph(spec: GraphSpec, sc, *, composed: bool, log_dir: Path, startup_tim
                     lost_since = time.monotonic()
                 if lost_since is not None and time.monotonic() - lost_since > CONTROLLER_LOST_WAIT_S:
                     break
+        if error is None and sup.outcome in FAULT_OUTCOMES:     # the graph failed, whatever its drones did
+            error = f'outcome {sup.outcome}: the monitor found the graph faulty (its log says why)'
         wall = time.monotonic() - t_start
         run_wall = sup.run_wall_s(wall)
         drain_until = time.monotonic() + 2.0       # let the last messages of the deciding tick arrive

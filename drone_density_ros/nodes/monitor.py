@@ -19,7 +19,8 @@ publishes, at ``rate_hz`` of ROS time (or once per complete tick in lock-step):
   accepts it, the check the coordinator makes (a refused one: a log line and a WARN ``monitor/goals``);
 * the coordinator itself: when its statistics stop (:class:`..core.metrics.ControllerWatch`, on
   wall time, since a stopped ROS clock is one of the faults) an ERROR ``monitor/controller``, and
-  the outcome ``controller_lost`` when they stay away.
+  the outcome ``controller_lost`` when they stay away; a clock that stands still at the coordinator's
+  last tick for ``clock_stopped_s`` an ERROR and the outcome ``clock_stopped``.
 
 Outputs: ``/diagnostics`` (OK/WARN/ERROR with key-values), ``~/markers``
 (safety spheres coloured by margin, the airspace), plain ``std_msgs/Float64`` topics under
@@ -78,6 +79,9 @@ PARAMS = SWARM_PARAMS + [
           '/diagnostics', 0.05, 1e6),
     Param('controller_lost_s', 2.0, 'a coordinator missing this much longer [s of wall time] is lost: the outcome '
           'controller_lost', 0.0, 1e6),
+    Param('clock_stopped_s', 15.0, 'ROS time standing still at the coordinator\'s last tick this long [s of wall time] '
+          '(nothing owed: the clock stopped, or waits for drones that never answer; longer than sim_clock\'s '
+          'lockstep_timeout_s) is the outcome clock_stopped; 0: never', 0.0, 1e6),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
@@ -136,6 +140,7 @@ class Monitor(GraphNode):
         self.outcome = 'running'
         self.watch = ControllerWatch(sc.dt, p['controller_timeout_s'], p['controller_lost_s'])
         self.controller_state = 'waiting'                   # ControllerWatch.state: waiting, ok, missing, lost
+        self.clock_stopped_s = float(p['clock_stopped_s'])
         self.controller_message = 'waiting for the first coordinator tick'
         self.last_out: dict | None = None                    # the last evaluation
         self.last_eval_ns: int | None = None
@@ -402,6 +407,15 @@ class Monitor(GraphNode):
         """
         wall, ros_ns = time.monotonic(), self.get_clock().now().nanoseconds
         state = self.watch.state(wall, ros_ns)
+        stood = self.watch.clock_stopped_for(wall, ros_ns)
+        if self.clock_stopped_s > 0 and stood >= self.clock_stopped_s and self.outcome == 'running':
+            self.get_logger().error(f'clock stopped: ROS time has stood at t = {ns_to_s(ros_ns):.2f} s, the coordinator\'s '
+                                    f'last tick, for {stood:.1f} s of wall time (the clock died or hung, or waits for '
+                                    'drones that never answer); outcome clock_stopped')
+            self.outcome = 'clock_stopped'
+            self.outcome_pub.publish(String(data=self.outcome))
+            if self.seen.all():
+                self.evaluate(self.now_ns())               # the summary and diagnostics of the outcome
         if state == self.controller_state:
             return
         prev, self.controller_state = self.controller_state, state
