@@ -418,6 +418,7 @@ def test_summary_counts_the_drones_clamps_from_their_diagnostics(tmp_path):
     assert summary['speed_clamps'] > 0 and summary['speed_clamps'] == reported['speed_clamps']
     assert summary['accel_clamps'] == reported['accel_clamps'] == 0
     assert (summary['foreign_commands'], summary['late_commands'], summary['rejected_commands']) == (0, 0, 0)
+    assert summary['foreign_reasons'] == {}                        # drone -> why its last foreign command was dropped
 
 
 def test_the_supervisor_measures_the_run_by_the_goals_in_force():

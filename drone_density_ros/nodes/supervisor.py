@@ -35,7 +35,7 @@ class Supervisor:
         from std_msgs.msg import Empty, String
 
         from .common import (HISTORY_SUB, LATCHED, OUTCOME_TOPIC, STATS_TOPIC, SUMMARY_TOPIC, GraphNode, drone_sim_counters,
-                             report_ns, state_topic, subscribe_odom)
+                             drone_sim_statuses, report_ns, state_topic, subscribe_odom)
 
         self.sc = sc
         self.node = GraphNode('swarm_supervisor', parameter_overrides=[Parameter('use_sim_time', value=True)])
@@ -62,6 +62,8 @@ class Supervisor:
         self.start_msg = Empty()
         self.start_sent = False
         self.drone_counts: dict[str, dict[str, int]] = {}     # drone_<i>/sim -> its counters (late commands, ...)
+        self.foreign_reasons: dict[str, str] = {}             # drone_<i>/sim -> why its last foreign command was dropped
+        self._statuses = drone_sim_statuses
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
 
     def _on_stats(self, m, info):
@@ -103,6 +105,10 @@ class Supervisor:
 
     def _on_diagnostics(self, m):
         self.drone_counts.update(self._counters(m))
+        for st in self._statuses(m):
+            why = next((kv.value for kv in st.values if kv.key == 'last_foreign'), None)
+            if why:
+                self.foreign_reasons[st.name] = why
 
     def _on_outcome(self, m):
         if m.data != 'running' and self.outcome is None:
@@ -201,7 +207,8 @@ class Supervisor:
                  # certified plan than the others, which is not certified together (last reports, 1 Hz); commands
                  # not from the coordinator's stream (dropped), malformed ones (dropped)
                  'late_commands': self.drone_count('late_commands'), 'foreign_commands': self.drone_count('foreign_commands'),
-                 'rejected_commands': self.drone_count('rejected_commands')}
+                 'rejected_commands': self.drone_count('rejected_commands'),
+                 'foreign_reasons': dict(sorted(self.foreign_reasons.items()))}     # drone -> why its last was dropped
         if self.last_summary:
             extra['bounds_live'] = {k: self.last_summary.get(k) for k in (
                 'packing_ratio', 'packing_finite_ratio', 'dyn_jam_ratio', 'dyn_jam_def2_ratio', 'coverage_2r',
