@@ -158,7 +158,8 @@ ONE_TICK_TWICE = textwrap.dedent('''
     rclpy.init()
     sc = load_scenario('config/paper_cube5_n3.yaml')
     coord = Coordinator(parameter_overrides=[Parameter('scenario', value='config/paper_cube5_n3.yaml'),
-                                             Parameter('use_sim_time', value=True), Parameter('drone_contract', value='setpoint')])
+                                             Parameter('use_sim_time', value=True),
+                                             Parameter('drone_contract', value='setpoint')])
     probe = rclpy.create_node('probe')
     clock = probe.create_publisher(Clock, '/clock', 10)
     odom = [probe.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(sc.n)]

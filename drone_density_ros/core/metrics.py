@@ -55,7 +55,8 @@ from .reachability import unreachable_pairs
 from .safety import step_margins
 from .scenario import RunSettings
 
-__all__ = ['OUTCOMES', 'FAULT_OUTCOMES', 'INFEASIBLE_TICKS', 'CONTROLLER_TIMEOUT_TICKS', 'ControllerWatch', 'stale_drones', 'goal_distances',
+__all__ = ['OUTCOMES', 'FAULT_OUTCOMES', 'INFEASIBLE_TICKS', 'CONTROLLER_TIMEOUT_TICKS', 'ControllerWatch', 'stale_drones',
+           'goal_distances',
            'is_reached', 'ProgressTracker', 'classify',
            'jerk_series', 'trajectory_metrics', 'ClosedLoopMargins', 'closed_loop_margins']
 

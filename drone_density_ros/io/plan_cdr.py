@@ -241,10 +241,11 @@ def decode_plan(buf, fast: bool = True) -> PlanWire:
     return PlanWire(sec * 1_000_000_000 + nsec, frame, joints, tuple(points))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _record(end: str, with_states: bool) -> np.dtype:
     """One point of the regular layout (:func:`encode_plan`'s: one transform, velocity and acceleration each, or one
-    acceleration alone) starting 8-aligned: every such point then has the same bytes, these fields."""
+    acceleration alone) starting 8-aligned: every such point then has the same bytes, these fields.
+    """
     u4, i4, f8 = end + 'u4', end + 'i4', end + 'f8'
     if with_states:
         return np.dtype({'names': ['n_tf', 'tf', 'n_vel', 'vel', 'n_acc', 'acc', 'sec', 'nsec'],

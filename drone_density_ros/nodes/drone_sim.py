@@ -376,7 +376,8 @@ class DroneSim(GraphNode):
 
     def sync_physics_clock(self) -> int:
         """Real time: ROS now [ns], the state's time put on the physics grid at the first call or when the clock
-        jumped back (more than a second: then the command order starts afresh)."""
+        jumped back (more than a second: then the command order starts afresh).
+        """
         now = self.now_ns()
         if self.t_state is None or now < self.t_state - NS_PER_S:      # first call, or the clock jumped back
             self.t_state = self._on_physics_grid(now)
@@ -386,12 +387,14 @@ class DroneSim(GraphNode):
     @property
     def steps_alone(self) -> bool:
         """Whether a physics step needs this drone's own integration (a setpoint drone's pieces, the wind); if not,
-        it is ``plant.step`` with :meth:`physics_input`, which :class:`.drone_group.DroneGroup` does for many."""
+        it is ``plant.step`` with :meth:`physics_input`, which :class:`.drone_group.DroneGroup` does for many.
+        """
         return self.setpoint is not None or self.world is not None
 
     def physics_input(self) -> np.ndarray | None:
         """Plan contract, real time: the input [m/s^2] in force over the physics step from ``t_state``, or None
-        when none is (then the drone brakes; counted as a braking timeout unless its plan ended at rest)."""
+        when none is (then the drone brakes; counted as a braking timeout unless its plan ended at rest).
+        """
         u = self.active_command(self.t_state)
         if u is None and self.queue and np.linalg.norm(self.state[3:]) > 1e-6:   # a plan that ended at rest is no timeout
             self.counts['braking_timeouts'] += 1
@@ -400,7 +403,8 @@ class DroneSim(GraphNode):
 
     def take_step(self, state: np.ndarray, accel_clamped: bool, speed_clamped: bool) -> None:
         """Take the state after one physics step integrated elsewhere (:class:`.drone_group.DroneGroup`, with
-        ``plant.step`` of this drone's :meth:`physics_input`), count its clamps and publish it."""
+        ``plant.step`` of this drone's :meth:`physics_input`), count its clamps and publish it.
+        """
         self.state = state
         self.counts['accel_clamps'] += int(accel_clamped)
         self.counts['speed_clamps'] += int(speed_clamped)
