@@ -597,3 +597,60 @@ def test_a_clock_that_stands_still_at_the_last_tick_ends_the_run_as_clock_stoppe
     finally:
         probe.close()
         mon.stop()
+
+
+@pytest.mark.parametrize('clock', ['lockstep', 'realtime'])
+def test_a_run_whose_drones_all_fall_silent_ends_as_drones_lost(clock):
+    """A monitor on ROS time and a probe playing clock, coordinator and both drones of paper_cube5_n2: ticks with
+    odometry for 1.5 s (running); then no drone reports any more -- in lock-step the clock declares both missing,
+    in real time their odometry stops while the clock moves on (drones_lost_s 1 s). The outcome is drones_lost, not a
+    deadlock or a time limit (before: in lock-step the monitor, with no drone left to evaluate, decided nothing)."""
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from drone_density_ros.nodes.common import LATCHED, RELIABLE, RELIABLE_DEEP, ns_to_stamp
+    sc = load_scenario(CONFIG / 'paper_cube5_n2.yaml')
+    env = isolated_env()
+    mon = Proc([exe('monitor'), '--ros-args', '-p', f'scenario:={CONFIG / "paper_cube5_n2.yaml"}', '-p',
+                f'lockstep:={str(clock == "lockstep").lower()}', '-p', 'use_sim_time:=true', '-p', 'drones_lost_s:=1.0',
+                '-p', 'finite_packing:=false'], env)
+    probe = Probe('coordinator')
+    try:
+        probe.collect(String, '/monitor/outcome', LATCHED)
+        stats = probe.node.create_publisher(String, '/coordinator/stats', RELIABLE_DEEP)
+        clock_pub = probe.node.create_publisher(Clock, '/clock', 10)
+        missing = probe.node.create_publisher(String, '/sim_clock/missing', LATCHED)
+        odom = [probe.node.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(sc.n)]
+        assert probe.wait(lambda: all(p.get_subscription_count() > 0 for p in [stats, clock_pub, missing, *odom]),
+                          timeout=60), mon.output
+        outcomes = probe.msgs['/monitor/outcome']
+
+        def tick(t_ns, with_odometry):
+            clock_pub.publish(Clock(clock=ns_to_stamp(t_ns)))
+            for i, pub in enumerate(odom if with_odometry else []):
+                m = Odometry()
+                m.header.stamp, m.header.frame_id, m.child_frame_id = ns_to_stamp(t_ns), 'world', f'drone_{i}/base_link'
+                m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(v) for v in sc.starts[i])
+                m.pose.pose.orientation.w = 1.0
+                pub.publish(m)
+            time.sleep(0.02)
+            stats.publish(String(data=json.dumps({'t_ns': t_ns, 'verified': True})))
+            time.sleep(0.08)
+        t_ns = 0
+        for _ in range(15):
+            t_ns += 100_000_000
+            tick(t_ns, True)
+        assert [m.data for m in outcomes] == ['running'], mon.output
+        if clock == 'lockstep':
+            missing.publish(String(data=json.dumps(list(range(sc.n)))))
+        t_silent = time.monotonic()
+        while time.monotonic() < t_silent + 10.0 and outcomes[-1].data == 'running':
+            t_ns += 100_000_000
+            tick(t_ns, False)
+        assert outcomes[-1].data == 'drones_lost', mon.output
+        assert 'outcome drones_lost' in mon.output and 'deadlock' not in mon.output
+        assert ('declared all 2 drones missing' if clock == 'lockstep' else 'no odometry from any drone for') in mon.output
+    finally:
+        probe.close()
+        mon.stop()

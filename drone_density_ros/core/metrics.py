@@ -39,8 +39,14 @@ Definitions (all times are *simulated* seconds, never wall-clock):
   or a simulator's clock paused). A clock that stops anywhere else owes the controller ticks: that is
   the *missing* controller above. :meth:`ControllerWatch.clock_stopped_for`.
 
-``controller_lost`` and ``clock_stopped`` are the graph's faults (:data:`FAULT_OUTCOMES`): a run that ends
-so failed, whatever its drones did.
+* **drones_lost** (the ROS graph only, decided by the monitor): no drone reports any more -- in lock-step the
+  clock has declared every drone missing (none answered within its ``lockstep_timeout_s``), in real time the
+  newest odometry of any drone is ``drones_lost_s`` of ROS time old (5 s by default). Nothing flies that the run
+  could judge: not a deadlock, not a time limit (before 2026-12-24 the monitor, having no drone to evaluate,
+  decided nothing and a lock-step run went on for ever).
+
+``controller_lost``, ``clock_stopped`` and ``drones_lost`` are the graph's faults (:data:`FAULT_OUTCOMES`): a run
+that ends so failed, whatever its drones did.
 """
 
 from __future__ import annotations
@@ -60,8 +66,9 @@ __all__ = ['OUTCOMES', 'FAULT_OUTCOMES', 'INFEASIBLE_TICKS', 'CONTROLLER_TIMEOUT
            'is_reached', 'ProgressTracker', 'classify',
            'jerk_series', 'trajectory_metrics', 'ClosedLoopMargins', 'closed_loop_margins']
 
-OUTCOMES = ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit', 'controller_lost', 'clock_stopped')
-FAULT_OUTCOMES = ('controller_lost', 'clock_stopped')
+OUTCOMES = ('reached', 'unreachable', 'deadlock', 'infeasible', 'time_limit', 'controller_lost', 'clock_stopped',
+            'drones_lost')
+FAULT_OUTCOMES = ('controller_lost', 'clock_stopped', 'drones_lost')
 """Outcomes that say the graph failed (the module docstring)."""
 INFEASIBLE_TICKS = 10
 """Consecutive ticks without a verified plan that end a run as ``infeasible`` (1 s at 10 Hz)."""

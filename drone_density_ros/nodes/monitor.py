@@ -20,7 +20,8 @@ publishes, at ``rate_hz`` of ROS time (or once per complete tick in lock-step):
 * the coordinator itself: when its statistics stop (:class:`..core.metrics.ControllerWatch`, on
   wall time, since a stopped ROS clock is one of the faults) an ERROR ``monitor/controller``, and
   the outcome ``controller_lost`` when they stay away; a clock that stands still at the coordinator's
-  last tick for ``clock_stopped_s`` an ERROR and the outcome ``clock_stopped``.
+  last tick for ``clock_stopped_s`` an ERROR and the outcome ``clock_stopped``; no drone reporting any more (all
+  declared missing by the lock-step clock, or silent for ``drones_lost_s`` of ROS time) the outcome ``drones_lost``.
 
 Outputs: ``/diagnostics`` (OK/WARN/ERROR with key-values), ``~/markers``
 (safety spheres coloured by margin, the airspace), plain ``std_msgs/Float64`` topics under
@@ -82,6 +83,9 @@ PARAMS = SWARM_PARAMS + [
     Param('clock_stopped_s', 15.0, 'ROS time standing still at the coordinator\'s last tick this long [s of wall time] '
           '(nothing owed: the clock stopped, or waits for drones that never answer; longer than sim_clock\'s '
           'lockstep_timeout_s) is the outcome clock_stopped; 0: never', 0.0, 1e6),
+    Param('drones_lost_s', 5.0, 'real time: no odometry from any drone for this long [s of ROS time] once the run '
+          'started is the outcome drones_lost (lock-step: every drone declared missing by the clock); 0: never',
+          0.0, 1e6),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
 
@@ -141,6 +145,7 @@ class Monitor(GraphNode):
         self.watch = ControllerWatch(sc.dt, p['controller_timeout_s'], p['controller_lost_s'])
         self.controller_state = 'waiting'                   # ControllerWatch.state: waiting, ok, missing, lost
         self.clock_stopped_s = float(p['clock_stopped_s'])
+        self.drones_lost_ns = s_to_ns(p['drones_lost_s'])
         self.controller_message = 'waiting for the first coordinator tick'
         self.last_out: dict | None = None                    # the last evaluation
         self.last_eval_ns: int | None = None
@@ -283,6 +288,8 @@ class Monitor(GraphNode):
         last = self.last_eval_ns
         live = [j for j in range(self.n) if j not in self.missing]
         if not live:
+            self._fault('drones_lost', f'drones lost: the lock-step clock declared all {self.n} drones missing (none '
+                        'answered within its lockstep_timeout_s)')
             return
         for k in sorted(k for k in self.history[live[0]] if last is None or k > last):   # a tick has every live state
             if not self._tick_complete(k):
@@ -393,7 +400,27 @@ class Monitor(GraphNode):
         self.coordination = c
 
     def on_timer(self) -> None:
-        """Real time: evaluate at rate_hz."""
+        """Real time: evaluate at rate_hz; no odometry from any drone for ``drones_lost_s`` once the run started is
+        the outcome ``drones_lost``.
+        """
+        now = self.now_ns()
+        if self.drones_lost_ns > 0 and self.t0_ns is not None and self.seen.any():
+            silent_ns = now - int(self.latest_t[self.seen].max())
+            if silent_ns > self.drones_lost_ns:
+                self._fault('drones_lost', f'drones lost: no odometry from any drone for {ns_to_s(silent_ns):.1f} s of '
+                            'ROS time')
+        if self.seen.all():
+            self.evaluate(now)
+
+    def _fault(self, outcome: str, message: str) -> None:
+        """Decide a fault outcome (:data:`..core.metrics.FAULT_OUTCOMES`) while the run is running: an ERROR line
+        with ``message``, the outcome published, the summary and diagnostics of it.
+        """
+        if self.outcome != 'running':
+            return
+        self.get_logger().error(f'{message}; outcome {outcome}')
+        self.outcome = outcome
+        self.outcome_pub.publish(String(data=outcome))
         if self.seen.all():
             self.evaluate(self.now_ns())
 
@@ -408,14 +435,10 @@ class Monitor(GraphNode):
         wall, ros_ns = time.monotonic(), self.get_clock().now().nanoseconds
         state = self.watch.state(wall, ros_ns)
         stood = self.watch.clock_stopped_for(wall, ros_ns)
-        if self.clock_stopped_s > 0 and stood >= self.clock_stopped_s and self.outcome == 'running':
-            self.get_logger().error(f'clock stopped: ROS time has stood at t = {ns_to_s(ros_ns):.2f} s, the coordinator\'s '
-                                    f'last tick, for {stood:.1f} s of wall time (the clock died or hung, or waits for '
-                                    'drones that never answer); outcome clock_stopped')
-            self.outcome = 'clock_stopped'
-            self.outcome_pub.publish(String(data=self.outcome))
-            if self.seen.all():
-                self.evaluate(self.now_ns())               # the summary and diagnostics of the outcome
+        if self.clock_stopped_s > 0 and stood >= self.clock_stopped_s:
+            self._fault('clock_stopped', f'clock stopped: ROS time has stood at t = {ns_to_s(ros_ns):.2f} s, the '
+                        f'coordinator\'s last tick, for {stood:.1f} s of wall time (the clock died or hung, or waits for '
+                        'drones that never answer)')
         if state == self.controller_state:
             return
         prev, self.controller_state = self.controller_state, state
