@@ -143,6 +143,23 @@ def test_monitor_reports_which_pair_when_and_how_deep():
         mon.stop()
 
 
+def _monitor_and_coordinator(scenario, *params):
+    """A real monitor process on ``scenario`` with ``params`` ('name:=value', ...) and a probe node named
+    'coordinator' that collects its latched outcome and publishes coordinator/stats: (monitor, probe, stats
+    publisher, the outcomes received so far)."""
+    from std_msgs.msg import String
+
+    from drone_density_ros.nodes.common import LATCHED, RELIABLE_DEEP
+    args = [exe('monitor'), '--ros-args', '-p', f'scenario:={scenario}']
+    for p in params:
+        args += ['-p', p]
+    mon = Proc(args, isolated_env())
+    probe = Probe('coordinator')
+    probe.collect(String, '/monitor/outcome', LATCHED)
+    stats = probe.node.create_publisher(String, '/coordinator/stats', RELIABLE_DEEP)
+    return mon, probe, stats, probe.msgs['/monitor/outcome']
+
+
 def test_a_heartbeat_from_a_node_that_is_not_the_coordinator_keeps_nothing_alive():
     """Lock-step monitor, told to call the coordinator lost after 0.5 + 0.5 s of silence. The node that sent the
     statistics sends heartbeats (a search inside a tick): still running after 2.5 s. Then it stops and another node,
@@ -151,18 +168,13 @@ def test_a_heartbeat_from_a_node_that_is_not_the_coordinator_keeps_nothing_alive
     """
     from std_msgs.msg import Header, String
 
-    from drone_density_ros.nodes.common import LATCHED, RELIABLE_DEEP
-    env = isolated_env()
-    mon = Proc([exe('monitor'), '--ros-args', '-p', f'scenario:={CONFIG / "default.yaml"}', '-p', 'lockstep:=true',
-                '-p', 'controller_timeout_s:=0.5', '-p', 'controller_lost_s:=0.5'], env)
-    coordinator, intruder = Probe('coordinator'), None
+    mon, coordinator, stats, outcomes = _monitor_and_coordinator(CONFIG / 'default.yaml', 'lockstep:=true',
+                                                                 'controller_timeout_s:=0.5', 'controller_lost_s:=0.5')
+    intruder = None
     try:
-        coordinator.collect(String, '/monitor/outcome', LATCHED)
-        stats = coordinator.node.create_publisher(String, '/coordinator/stats', RELIABLE_DEEP)
         beat = coordinator.node.create_publisher(Header, '/coordinator/heartbeat', 10)
         assert coordinator.wait(lambda: stats.get_subscription_count() > 0 and beat.get_subscription_count() > 0,
                                 timeout=60), mon.output
-        outcomes = coordinator.msgs['/monitor/outcome']
         t_ns = time.time_ns()                       # the monitor runs on system time here: ROS time moves on
         stats.publish(String(data=json.dumps({'t_ns': t_ns, 'verified': True})))
 
@@ -565,18 +577,13 @@ def test_a_clock_that_stands_still_at_the_last_tick_ends_the_run_as_clock_stoppe
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    from drone_density_ros.nodes.common import LATCHED, RELIABLE_DEEP, ns_to_stamp
-    env = isolated_env()
-    mon = Proc([exe('monitor'), '--ros-args', '-p', f'scenario:={CONFIG / "default.yaml"}', '-p', 'lockstep:=true',
-                '-p', 'use_sim_time:=true', '-p', 'clock_stopped_s:=1.5', '-p', 'finite_packing:=false'], env)
-    probe = Probe('coordinator')
+    from drone_density_ros.nodes.common import ns_to_stamp
+    mon, probe, stats, outcomes = _monitor_and_coordinator(CONFIG / 'default.yaml', 'lockstep:=true', 'use_sim_time:=true',
+                                                           'clock_stopped_s:=1.5', 'finite_packing:=false')
     try:
-        probe.collect(String, '/monitor/outcome', LATCHED)
-        stats = probe.node.create_publisher(String, '/coordinator/stats', RELIABLE_DEEP)
         clock = probe.node.create_publisher(Clock, '/clock', 10)
         assert probe.wait(lambda: stats.get_subscription_count() > 0 and clock.get_subscription_count() > 0,
                           timeout=60), mon.output
-        outcomes = probe.msgs['/monitor/outcome']
         t_ns = 0
         end = time.monotonic() + 3.0
         while time.monotonic() < end:              # a tick every 0.1 s of wall time, the clock moving on
@@ -609,22 +616,18 @@ def test_a_run_whose_drones_all_fall_silent_ends_as_drones_lost(clock):
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    from drone_density_ros.nodes.common import LATCHED, RELIABLE, RELIABLE_DEEP, ns_to_stamp
+    from drone_density_ros.nodes.common import LATCHED, RELIABLE, ns_to_stamp
     sc = load_scenario(CONFIG / 'paper_cube5_n2.yaml')
-    env = isolated_env()
-    mon = Proc([exe('monitor'), '--ros-args', '-p', f'scenario:={CONFIG / "paper_cube5_n2.yaml"}', '-p',
-                f'lockstep:={str(clock == "lockstep").lower()}', '-p', 'use_sim_time:=true', '-p', 'drones_lost_s:=1.0',
-                '-p', 'finite_packing:=false'], env)
-    probe = Probe('coordinator')
+    mon, probe, stats, outcomes = _monitor_and_coordinator(CONFIG / 'paper_cube5_n2.yaml',
+                                                           f'lockstep:={str(clock == "lockstep").lower()}',
+                                                           'use_sim_time:=true', 'drones_lost_s:=1.0',
+                                                           'finite_packing:=false')
     try:
-        probe.collect(String, '/monitor/outcome', LATCHED)
-        stats = probe.node.create_publisher(String, '/coordinator/stats', RELIABLE_DEEP)
         clock_pub = probe.node.create_publisher(Clock, '/clock', 10)
         missing = probe.node.create_publisher(String, '/sim_clock/missing', LATCHED)
         odom = [probe.node.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(sc.n)]
         assert probe.wait(lambda: all(p.get_subscription_count() > 0 for p in [stats, clock_pub, missing, *odom]),
                           timeout=60), mon.output
-        outcomes = probe.msgs['/monitor/outcome']
 
         def tick(t_ns, with_odometry):
             clock_pub.publish(Clock(clock=ns_to_stamp(t_ns)))
