@@ -406,9 +406,10 @@ class Monitor(GraphNode):
         now = self.now_ns()
         if self.drones_lost_ns > 0 and self.t0_ns is not None and self.seen.any():
             silent_ns = now - int(self.latest_t[self.seen].max())
-            if silent_ns > self.drones_lost_ns:
+            if silent_ns > self.drones_lost_ns and self.outcome == 'running':
                 self._fault('drones_lost', f'drones lost: no odometry from any drone for {ns_to_s(silent_ns):.1f} s of '
                             'ROS time')
+                return                                     # _fault published the outcome's evaluation
         if self.seen.all():
             self.evaluate(now)
 

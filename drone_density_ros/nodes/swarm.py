@@ -5,7 +5,7 @@ and (with recording on) the ``recorder``: by default each node in its own proces
 DDS between them), with ``--composed`` all in this process on one executor (for large N;
 DDS discovery degrades past about 100 participants on one host) except the recorder, which
 keeps a process of its own so that it does not compete with the controller for the executor. It stops on its own when
-the monitor decides the outcome (reached, deadlock, infeasible, time limit), shuts every
+the monitor decides the outcome (reached, deadlock, infeasible, time limit, or a fault), shuts every
 node down cleanly and prints a summary; ``--out DIR`` puts the bag (when recording),
 ``summary.json`` (the keys of ``simulate --json`` plus ``ticks_on_time_fraction``),
 ``trajectory.npz`` and the node logs there. A malformed scenario or option stops the bring-up
