@@ -657,3 +657,67 @@ def test_a_run_whose_drones_all_fall_silent_ends_as_drones_lost(clock):
     finally:
         probe.close()
         mon.stop()
+
+
+REPEATED_CLOCK = textwrap.dedent('''
+    import json, time, rclpy
+    from geometry_msgs.msg import AccelStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from drone_density_ros.core.scenario import load_scenario
+    from drone_density_ros.nodes.common import RELIABLE, ns_to_stamp
+    from drone_density_ros.nodes.coordinator import Coordinator
+    rclpy.init()
+    path = 'config/paper_cube5_n2.yaml'
+    sc = load_scenario(path)
+    coord = Coordinator(parameter_overrides=[Parameter('scenario', value=path), Parameter('use_sim_time', value=True),
+                                             Parameter('lockstep', value=True)])
+    probe = rclpy.create_node('probe')
+    clock = probe.create_publisher(Clock, '/clock', 10)
+    odom = [probe.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(sc.n)]
+    got = []
+    for i in range(sc.n):
+        probe.create_subscription(AccelStamped, f'/drone_{i}/cmd_accel', lambda m, i=i: got.append(i), RELIABLE)
+    ex = SingleThreadedExecutor()
+    ex.add_node(coord)
+    ex.add_node(probe)
+    while coord.count_subscribers('/drone_0/cmd_accel') < 1 or probe.count_subscribers('/drone_0/odom') < 1 \\
+            or probe.count_subscribers('/clock') < 1:
+        ex.spin_once(timeout_sec=0.05)
+    t = 1_000_000_000
+    for i, pub in enumerate(odom):                  # both drones at rest at their starts, stamped t
+        m = Odometry()
+        m.header.stamp, m.header.frame_id, m.child_frame_id = ns_to_stamp(t), 'world', f'drone_{i}/base_link'
+        m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(v) for v in sc.starts[i])
+        m.pose.pose.orientation.w = 1.0
+        pub.publish(m)
+    end = time.monotonic() + 20
+    while coord.states[0] is None or coord.states[1] is None:
+        ex.spin_once(timeout_sec=0.01)
+    clock.publish(Clock(clock=ns_to_stamp(t)))
+    while coord.last_tick_ns != t and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.01)
+    clock.publish(Clock(clock=ns_to_stamp(t)))      # at once: the clock's heartbeat that came due during the tick
+    for _ in range(20):
+        ex.spin_once(timeout_sec=0.005)
+    soon = len(got)
+    time.sleep(0.15)
+    clock.publish(Clock(clock=ns_to_stamp(t)))      # later: the clock still waits, maybe for a lost command
+    for _ in range(40):
+        ex.spin_once(timeout_sec=0.005)
+    print(json.dumps({'ticked': coord.last_tick_ns == t, 'soon': soon, 'later': len(got)}), flush=True)
+''')
+
+
+def test_a_lockstep_clock_repeat_right_after_the_tick_resends_nothing_a_later_one_resends_the_tick():
+    """Lock-step: the coordinator re-sends its last tick's commands when the clock repeats that time (lost-message
+    insurance); a repeat that comes right after the commands went out (sim_clock's heartbeat, due during a long tick)
+    made it re-send all of them (composed N = 100, 2026-12-24: 2.3 times a tick). A real coordinator in process, a
+    probe playing clock and drones: the repeat at once sends nothing, the one 0.15 s later sends every command."""
+    run = subprocess.run([sys.executable, '-c', REPEATED_CLOCK], env=isolated_env(), capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr[-3000:]
+    got = json.loads(run.stdout.strip().splitlines()[-1])
+    assert got == {'ticked': True, 'soon': 2, 'later': 4}, got

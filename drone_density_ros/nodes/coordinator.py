@@ -31,6 +31,7 @@ same instants exactly).
 from __future__ import annotations
 
 import json
+import math
 import threading
 import time
 
@@ -83,6 +84,12 @@ PARAMS = SWARM_PARAMS + [
           '(its effective time less latency_max_s / 2) is withheld [s]', 0.0, 1.0),
 ]
 SUMMARY = __doc__.split('\n\n')[0].replace('``', '')
+
+REPUBLISH_AFTER_S = 0.05
+"""Lock-step: a /clock repeating the last tick's time re-sends that tick's commands (lost-message insurance) only
+once they went out this long ago [s of wall time]: a repeat sooner (the clock's heartbeat that came due during a
+long tick) cannot mean that they were lost. Measured 2026-12-24, composed lock-step N = 100: 2.3 repeats a tick,
+each of all 100 commands, ~6 % of the run."""
 
 TIMER_PHASE_NS = 2_000_000
 """Setpoint drones: the control timer runs this long after each grid point [ns] (:meth:`Coordinator._align_timer`)."""
@@ -145,6 +152,7 @@ class Coordinator(GraphNode):
         self.last_tick_ns: int | None = None       # ROS time of the last tick [ns] (lock-step: of its /clock)
         self.last_tick_k: int | None = None        # real time: index of the last tick begun (its send may wait)
         self.last_cmds: list | None = None
+        self.last_sent_wall = -math.inf                # time.monotonic() [s] when the last tick's commands went out
         self.clock_ns: int | None = None               # lock-step: no tick before the first /clock
         self.t_start_ns: int | None = None
         self.stale_reported: set[int] = set()
@@ -288,6 +296,8 @@ class Coordinator(GraphNode):
         """Lock-step: a clock tick (or heartbeat) arrived."""
         self.clock_ns = stamp_to_ns(msg.clock)
         if self.clock_ns == self.last_tick_ns and self.last_cmds:
+            if time.monotonic() - self.last_sent_wall < REPUBLISH_AFTER_S:
+                return                                     # just sent: the repeat is the clock's heartbeat, no loss
             for pub, m in zip(self.cmd_pubs, self.last_cmds):        # heartbeat: repeat (drones ignore duplicates)
                 if m is not None:
                     pub.publish(m)
@@ -515,6 +525,7 @@ class Coordinator(GraphNode):
             self.cmd_pubs[i].publish(m)
             cmds.append(m)
         self.last_cmds = cmds
+        self.last_sent_wall = time.monotonic()
         self.last_tick_ns = t_ns
         self.tick_pub.publish(Header(stamp=ns_to_stamp(t_ns), frame_id=WORLD_FRAME))
         self.tick += 1
