@@ -105,8 +105,10 @@ def encode_plan(stamp_ns: int, frame_id: str, joint_names, accelerations, step_n
     step = operator.index(step_ns)
     pad(4)
     out.extend(struct.pack('<I', len(acc)))
+    tried = not fast                                 # the fast path is tried once, at the first 8-aligned point
     for k in range(len(acc)):
-        if fast and (len(out) - 4) % 8 == 0:         # the rest are records of one layout (:func:`_record`)
+        if not tried and (len(out) - 4) % 8 == 0:    # the rest are records of one layout (:func:`_record`)
+            tried = True
             rest = _regular_bytes(acc[k:], pos[k:] if with_states else None, vel[k:] if with_states else None, k, step)
             if rest is not None:
                 out.extend(rest)
@@ -226,8 +228,10 @@ def decode_plan(buf, fast: bool = True) -> PlanWire:
     joints = tuple(r.string(('joint_names[{}]', k)) for k in range(r.count('joint_names', 5)))
     n = r.count('points', _MIN_POINT_BYTES)
     points = []
+    tried = not fast                    # the fast path is tried once (a retry after every point would be quadratic)
     while len(points) < n:
-        if fast and points and r.pos % 8 == 0:
+        if not tried and points and r.pos % 8 == 0:
+            tried = True
             rest = _regular_points(r, points[-1], n - len(points))
             if rest is not None:
                 points.extend(rest)
