@@ -12,11 +12,12 @@ import pytest
 from drone_density_ros.core.config_checks import ConfigError
 from drone_density_ros.core.controller import make_controller
 from drone_density_ros.core.coordination.lacam import plan_moves
-from drone_density_ros.core.coordination.schedule import LockstepSchedule, plan_duration_s
+from drone_density_ros.core.coordination.schedule import LockstepSchedule, flight_time_s, plan_duration_s
 from drone_density_ros.core.coordination.smoothing import shortcut, smooth, straighten
 from drone_density_ros.core.coordination.layer import CoordinatedController
 from drone_density_ros.core.coordination.roadmap import Roadmap
 from drone_density_ros.core.domain import cube
+from drone_density_ros.core.dynamics import DoubleIntegrator
 from drone_density_ros.core.engine import simulate
 from drone_density_ros.core.metrics import ProgressTracker
 from drone_density_ros.core.mpc import JointMPC
@@ -599,3 +600,57 @@ def test_two_drones_filling_a_sphere_have_a_plan_along_its_shell():
         assert _sampled_min(a[0], b[0], a[1], b[1], samples=2001) >= min(need, np.linalg.norm(a[0] - a[1])) - 1e-6
         mid = 0.5 * (a + b)
         assert np.all(np.linalg.norm(np.vstack([a, mid]), axis=1) <= 3.1 - 1.5 + 1e-9)
+
+
+def test_a_plans_flight_time_obeys_the_acceleration_limit_and_the_plan_clock():
+    """:func:`flight_time_s` against bounds of kinematics alone: one drone from rest along a 10 m straight plan of 5
+    steps. The clock advances only while the drone is within the tolerance of its path piece ahead, so the plan is
+    complete no sooner than the drone has come within tolerance + one clock advance of the end, which from rest at
+    u_max takes at least sqrt(2 d / u_max); nor sooner than the clock's own pace, L / speed. With a large u_max the
+    estimate is that pace within a few periods; with a small one, far more than the speed-only duration."""
+    plan = np.linspace([0.0, 0.0, 0.0], [10.0, 0.0, 0.0], 6)[:, None, :]        # (6, 1, 3)
+    rest = np.zeros((1, 6))
+    tol, speed, dt = 0.8, 2.0, 0.1
+    assert plan_duration_s(plan, speed) == pytest.approx(5.0)
+    for u_max in (0.2, 0.5, 1.0, 3.0, 100.0):
+        t = flight_time_s(plan, rest, DoubleIntegrator(2.5, u_max, dt), tol, speed, 1000.0)
+        assert t >= 5.0 - dt - 1e-9
+        assert t >= np.sqrt(2.0 * (10.0 - tol - speed * dt) / u_max) - 1e-9, (u_max, t)
+        if u_max == 100.0:
+            assert t <= 5.0 + 5 * dt
+        if u_max <= 0.5:
+            assert t > 1.5 * 5.0
+    # beyond the limit: inf, and the work stops there
+    assert flight_time_s(plan, rest, DoubleIntegrator(2.5, 0.2, dt), tol, speed, 3.0) == float('inf')
+    # the smaller u_max, the longer (a drone already moving along the plan at the clock's speed is sooner)
+    times = [flight_time_s(plan, rest, DoubleIntegrator(2.5, u, dt), tol, speed, 1000.0) for u in (0.3, 1.0, 3.0)]
+    assert times[0] > times[1] > times[2]
+    moving = np.array([[0.0, 0, 0, speed, 0, 0]])
+    assert flight_time_s(plan, moving, DoubleIntegrator(2.5, 0.3, dt), tol, speed, 1000.0) < times[0]
+
+
+def test_a_plan_that_cannot_be_flown_in_the_time_left_is_not_taken():
+    """Head-on pair, the layer engaging at the start, u_max = 0.5 m/s^2: the plan found is flown when its estimated
+    flight fits in the time left, and refused (the MPC alone, its very inputs, with the reason) when it does not."""
+    base = dict(HEAD_ON, u_max=0.5, coordination={'method': 'mapf', 'engage': 'start'})
+    probe = make_controller(scenario_from_dict(base))
+    sc = scenario_from_dict(base)
+    assert np.isnan(probe.planner(sc.starts, sc.goals, 0).flight_s)               # no limit given: no estimate
+    flight = probe.planner(sc.starts, sc.goals, 0, None, 1000.0).flight_s
+    assert 5.0 < flight < 1000.0
+    for limit_s, taken in ((flight * 1.2, True), (flight * 0.8, False)):
+        sc = scenario_from_dict(dict(base, run={'time_limit_s': limit_s}))
+        ctl = make_controller(sc)
+        res = ctl.solve(sc.initial_state, sc.goals)
+        assert ctl.counters['coordination_plans'] == int(taken)
+        assert ctl.counters['coordination_plan_too_slow'] == int(not taken)
+        if not taken:
+            assert res.coordination['mode'] == 'mpc' and 'would take' in ctl.last_reason, ctl.last_reason
+            alone = make_controller(sc.replace(coordination={'method': 'none'})).solve(sc.initial_state, sc.goals)
+            assert np.array_equal(res.u0, alone.u0)
+    # 0: every plan is flown
+    sc = scenario_from_dict(dict(base, run={'time_limit_s': flight * 0.5},
+                                 coordination=dict(base['coordination'], flight_time_fraction=0.0)))
+    ctl = make_controller(sc)
+    ctl.solve(sc.initial_state, sc.goals)
+    assert ctl.counters['coordination_plans'] == 1

@@ -54,11 +54,12 @@ import numpy as np
 
 from .. import bounds as B
 from ..controller import ControllerWrapper, MPCResult
+from ..dynamics import DoubleIntegrator
 from ..metrics import ProgressTracker
 from ..segments import origin_distance
 from .lacam import plan_moves
 from .roadmap import Roadmap
-from .schedule import LockstepSchedule
+from .schedule import LockstepSchedule, flight_time_s
 from .settings import CoordinationSettings
 from .smoothing import smooth
 
@@ -84,12 +85,16 @@ def buffered_need(need: np.ndarray, buffer_m: float, goal_gap: np.ndarray) -> np
 @dataclasses.dataclass
 class PlanOutcome:
     """One planning attempt: the plan's configurations (T+1, N, 3) [m] (None when no plan), what each lattice gave,
-    and its wall time [s].
+    its wall time [s] and its estimated flight time [s].
     """
 
     positions: np.ndarray | None
     attempts: list
     wall_s: float
+    flight_s: float = float('nan')
+
+    """The plan's estimated flight time [s] (:func:`.schedule.flight_time_s`; inf: beyond the limit the search was
+    given, nan: not estimated)."""
 
     @property
     def reason(self) -> str:
@@ -114,16 +119,23 @@ class JointPlanner:
     need : array (N, N)
         r_i + r_j + the MPC's separation margin [m], before the buffer.
     settings : CoordinationSettings
-        Lattices, buffers, budget, shortcut.
+        Lattices, buffers, budget, shortcut, the schedule's tolerance and speed fraction.
+    plant : DoubleIntegrator
+        The drones' limits and period, for the plan's flight time (:func:`.schedule.flight_time_s`).
     """
 
     domain: object
     clearance_m: float
     need: np.ndarray
     settings: CoordinationSettings
+    plant: DoubleIntegrator
 
-    def __call__(self, positions: np.ndarray, goals: np.ndarray, seed: int) -> PlanOutcome:
-        """A joint discrete plan from ``positions`` (N, 3) to ``goals`` (N, 3) [m], coarse lattice first."""
+    def __call__(self, positions: np.ndarray, goals: np.ndarray, seed: int, velocities: np.ndarray | None = None,
+                 flight_limit_s: float = 0.0) -> PlanOutcome:
+        """A joint discrete plan from ``positions`` (N, 3) to ``goals`` (N, 3) [m], coarse lattice first, and its
+        flight time from there at ``velocities`` (N, 3) [m/s] (None: at rest) when ``flight_limit_s`` [s] > 0
+        (inf beyond it).
+        """
         t0 = time.perf_counter()
         n = len(positions)
         attempts = []
@@ -149,21 +161,33 @@ class JointPlanner:
                         pos = rm.points[np.array(res.configurations)]           # (T+1, N, 3)
                         if self.settings.shortcut:
                             pos = smooth(pos, need)
-                        return PlanOutcome(pos, attempts, time.perf_counter() - t0)
+                        return PlanOutcome(pos, attempts, time.perf_counter() - t0,
+                                           self._flight_s(pos, positions, velocities, flight_limit_s))
         return PlanOutcome(None, attempts, time.perf_counter() - t0)
+
+    def _flight_s(self, plan: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None, limit_s: float) -> float:
+        """The plan's flight time [s] from ``positions`` at ``velocities`` (:func:`.schedule.flight_time_s`), nan when
+        ``limit_s`` is 0.
+        """
+        if not limit_s > 0:
+            return float('nan')
+        v = np.zeros_like(positions) if velocities is None else np.asarray(velocities, float)
+        s = self.settings
+        return flight_time_s(plan, np.hstack([positions, v]), self.plant, s.track_tolerance_m,
+                             s.track_speed_fraction * self.plant.v_max, limit_s)
 
 
 def _serve_searches(conn) -> None:
-    """The planning process's loop: (job id, planner, positions, goals, seed) in, (job id, outcome or the exception)
-    out, until the pipe closes.
+    """The planning process's loop: (job id, planner, its arguments) in, (job id, outcome or the exception) out,
+    until the pipe closes.
     """
     while True:
         try:
-            job, planner, positions, goals, seed = conn.recv()
+            job, planner, args = conn.recv()
         except (EOFError, OSError):
             return
         try:
-            out = planner(positions, goals, seed)
+            out = planner(*args)
         except Exception as exc:                       # noqa: BLE001 -- reported to the layer as a failed search
             out = exc
         conn.send((job, out))
@@ -202,8 +226,8 @@ class _PlanningProcess:
         self._conn = None
         self._job = 0
 
-    def submit(self, planner: JointPlanner, positions: np.ndarray, goals: np.ndarray, seed: int) -> _Search:
-        """Start ``planner(positions, goals, seed)`` in the planning process (started now if it is not running)."""
+    def submit(self, planner: JointPlanner, *args) -> _Search:
+        """Start ``planner(*args)`` in the planning process (started now if it is not running)."""
         if self._proc is None or not self._proc.is_alive():
             import multiprocessing
 
@@ -213,7 +237,7 @@ class _PlanningProcess:
             self._proc.start()
             child.close()
         self._job += 1
-        self._conn.send((self._job, planner, positions, goals, seed))
+        self._conn.send((self._job, planner, args))
         return _Search(self, self._job)
 
     def collect(self, job: int):
@@ -267,7 +291,8 @@ class CoordinatedController(ControllerWrapper):
         self.dt = float(p.dt)
         self.need = self.radii[:, None] + self.radii[None, :] + float(p.separation_margin_m)   # before the buffer
         self.clearance_m = float(self.radii.max()) + float(p.airspace_margin_m) if self.radii.size else 0.0
-        self.planner = JointPlanner(self.domain, self.clearance_m, self.need, settings)
+        self.planner = JointPlanner(self.domain, self.clearance_m, self.need, settings,
+                                    DoubleIntegrator(float(p.v_max), float(p.u_max), self.dt))
         self._process = _PlanningProcess()
         self._searching = False
         self._stall_run = dataclasses.replace(run, deadlock_window_s=settings.stall_window_s,
@@ -326,9 +351,9 @@ class CoordinatedController(ControllerWrapper):
                 stalled = False
             if self._pending is None and self.calls >= self.next_plan_call and (first or stalled):
                 if deadline_s is None:                  # lock-step: plan now (deterministic)
-                    plan_s = self._take(self.plan(pos, g))
+                    plan_s = self._take(self.plan(pos, g, x[:, 3:]))
                 else:                                   # real time: plan beside the ticks, the MPC steering meanwhile
-                    self._plan_in_background(pos, g)
+                    self._plan_in_background(pos, g, x[:, 3:])
             if self._pending is not None and self._pending[0].done():
                 search, goals_then = self._pending
                 self._pending = None
@@ -384,8 +409,9 @@ class CoordinatedController(ControllerWrapper):
 
     def _take(self, outcome: PlanOutcome) -> float:
         """Fly ``outcome``'s plan (or go on without one); returns its planning wall time [s]."""
-        if outcome.positions is None:
-            self.counters['coordination_no_plan'] += 1
+        too_slow = outcome.positions is not None and outcome.flight_s > self._flight_limit_s
+        if outcome.positions is None or too_slow:
+            self.counters['coordination_plan_too_slow' if too_slow else 'coordination_no_plan'] += 1
             self._back_off()
             self.schedule = None
         else:
@@ -395,7 +421,9 @@ class CoordinatedController(ControllerWrapper):
             s = self.settings
             self.schedule = LockstepSchedule(outcome.positions, s.track_tolerance_m,
                                              s.track_speed_fraction * self.inner.problem.v_max, self.dt)
-        self.last_reason = outcome.reason
+        self.last_reason = (f'the plan found ({len(outcome.positions) - 1} steps) would take {outcome.flight_s:.1f} s '
+                            f'to fly, more than {self._flight_limit_s:.1f} s of the {self.time_left_s:.1f} s left'
+                            if too_slow else outcome.reason)
         self.exec_tracker = None
         self.tracker.reset(self.goals)
         return outcome.wall_s
@@ -405,19 +433,30 @@ class CoordinatedController(ControllerWrapper):
         """Whether :meth:`plan` is running (lock-step: the search inside the tick, bounded by its budget)."""
         return self._searching
 
-    def plan(self, positions: np.ndarray, goals: np.ndarray) -> PlanOutcome:
-        """The next plan's search from ``positions`` to ``goals`` (N, 3) [m], here and now (:class:`JointPlanner`);
-        :attr:`searching` while it runs.
+    @property
+    def _flight_limit_s(self) -> float:
+        """The longest flight [s] a plan may take to be flown: ``flight_time_fraction`` of the time left (inf: any)."""
+        fraction = self.settings.flight_time_fraction
+        return fraction * max(self.time_left_s, 0.0) if fraction > 0 else float('inf')
+
+    def _search_args(self, positions: np.ndarray, goals: np.ndarray, velocities: np.ndarray | None) -> tuple:
+        """The planner's arguments for the next search: its seed, and the flight limit (0: no estimate)."""
+        limit = self._flight_limit_s
+        return (positions, goals, self.seed + self.plans, velocities, limit + self.dt if np.isfinite(limit) else 0.0)
+
+    def plan(self, positions: np.ndarray, goals: np.ndarray, velocities: np.ndarray | None = None) -> PlanOutcome:
+        """The next plan's search from ``positions`` to ``goals`` (N, 3) [m], here and now (:class:`JointPlanner`),
+        with its flight time from ``velocities`` (N, 3) [m/s] (None: at rest); :attr:`searching` while it runs.
         """
         self._searching = True
         try:
-            return self.planner(positions, goals, self.seed + self.plans)
+            return self.planner(*self._search_args(positions, goals, velocities))
         finally:
             self._searching = False
 
-    def _plan_in_background(self, positions: np.ndarray, goals: np.ndarray) -> None:
+    def _plan_in_background(self, positions: np.ndarray, goals: np.ndarray, velocities: np.ndarray) -> None:
         """Real time: the search in the planning process (:class:`_PlanningProcess`), so a tick never waits for it."""
-        search = self._process.submit(self.planner, positions.copy(), goals.copy(), self.seed + self.plans)
+        search = self._process.submit(self.planner, *self._search_args(positions.copy(), goals.copy(), velocities.copy()))
         self._pending = (search, goals.copy())
         self.schedule = None
 

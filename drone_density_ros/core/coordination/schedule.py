@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics import clamp_norm
+from ..dynamics import DoubleIntegrator, clamp_norm
 from ..segments import segment_distances
 
-__all__ = ['LockstepSchedule', 'TRACK_KP', 'TRACK_KV', 'longest_moves_m', 'plan_duration_s']
+__all__ = ['LockstepSchedule', 'TRACK_KP', 'TRACK_KV', 'flight_time_s', 'longest_moves_m', 'plan_duration_s']
 
 TRACK_KP = 4.0
 """Position gain of the tracking law [1/s^2] (:meth:`LockstepSchedule.tracking_inputs`)."""
@@ -117,3 +117,28 @@ class LockstepSchedule:
         x = np.asarray(states, float)
         u = TRACK_KP * (self.at(self.clock) - x[:, :3]) + TRACK_KV * (self.velocity - x[:, 3:6])
         return clamp_norm(u, u_max)[0]
+
+
+def flight_time_s(positions: np.ndarray, states: np.ndarray, plant: DoubleIntegrator, tolerance_m: float,
+                  speed_mps: float, limit_s: float) -> float:
+    """The time [s] the plan (T+1, N, 3) [m] takes to fly from ``states`` (N, 6) [m, m/s] when every drone follows
+    :class:`LockstepSchedule`'s tracking law alone, inf when longer than ``limit_s`` [s].
+
+    The model: each drone a double integrator of ``plant`` (its u_max and v_max, its dt per call) driven by
+    :meth:`LockstepSchedule.tracking_inputs` toward the plan clock's reference, the clock standing still while a
+    drone is off its path (``tolerance_m``, ``speed_mps`` as the schedule's); no other drone, no MPC. It counts
+    what :func:`plan_duration_s` leaves out: a drone that must accelerate and turn at every vertex, with a small
+    u_max, lags the reference and holds the clock. Measured against the MPC's own flights of the same plans (the
+    capacity experiment's [0,9]^3 r = 1.5 m, U = 1 m/s^2, V = 2.5 m/s swaps of 11-13 drones, 4 plans that
+    completed): the estimate 2.5-8 % longer than the flight (61.5 vs 56.7 s, 80.9 vs 78.9 s, 85.2 vs 81.8 s,
+    65.5 vs 62.3 s: the time from the plan to the arrival at the goals), where plan_duration_s said 29.6-44.7 s.
+    Cost: one call of the schedule per period, at most ``limit_s`` / dt of them (0.1-0.3 s for 12 drones, 90 s).
+    """
+    schedule = LockstepSchedule(positions, tolerance_m, speed_mps, plant.dt)
+    x = np.array(states, float)
+    for k in range(int(np.ceil(float(limit_s) / plant.dt)) + 1):
+        schedule.targets(x[:, :3])
+        if schedule.complete:
+            return k * plant.dt
+        x = plant.step(x, schedule.tracking_inputs(x, plant.u_max))[0]
+    return float('inf')

@@ -80,6 +80,14 @@ class CoordinationSettings:
         fly straight and together instead of along the lattice one after another (the jammed [0,5]^3 N = 6 / 7 /
         8 plans with configurations dropped only: 34 / 61 / 48 steps -> 16 / 33 / 37; the N = 8 plan of the sweep
         case at H = 2: 90 moves, 64.7 s at 0.8 v_max -> dropped only 61, 45.4 s -> smoothed 48, 31.8 s).
+    flight_time_fraction : float
+        A plan found is flown only when its estimated flight time (:func:`.schedule.flight_time_s`: the drones on
+        the tracking law alone, at u_max and v_max) is at most this fraction of the run's time left; otherwise the
+        MPC goes on alone (counted ``coordination_plan_too_slow``, backed off like a failed plan), since a plan
+        that cannot finish in time can only turn a late arrival of the MPC into a time limit. 0: every plan is
+        flown. Measured in the capacity experiment ([0,9]^3, r = 1.5 m, U = 1 m/s^2, V = 2.5 m/s, before this
+        test): the layer flew 55-81-step plans estimated at 115-156 s with 83-86 s left and ended at the time
+        limit in 3 swaps (12 and 13 drones) where the MPC alone arrived in 58-85 s.
     """
 
     method: str = 'none'
@@ -93,6 +101,7 @@ class CoordinationSettings:
     track_tolerance_m: float = 0.8
     track_speed_fraction: float = 0.8
     shortcut: bool = True
+    flight_time_fraction: float = 1.0
 
     @property
     def enabled(self) -> bool:
@@ -123,5 +132,6 @@ COORDINATION_CHECKS = {
     'track_tolerance_m': lambda v, f: expect_number(v, f, positive=True, maximum=100.0),
     'track_speed_fraction': lambda v, f: expect_number(v, f, positive=True, maximum=1.0),
     'shortcut': expect_bool,
+    'flight_time_fraction': lambda v, f: expect_number(v, f, nonnegative=True, maximum=1000.0),
 }
 """Field checks of the ``coordination:`` section (one line naming the field on bad input)."""
