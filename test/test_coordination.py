@@ -648,6 +648,12 @@ def test_a_plan_that_cannot_be_flown_in_the_time_left_is_not_taken():
             assert res.coordination['mode'] == 'mpc' and 'would take' in ctl.last_reason, ctl.last_reason
             alone = make_controller(sc.replace(coordination={'method': 'none'})).solve(sc.initial_state, sc.goals)
             assert np.array_equal(res.u0, alone.u0)
+    # every plan refused over a whole run (a fraction no plan fits in): the run is the MPC alone's, state for state
+    sc = scenario_from_dict(dict(HEAD_ON, coordination={'method': 'mapf', 'flight_time_fraction': 1e-3}))
+    ctl = make_controller(sc)
+    run, alone = simulate(sc, controller=ctl), simulate(sc.replace(coordination={'method': 'none'}))
+    assert ctl.counters['coordination_plan_too_slow'] >= 2 and ctl.counters['coordination_plans'] == 0
+    assert np.array_equal(run.states, alone.states) and run.outcome == alone.outcome == 'deadlock'
     # 0: every plan is flown
     sc = scenario_from_dict(dict(base, run={'time_limit_s': flight * 0.5},
                                  coordination=dict(base['coordination'], flight_time_fraction=0.0)))
