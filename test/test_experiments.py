@@ -311,6 +311,43 @@ def test_capacity_quick_climbs_both_controllers_from_two_drones(capacity):
     assert all(r['coordination_plans'] in (None, '') for r in rows if r['controller'] == 'mpc')
 
 
+def test_an_mpc_run_taken_from_its_layer_twin_is_the_mpc_alones_run(capacity):
+    """Every MPC run of the quick capacity ladders that was not flown (its layer twin took no plan, ``same_run_as``)
+    flown here by the engine alone from its own cached scenario: the same outcome, steps, simulated time and least
+    separation. And the twins are real: each names a layer run of the same configuration, N and seed, with no plan."""
+    from drone_density_ros.core.engine import simulate
+    from drone_density_ros.core.scenario import scenario_from_dict
+
+    out = capacity[0]
+    rows = load_runs(out / 'runs.csv')
+    by_key = {r['key']: r for r in rows}
+    derived = [r for r in rows if r.get('same_run_as')]
+    assert derived and capacity[3]['runs_not_flown_twin'] == len(derived)
+    assert all(r['controller'] == 'mpc' for r in derived)
+    for r in derived:
+        twin = by_key[r['same_run_as']]
+        assert twin['controller'] == 'coordinated' and int(twin['coordination_plans']) == 0
+        assert (twin['config'], twin['n_drones'], twin['seed']) == (r['config'], r['n_drones'], r['seed'])
+        record = json.loads((out / 'cache' / f'{r["key"]}.json').read_text())
+        assert 'coordination' not in record['scenario']
+        s = simulate(scenario_from_dict(record['scenario'])).summary()
+        assert (s['outcome'], s['steps']) == (r['outcome'], int(r['steps'])), r['key']
+        assert s['sim_time_s'] == pytest.approx(float(r['sim_time_s']), abs=1e-9)
+        assert s['min_separation_m'] == pytest.approx(float(r['min_separation_m']), rel=1e-12)
+        assert r['wall_time_s'] in (None, '') and r['coordination_plans'] in (None, '')
+
+
+def test_only_a_layer_run_without_a_plan_stands_for_the_mpc_alone():
+    from drone_density_ros.experiments.controllers import mpc_twin_result
+
+    base = {'outcome': 'reached', 'steps': 10, 'wall_time_s': 3.0, 'step_ms_median': 4.0, 'coordination_plans': 0,
+            'coordination_failed_plans': 2, 'coordination_reason': 'no plan'}
+    got = mpc_twin_result(base, 'k')
+    assert got == {'outcome': 'reached', 'steps': 10, 'wall_time_s': None, 'step_ms_median': None, 'same_run_as': 'k'}
+    assert mpc_twin_result({**base, 'coordination_plans': 1}, 'k') is None
+    assert mpc_twin_result({**base, 'outcome': 'error'}, 'k') is None
+
+
 def test_capacity_findings_come_from_runs_csv(capacity):
     """Capacity recomputed here from runs.csv alone (every placeable seed reached, the largest such N)."""
     out = capacity[0]

@@ -18,7 +18,7 @@ from ..core.segments import separation_margin_m
 from ..core.speed_margin import fixed_equivalent_m
 
 __all__ = ['CONTROLLERS', 'DEFAULT_CONTROLLERS', 'LAYER_CONTROLLERS', 'MARGIN_CONTROLLERS', 'with_controller',
-           'parse_controllers', 'layer_text']
+           'parse_controllers', 'layer_text', 'TWIN_TIMING_FIELDS', 'mpc_twin_result']
 
 
 def _same(scenario: dict) -> dict:
@@ -92,3 +92,27 @@ def layer_text(plans, failed_plans, stalls, reason=None, width: int = 200) -> st
     """
     text = f'layer: {plans or 0} plans found, {failed_plans or 0} searches failed, {stalls or 0} flights stalled'
     return text + (f'; last reason: {str(reason)[:width]}' if reason else '')
+
+
+TWIN_TIMING_FIELDS = ('wall_time_s', 'step_ms_median', 'step_ms_mean', 'step_ms_p95', 'step_ms_max')
+"""Fields of a run result that time the computation rather than describe the run: not carried to a twin."""
+
+
+def mpc_twin_result(layer_result: dict, layer_key: str) -> dict | None:
+    """The MPC alone's result of the run whose ``coordinated`` twin (the same scenario under the layer, cache key
+    ``layer_key``) gave ``layer_result``, when that run took no plan; else None (the MPC's run must be flown).
+
+    Until it takes a plan the layer hands the MPC the true goals and no input reference, and the MPC's inputs are
+    its own (:class:`..core.coordination.layer.CoordinatedController`: a search that finds no plan or a plan
+    refused as too slow changes neither): a run in which no plan was taken is the MPC alone's run, state for state
+    (``test_coordination``: whole runs compared state by state; in the capacity experiment's first 472 pairs of
+    cached runs, 370 took no plan and every one had the MPC's outcome and simulated time). The result is the
+    twin's without its ``coordination_*`` account and its timings (:data:`TWIN_TIMING_FIELDS`: the layer's
+    searches are in them), with ``same_run_as`` = ``layer_key``. An ``error`` is no run: None.
+    """
+    if layer_result.get('outcome') == 'error' or (layer_result.get('coordination_plans') or 0) != 0:
+        return None
+    result = {k: v for k, v in layer_result.items() if not k.startswith('coordination_')}
+    result.update({k: None for k in TWIN_TIMING_FIELDS if k in result})
+    result['same_run_as'] = layer_key
+    return result

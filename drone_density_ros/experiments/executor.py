@@ -150,6 +150,8 @@ class Runner:
         Finished untracked runs (placement probes).
     skipped : int
         Tracked runs not started because they were not cached (``cached_only``).
+    derived : int
+        Tracked runs handed a result known without flying them (:meth:`complete`).
     """
 
     def __init__(self, executor: Executor, cache: RunCache, progress: Progress | None = None, cached_only: bool = False):
@@ -164,6 +166,7 @@ class Runner:
         self.cache_hits = 0
         self.compute_s = 0.0
         self.untracked = 0
+        self.derived = 0
 
     @property
     def pending(self) -> int:
@@ -176,7 +179,7 @@ class Runner:
             self.progress.add(1)
         hit = self.cache.get(spec)
         if hit is not None:
-            self._ready.append((spec, hit, True, track))
+            self._ready.append((spec, hit, 'cache', track))
             return
         if track and self.cached_only:
             self.skipped += 1
@@ -185,16 +188,27 @@ class Runner:
             return
         self._futures[self.executor.submit(execute, spec)] = (spec, track)
 
+    def complete(self, spec: RunSpec, result: dict) -> None:
+        """Hand back ``result`` as the run of ``spec`` without flying it (a result known to be that run's, e.g.
+        :func:`.controllers.mpc_twin_result`); it is cached like a computed run and counted in :attr:`derived`.
+        """
+        if self.progress is not None:
+            self.progress.add(1)
+        self.cache.put(spec, result)
+        self.derived += 1
+        self._ready.append((spec, result, 'derived', True))
+
     def next_done(self) -> tuple[RunSpec, dict]:
         """Block until one started run is finished; return it and its result."""
         if self._ready:
-            spec, result, cached, track = self._ready.popleft()
+            spec, result, source, track = self._ready.popleft()
+            cached = True
         elif self._futures:
             done, _ = wait(list(self._futures), return_when=FIRST_COMPLETED)
             fut = min(done, key=lambda f: self._futures[f][0].key)
             spec, track = self._futures.pop(fut)
             result = self._result(fut)
-            cached = False
+            cached, source = False, None
             if result.get('outcome') != ERROR:
                 self.cache.put(spec, result)
         else:
@@ -202,9 +216,9 @@ class Runner:
         if not track:
             self.untracked += 1
             return spec, result
-        if cached:
+        if source == 'cache':
             self.cache_hits += 1
-        else:
+        elif not cached:
             self.new_runs += 1
             self.compute_s += float(result.get('wall_time_s') or 0.0)
         if self.progress is not None:

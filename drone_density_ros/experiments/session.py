@@ -88,7 +88,8 @@ class Session:
         return {
             'experiment': self.options.name, 'quick': self.options.quick, 'executor': self.info.describe(),
             'workers': self.info.workers, 'code_version': code_version(), 'host': platform.node(),
-            'runs_finished': r.new_runs + r.cache_hits, 'new_runs': r.new_runs, 'cache_hits': r.cache_hits,
+            'runs_finished': r.new_runs + r.cache_hits + r.derived, 'new_runs': r.new_runs, 'cache_hits': r.cache_hits,
+            'runs_not_flown_twin': r.derived,
             'elapsed_s': elapsed, 'summed_run_wall_s': r.compute_s, 'mean_new_run_wall_s': mean,
             'limit': self.options.limit, 'cached_only': self.options.cached_only,
             'skipped_uncached': r.skipped, **self.notes,
@@ -118,7 +119,8 @@ def open_session(options: ExperimentOptions, upper: int | None = None) -> Iterat
             progress.close()
     stats = session.stats()
     write_atomic(out / 'session.json', json.dumps(stats, indent=2, default=str) + '\n')
-    print(f'{options.name}: {stats["runs_finished"]} runs ({stats["new_runs"]} new, {stats["cache_hits"]} cached) on '
+    twins = f', {stats["runs_not_flown_twin"]} the same as their layer twin' if stats['runs_not_flown_twin'] else ''
+    print(f'{options.name}: {stats["runs_finished"]} runs ({stats["new_runs"]} new, {stats["cache_hits"]} cached{twins}) on '
           f'{info.describe()} in {format_duration(stats["elapsed_s"])} (summed run wall time '
           f'{format_duration(stats["summed_run_wall_s"])})'
           + (f'; --cached-only: {stats["skipped_uncached"]} runs not cached were left out' if options.cached_only else ''),

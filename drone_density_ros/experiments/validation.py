@@ -45,6 +45,7 @@ from .controllers import DEFAULT_CONTROLLERS, with_controller
 from .report import OUTCOME_LABELS, fmt, load_runs, md_table, median, outcome_sentence, pct, write_csv, write_text
 from .session import ExperimentOptions, open_session
 from .spec import RunSpec, scenario_spec
+from .twins import LayerTwins
 from .worker import ERROR, NOT_PLACEABLE, OUTCOMES_ALL, RESULT_FIELDS
 
 __all__ = ['NAME', 'DESCRIPTION', 'Config', 'CONFIGS', 'QUICK_CONFIGS', 'Ladder', 'LadderPlan', 'RULES',
@@ -305,7 +306,9 @@ def _spec(lad: Ladder, n: int, seed: int, plan: LadderPlan) -> RunSpec:
 
 def run_ladders(options: ExperimentOptions, plan: LadderPlan, columns=None) -> list:
     """Climb every ladder of ``plan`` (each N once the previous one is decided, every ladder in parallel),
-    write ``runs.csv`` (``columns``, default :data:`COLUMNS`) to ``options.out``; returns the ladders.
+    write ``runs.csv`` (``columns``, default :data:`COLUMNS`) to ``options.out``; returns the ladders. Where the MPC
+    alone and the layer climb the same configuration, an MPC run whose layer twin took no plan is not flown again
+    (:mod:`.twins`).
     """
     ladders = plan.ladders()
     out = Path(options.out)
@@ -315,21 +318,23 @@ def run_ladders(options: ExperimentOptions, plan: LadderPlan, columns=None) -> l
     budget = options.limit
     with open_session(options, upper=min(upper, budget) if budget else upper) as session:
         runner = session.runner
+        twins = LayerTwins(ladders, runner)
 
         def start(lad: Ladder, n: int) -> None:
             for seed in plan.seeds:
                 spec = _spec(lad, n, seed, plan)
                 index.setdefault(spec.key, []).append((lad, n, seed))
-                runner.start(spec)
+                twins.start(lad, n, seed, spec)
 
         started = 0
         for lad in ladders:
             if budget is None or started < budget:
                 start(lad, lad.n_start)
                 started += len(plan.seeds)
-        while runner.pending:
+        while runner.pending or twins.release(everything=True):
             spec, res = runner.next_done()
             visited.append((spec, res))
+            twins.finished(spec, res)
             lad, n, seed = index[spec.key].pop(0)
             if lad.record(n, seed, res.get('outcome', ERROR)) and lad.stop_reason is None:
                 if budget is None or started < budget:
@@ -337,6 +342,7 @@ def run_ladders(options: ExperimentOptions, plan: LadderPlan, columns=None) -> l
                     started += len(plan.seeds)
                 else:
                     lad.stop_reason = '--limit reached'
+            twins.release()
         session.notes.update(ladders={f'{lad.config.label} {lad.controller}': lad.stop_reason for lad in ladders})
     if options.cached_only:             # a level with seeds not cached is no verdict: it is left out
         by = {(lad.config.label, lad.controller): lad for lad in ladders}

@@ -41,11 +41,13 @@ RESULT_FIELDS = (
     'uncertainty_z_p', 'uncertainty_z_v', 'uncertainty_c_max', 'uncertainty_deviation_max_m',
     'uncertainty_estimate_error_max_m', 'uncertainty_disturbance_max_mps2', 'uncertainty_tube_exceeded',
     'uncertainty_drone_arrival_s', 'wave_hops', 'wave_onset_s', 'wave_delay_s', 'wave_unperturbed_outcome',
+    'same_run_as',
 )
 """Columns of a run result, in ``runs.csv`` order (``coordination_*``: the layer's account of the run,
 :func:`..core.engine.coordination_record`, empty without a layer; ``uncertainty_*``: under an ``uncertainty:``
 section, :func:`..core.engine.uncertainty_record`, lists as JSON text; ``wave_*``: a ``wave`` run's per-drone hops,
-onset and delay (JSON) and its unperturbed twin's outcome)."""
+onset and delay (JSON) and its unperturbed twin's outcome; ``same_run_as``: the cache key of the layer's run
+this MPC run is, not flown again, :func:`.controllers.mpc_twin_result`)."""
 
 
 def _clean(value):
