@@ -348,6 +348,51 @@ def test_only_a_layer_run_without_a_plan_stands_for_the_mpc_alone():
     assert mpc_twin_result({**base, 'outcome': 'error'}, 'k') is None
 
 
+def test_an_mpc_run_waits_for_its_layer_twin_and_runs_when_the_twin_will_not(tmp_path):
+    """The order of :class:`LayerTwins` on real ladders, specs and cache, with a runner that records what it is told:
+    an MPC run waits for its twin, takes the result of a twin without a plan, is flown after a twin with one, is
+    flown at once when the layer's ladder stopped below its N, and a wait is released when that ladder stops."""
+    from drone_density_ros.experiments.cache import RunCache
+    from drone_density_ros.experiments.capacity import CUBE5
+    from drone_density_ros.experiments.twins import LayerTwins
+    from drone_density_ros.experiments.validation import LadderPlan, _spec
+
+    class Recorder:
+        cached_only = False
+
+        def __init__(self):
+            self.cache, self.calls = RunCache(tmp_path / 'cache'), []
+
+        def start(self, spec):
+            self.calls.append(('start', spec.params['controller'], spec.params['n_drones']))
+
+        def complete(self, spec, result):
+            self.calls.append(('complete', spec.params['controller'], spec.params['n_drones'], result['same_run_as']))
+
+    plan = LadderPlan((CUBE5,), ('mpc', 'coordinated'), (0,), 2, 20.0, rule='all', n_start=2, n_caps={CUBE5.label: 9})
+    mpc, layer = plan.ladders()
+    runner = Recorder()
+    twins = LayerTwins([mpc, layer], runner)
+    spec = {(lad.controller, n): _spec(lad, n, 0, plan) for lad in (mpc, layer) for n in range(2, 7)}
+    twins.start(mpc, 2, 0, spec['mpc', 2])
+    assert runner.calls == []                                            # waits for its twin
+    twins.start(layer, 2, 0, spec['coordinated', 2])
+    twins.finished(spec['coordinated', 2], {'outcome': 'reached', 'coordination_plans': 0})
+    assert runner.calls == [('start', 'coordinated', 2), ('complete', 'mpc', 2, spec['coordinated', 2].key)]
+    runner.calls.clear()
+    twins.start(layer, 3, 0, spec['coordinated', 3])                     # the twin first this time
+    twins.finished(spec['coordinated', 3], {'outcome': 'deadlock', 'coordination_plans': 2})
+    twins.start(mpc, 3, 0, spec['mpc', 3])
+    assert runner.calls == [('start', 'coordinated', 3), ('start', 'mpc', 3)]   # a plan was taken: flown
+    runner.calls.clear()
+    twins.start(mpc, 4, 0, spec['mpc', 4])                               # waits: the layer's ladder goes on
+    assert runner.calls == [] and not twins.release()
+    layer.stop_reason = '2 consecutive unresolved N'                     # ... and stops below N = 4
+    assert twins.release() and runner.calls == [('start', 'mpc', 4)]
+    twins.start(mpc, 5, 0, spec['mpc', 5])
+    assert runner.calls[-1] == ('start', 'mpc', 5) and not twins.waiting
+
+
 def test_capacity_findings_come_from_runs_csv(capacity):
     """Capacity recomputed here from runs.csv alone (every placeable seed reached, the largest such N)."""
     out = capacity[0]
