@@ -5,8 +5,9 @@ A run of the ``coordinated`` controller that takes no plan is the MPC alone's ru
 (``experiment capacity``), the MPC's run of (configuration, N, seed) waits for its twin's; when the twin took no plan
 the MPC's result is the twin's (without the layer's account and timings, ``same_run_as`` naming the twin), else the
 MPC's run is flown. A run already cached, or one whose twin will not run (its ladder stopped below that N), is
-started at once, and so is every run under ``--cached-only`` (a report of what is finished derives nothing). In the capacity experiment's ladders of r = 1 m drones most runs never jam, so about half the runs
-of the experiment are not flown twice (in the first 472 pairs of cached runs, 370).
+started at once, and so is every run under ``--cached-only`` (a report of what is finished derives nothing). In
+the capacity experiment's ladders most runs never jam, so most MPC runs are not flown twice (in the first 472
+pairs of cached runs, 370).
 """
 
 from __future__ import annotations
