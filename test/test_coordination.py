@@ -290,6 +290,8 @@ def test_without_a_layer_the_controller_is_the_mpc_itself():
     ({'planner': 'x'}, 'coordination.planner'),
     ({'shortcut': 'yes'}, 'coordination.shortcut'),
     ({'behind_factor': -1}, 'coordination.behind_factor'),
+    ({'flight_time_fraction': -0.5}, 'coordination.flight_time_fraction'),
+    ({'flight_time_fraction': 'half'}, 'coordination.flight_time_fraction'),
 ])
 def test_bad_coordination_settings_name_the_field(section, field):
     data = dict(HEAD_ON, coordination=section)
