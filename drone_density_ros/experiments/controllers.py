@@ -16,6 +16,7 @@ from __future__ import annotations
 from ..core.config_checks import ConfigError
 from ..core.segments import separation_margin_m
 from ..core.speed_margin import fixed_equivalent_m
+from .worker import ERROR
 
 __all__ = ['CONTROLLERS', 'DEFAULT_CONTROLLERS', 'LAYER_CONTROLLERS', 'MARGIN_CONTROLLERS', 'with_controller',
            'parse_controllers', 'layer_text', 'TWIN_TIMING_FIELDS', 'mpc_twin_result']
@@ -110,7 +111,7 @@ def mpc_twin_result(layer_result: dict, layer_key: str) -> dict | None:
     twin's without its ``coordination_*`` account and its timings (:data:`TWIN_TIMING_FIELDS`: the layer's
     searches are in them), with ``same_run_as`` = ``layer_key``. An ``error`` is no run: None.
     """
-    if layer_result.get('outcome') == 'error' or (layer_result.get('coordination_plans') or 0) != 0:
+    if layer_result.get('outcome') == ERROR or (layer_result.get('coordination_plans') or 0) != 0:
         return None
     result = {k: v for k, v in layer_result.items() if not k.startswith('coordination_')}
     result.update({k: None for k in TWIN_TIMING_FIELDS if k in result})

@@ -202,13 +202,12 @@ class Runner:
         """Block until one started run is finished; return it and its result."""
         if self._ready:
             spec, result, source, track = self._ready.popleft()
-            cached = True
         elif self._futures:
             done, _ = wait(list(self._futures), return_when=FIRST_COMPLETED)
             fut = min(done, key=lambda f: self._futures[f][0].key)
             spec, track = self._futures.pop(fut)
             result = self._result(fut)
-            cached, source = False, None
+            source = None                             # computed here
             if result.get('outcome') != ERROR:
                 self.cache.put(spec, result)
         else:
@@ -218,11 +217,11 @@ class Runner:
             return spec, result
         if source == 'cache':
             self.cache_hits += 1
-        elif not cached:
+        elif source is None:
             self.new_runs += 1
             self.compute_s += float(result.get('wall_time_s') or 0.0)
         if self.progress is not None:
-            self.progress.update(result.get('outcome', ERROR), cached)
+            self.progress.update(result.get('outcome', ERROR), source is not None)
         return spec, result
 
     @staticmethod
