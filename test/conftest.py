@@ -12,6 +12,13 @@ CONFIG = ROOT / 'config'
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+# Each xdist worker's own default domain, so that a node a test starts without choosing one stays off the other
+# worker's graphs (tests that bring up graphs take a fresh domain each: ros_domains.next_domain).
+from ros_domains import next_domain  # noqa: E402
+
+os.environ['ROS_DOMAIN_ID'] = str(next_domain())
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
 
 @pytest.fixture
 def root():

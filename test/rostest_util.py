@@ -1,6 +1,5 @@
 """Helpers for process-level tests: isolated DDS domains, installed executables, a probe node."""
 
-import itertools
 import os
 import signal
 import subprocess
@@ -11,13 +10,12 @@ from pathlib import Path
 from ament_index_python.packages import get_package_prefix
 
 from drone_density_ros.nodes.background import BackgroundNode
-
-_counter = itertools.count()
+from ros_domains import next_domain
 
 
 def isolated_env(**extra):
     """Environment with a distinct ROS_DOMAIN_ID and localhost-only discovery (set in this process too)."""
-    domain = 20 + (os.getpid() * 7 + next(_counter) * 13) % 80
+    domain = next_domain()
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', RCUTILS_COLORIZED_OUTPUT='0',
                PYTHONUNBUFFERED='1')

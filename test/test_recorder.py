@@ -1,12 +1,11 @@
 """The `recorder` executable against real publishers over DDS: contents read back by three readers, kills, bad folders.
 
-Every test uses its own ROS_DOMAIN_ID (from the pid and a counter) with LOCALHOST discovery, in
+Every test uses its own ROS_DOMAIN_ID (``ros_domains``: per xdist worker, a counter) with LOCALHOST discovery, in
 the test process and in every subprocess. Also holds the process / ROS helpers the other
 recording tests import.
 """
 
 import array
-import itertools
 import json
 import os
 import shutil
@@ -36,6 +35,7 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
+from ros_domains import next_domain  # noqa: F401  (shared with test_replay_analyze, test_rerun_browser)
 from std_msgs.msg import Float64, String
 from tf2_msgs.msg import TFMessage
 
@@ -45,15 +45,9 @@ from drone_density_ros.nodes.common import LATCHED
 pytestmark = pytest.mark.ros
 
 BIN = ROOT / 'install' / 'drone_density_ros' / 'lib' / 'drone_density_ros'
-_domains = itertools.count()
 
 
 # -- helpers shared with test_replay_analyze / test_rerun_browser -------------------------------
-
-def next_domain(offset=0):
-    """A ROS_DOMAIN_ID of this test process: from the pid and a counter (offset per test module)."""
-    return 1 + (os.getpid() * 7 + 41 * offset + 3 * next(_domains)) % 200
-
 
 def ros_env(domain):
     """The subprocess environment for a domain (also exported to the test process, which creates nodes)."""

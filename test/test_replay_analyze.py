@@ -22,8 +22,8 @@ from PIL import Image
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, String
+from ros_domains import next_domain
 from test_recorder import BIN, StatusWatch, output, qos, ros_env, ros_node, start, stop, wait_for
-from test_recorder import next_domain as _next_domain
 from tf2_msgs.msg import TFMessage
 
 from drone_density_ros.analysis.bag_data import load_bag
@@ -38,10 +38,6 @@ pytestmark = pytest.mark.ros
 
 SCENARIO = CONFIG / 'paper_cube5_n4.yaml'
 MONITOR_TOPICS = ('min_separation_m', 'min_margin_m', 'boundary_clearance_m')
-
-
-def next_domain():
-    return _next_domain(offset=1)
 
 
 @pytest.fixture(scope='module')

@@ -29,7 +29,7 @@ from PIL import Image
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from test_recorder import BIN, output, qos, ros_env, ros_node, start, stop, wait_for
-from test_recorder import next_domain as _next_domain
+from ros_domains import next_domain
 
 from drone_density_ros.analysis.figures import drone_color
 from drone_density_ros.io import BagWriter
@@ -244,7 +244,7 @@ def test_rerun_bridge_serves_live_odometry_to_the_browser(tmp_path):
     scenario = tmp_path / 'scenario.yaml'
     scenario.write_text(SCENARIO)
     grpc, web = free_port(), free_port()
-    domain = _next_domain(offset=2)
+    domain = next_domain()
     env = ros_env(domain)
     with ros_node(domain) as node:
         clock = node.create_publisher(Clock, '/clock', qos(100))
