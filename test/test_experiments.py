@@ -311,6 +311,31 @@ def test_capacity_quick_climbs_both_controllers_from_two_drones(capacity):
     assert all(r['coordination_plans'] in (None, '') for r in rows if r['controller'] == 'mpc')
 
 
+def test_a_capacity_ladder_with_an_unresolved_n_below_its_capacity_says_both_numbers(capacity):
+    """Capacity is the largest resolved N; a crowd can fail at N and arrive at N + 1, so the report gives beside it the
+    largest N up to which every N resolved, and names the gap. The quick run's rows with one level made unresolved."""
+    from drone_density_ros.experiments import capacity as cap
+    from drone_density_ros.experiments.validation import ladder_table
+
+    rows = load_runs(capacity[0] / 'runs.csv')
+    config = '[0,5]^3 U3 V2.5'
+    ours = [r for r in rows if r['config'] == config and r['controller'] == 'coordinated']
+    assert sorted({r['n_drones'] for r in ours}) == [2, 3, 4] and all(r['outcome'] == 'reached' for r in ours)
+    edited = [dict(r, outcome='deadlock') if r in ours and r['n_drones'] == 3 else r for r in rows]
+    table = ladder_table(edited, cap.CAPACITY_CONFIGS)
+    t = next(t for t in table if t['config'] == config and t['controller'] == 'coordinated')
+    assert (t['resolved'], t['contiguous']) == (4, 2)
+    for t in table:
+        t['next'] = cap.next_level(edited, t)
+    summary = cap.summary_markdown(edited, table)
+    assert 'every N up to it resolved' in summary
+    line = next(x for x in summary.splitlines() if x.startswith(f'| {config} | coordinated |'))
+    assert '| 4 (cap) | 2 |' in line
+    findings = cap.findings_markdown(edited, table)
+    assert f'{config} (coordinated): capacity 4, every N up to 2 (unresolved: 3)' in findings
+    assert 'unresolved N below their capacity' in cap.findings_markdown(rows, ladder_table(rows, cap.CAPACITY_CONFIGS))
+
+
 def test_an_mpc_run_taken_from_its_layer_twin_is_the_mpc_alones_run(capacity):
     """Every MPC run of the quick capacity ladders that was not flown (its layer twin took no plan, ``same_run_as``)
     flown here by the engine alone from its own cached scenario: the same outcome, steps, simulated time and least

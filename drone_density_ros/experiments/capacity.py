@@ -12,7 +12,8 @@ layer) raises N = 2, 3, ... (H = 5, antipodal swaps, seeds 0..S-1):
 * the ladder stops after ``patience`` consecutive unresolved N (full 2, quick 1), when no seed
   can be placed, or at the cap: the configuration's finite packing number (:mod:`..core.packing`,
   the most balls our search fits in the domain; ``--n-max K`` lowers it);
-* **capacity** = the largest resolved N; what stopped the next N is reported from its runs
+* **capacity** = the largest resolved N (and, beside it, the largest N up to which every N resolved: a
+  crowd can fail at N and arrive at N + 1, so the two can differ); what stopped the next N is reported from its runs
   (outcomes, and for the layer its last reason: no plan within the search budget, or a stalled
   flight).
 
@@ -139,10 +140,11 @@ def summary_markdown(rows: list[dict], table: list[dict]) -> str:
         body.append([t['config'], t['controller'], str(t['packing_finite']), _paper_packing(t),
                      fmt(t['n_dyn_jam_tables'], 2), fmt(t['n_dyn_jam_definition2'], 3),
                      '—' if t['paper_resolved'] is None else str(t['paper_resolved']),
-                     str(t['resolved']) + (' (cap)' if t['capped'] else ''), next_text(t), t['stop']])
+                     str(t['resolved']) + (' (cap)' if t['capped'] else ''), str(t['contiguous']), next_text(t),
+                     t['stop']])
     out += [md_table(['configuration', 'controller', 'finite packing (ours)', 'packing bound (paper)',
-                      'N_dyn_jam (delta3)', 'Def. 2 (theta3)', 'paper resolved', 'capacity', 'what stopped the next N',
-                      'ladder stopped'], body), '']
+                      'N_dyn_jam (delta3)', 'Def. 2 (theta3)', 'paper resolved', 'capacity', 'every N up to it resolved',
+                      'what stopped the next N', 'ladder stopped'], body), '']
     return '\n'.join(out)
 
 
@@ -155,6 +157,13 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
                f'{t["config"]} ({t["controller"]}): {t["resolved"]}{"+" if t["capped"] else ""}'
                + (' so far' if t['climbing'] else '') for t in table)
            + ' ("+": the ladder reached its cap; "so far": the ladder was still climbing).']
+    gaps = [t for t in table if t['contiguous'] < t['resolved']]
+    out.append('- Ladders with an unresolved N below their capacity (capacity is the largest resolved N; the '
+               '"every N up to it" column of summary.md is the largest N below which every N resolved): '
+               + ('; '.join(f'{t["config"]} ({t["controller"]}): capacity {t["resolved"]}, every N up to '
+                            f'{t["contiguous"]} (unresolved: '
+                            + ', '.join(str(n) for n, lv in t['levels'].items() if n < t['resolved'] and lv[2] == 'unresolved')
+                            + ')' for t in gaps) if gaps else 'none') + '.')
     climbing = [t for t in table if t['climbing']]
     if climbing:
         out.append(f'- Incomplete: {len(climbing)} of {len(table)} ladders were still climbing when the runs stopped '
