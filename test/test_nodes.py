@@ -659,6 +659,64 @@ def test_a_run_whose_drones_all_fall_silent_ends_as_drones_lost(clock):
         mon.stop()
 
 
+def test_a_monitor_that_takes_its_odometry_late_is_no_lost_swarm():
+    """Real time: a monitor that cannot keep up takes its reliable odometry queue late, so its newest stamp falls
+    seconds behind ROS time while the drones still publish (the N = 25 composed graph at 50 Hz, 2026-12-25: 5 s behind
+    after 12 s). Played by a probe: odometry arrives every tick but stamped 2.5 s in the past, with drones_lost_s
+    1 s. The run goes on (before: drones_lost, a swarm that never fell silent), the monitor says it is behind; when
+    the odometry then stops, the outcome is drones_lost."""
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from drone_density_ros.nodes.common import RELIABLE, ns_to_stamp
+    sc = load_scenario(CONFIG / 'paper_cube5_n2.yaml')
+    mon, probe, stats, outcomes = _monitor_and_coordinator(CONFIG / 'paper_cube5_n2.yaml', 'lockstep:=false',
+                                                           'use_sim_time:=true', 'drones_lost_s:=1.0',
+                                                           'finite_packing:=false')
+    try:
+        clock_pub = probe.node.create_publisher(Clock, '/clock', 10)
+        odom = [probe.node.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(sc.n)]
+        assert probe.wait(lambda: all(p.get_subscription_count() > 0 for p in [stats, clock_pub, *odom]),
+                          timeout=60), mon.output
+
+        def tick(t_ns, lag_ns=None):
+            clock_pub.publish(Clock(clock=ns_to_stamp(t_ns)))
+            if lag_ns is not None:
+                stamp = max(0, t_ns - lag_ns)
+                f = min(1.0, stamp / 20e9)                  # along the straight line to the goal in 20 s
+                for i, pub in enumerate(odom):
+                    m = Odometry()
+                    m.header.stamp, m.header.frame_id, m.child_frame_id = ns_to_stamp(stamp), 'world', f'drone_{i}/base_link'
+                    p = sc.starts[i] + f * (sc.goals[i] - sc.starts[i])
+                    v = (sc.goals[i] - sc.starts[i]) / 20.0
+                    m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(c) for c in p)
+                    m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = (float(c) for c in v)
+                    m.pose.pose.orientation.w = 1.0
+                    pub.publish(m)
+            time.sleep(0.02)
+            stats.publish(String(data=json.dumps({'t_ns': t_ns, 'verified': True})))
+            time.sleep(0.08)
+        t_ns = 0
+        for _ in range(15):
+            t_ns += 100_000_000
+            tick(t_ns, 0)
+        for _ in range(40):                                 # 4 s of odometry taken 2.5 s late
+            t_ns += 100_000_000
+            tick(t_ns, 2_500_000_000)
+        assert [m.data for m in outcomes] == ['running'], mon.output
+        assert 'the monitor is behind: the newest odometry it has taken is' in mon.output
+        t_silent = time.monotonic()
+        while time.monotonic() < t_silent + 10.0 and outcomes[-1].data == 'running':
+            t_ns += 100_000_000
+            tick(t_ns)
+        assert outcomes[-1].data == 'drones_lost', mon.output
+        assert time.monotonic() - t_silent < 4.0
+    finally:
+        probe.close()
+        mon.stop()
+
+
 REPEATED_CLOCK = textwrap.dedent('''
     import json, time, rclpy
     from geometry_msgs.msg import AccelStamped

@@ -121,6 +121,9 @@ class Monitor(GraphNode):
         self.goals_in_force = GoalsInForce.for_scenario(sc)   # the goals the run is judged by: checked as the coordinator does
         self.goals = self.goals_in_force.goals                 # (N, 3) [m; world], changed in place
         self.seen = np.zeros(self.n, dtype=bool)            # whether a state of each drone arrived
+        self.odom_received = 0                               # odometry messages taken, of any drone
+        self.odom_heard: tuple[int, int] | None = None       # (odom_received, ROS time [ns]) when that count last grew
+        self.lag_warned_ns = 0                               # the lag last warned about [ns] (0: keeping up)
         self.latest_t = np.zeros(self.n, dtype=np.int64)    # latest stamp [ns] per drone (where seen)
         self.latest_x = np.zeros((self.n, 6))               # ... and its state [m, m/s]
         self.history: list[dict[int, np.ndarray]] = [{} for _ in range(self.n)]   # stamp [ns] -> state
@@ -190,6 +193,7 @@ class Monitor(GraphNode):
         kept per stamp (the last ``HISTORY_TICKS`` of each drone): a pair is checked by whichever of its two
         states arrives second, and a lock-step tick is evaluated once all of its states are in.
         """
+        self.odom_received += 1
         if not np.all(np.isfinite(x)):
             return
         hist = self.history[i]
@@ -402,16 +406,39 @@ class Monitor(GraphNode):
     def on_timer(self) -> None:
         """Real time: evaluate at rate_hz; no odometry from any drone for ``drones_lost_s`` once the run started is
         the outcome ``drones_lost``.
+
+        Silence is counted from the last odometry message *taken* (the ROS time at which the count of messages last
+        grew), not from the newest stamp: a monitor that cannot keep up takes its reliable, deep odometry queue late
+        and its newest stamp falls behind ROS time while the drones fly and publish (the N = 25 composed graph at
+        50 Hz: 5 s behind after 12 s, which the stamp rule took for a swarm gone silent). That lag is reported
+        instead (:meth:`_report_lag`).
         """
         now = self.now_ns()
+        if self.odom_heard is None or self.odom_received != self.odom_heard[0]:
+            self.odom_heard = (self.odom_received, now)
         if self.drones_lost_ns > 0 and self.t0_ns is not None and self.seen.any():
-            silent_ns = now - int(self.latest_t[self.seen].max())
+            silent_ns = now - self.odom_heard[1]
             if silent_ns > self.drones_lost_ns and self.outcome == 'running':
                 self._fault('drones_lost', f'drones lost: no odometry from any drone for {ns_to_s(silent_ns):.1f} s of '
                             'ROS time')
                 return                                     # _fault published the outcome's evaluation
+            self._report_lag(now - int(self.latest_t[self.seen].max()))
         if self.seen.all():
             self.evaluate(now)
+
+    def _report_lag(self, lag_ns: int) -> None:
+        """A WARN when the newest odometry taken is more than a second behind ROS time while messages keep coming (this
+        node cannot keep up: its checks and verdicts are that late), again at each further second, and an INFO when
+        it is back within a control period.
+        """
+        if lag_ns > max(self.lag_warned_ns, 0) + 1_000_000_000:
+            self.lag_warned_ns = lag_ns
+            self.get_logger().warning(f'the monitor is behind: the newest odometry it has taken is {ns_to_s(lag_ns):.1f} s '
+                                      'old; it cannot keep up with the odometry (its checks and its outcome come that '
+                                      'late; give it a core of its own, or lower the drones\' odometry rate)')
+        elif self.lag_warned_ns and lag_ns <= self.dt_ns:
+            self.lag_warned_ns = 0
+            self.get_logger().info('the monitor has caught up with the odometry')
 
     def _fault(self, outcome: str, message: str) -> None:
         """Decide a fault outcome (:data:`..core.metrics.FAULT_OUTCOMES`) while the run is running: an ERROR line
