@@ -2,6 +2,7 @@
 
 import time
 
+import numpy as np
 import pytest
 
 from rostest_util import isolated_env
@@ -101,3 +102,70 @@ def test_shared_clock_subscription_sets_every_composed_clock(context):
     finally:
         for n in nodes + [wall]:
             n.destroy_node()
+
+
+def test_take_queued_takes_what_is_queued_in_order_up_to_its_limit(context):
+    """Subscription.handle.take_message(msg_type, raw), msg_type and raw: what take_queued uses, outside the executor."""
+    from std_msgs.msg import String
+
+    from drone_density_ros.nodes.common import RELIABLE, GraphNode
+    from drone_density_ros.nodes.rclpy_adapter import take_queued
+
+    node = GraphNode('take_probe', context=context)
+    try:
+        sub = node.create_subscription(String, '/take_probe', lambda m: None, RELIABLE)
+        raw = node.create_subscription(String, '/take_probe', lambda m: None, RELIABLE, raw=True)
+        assert sub.msg_type is String and sub.raw is False and raw.raw is True
+        pub = node.create_publisher(String, '/take_probe', RELIABLE)
+        end = time.monotonic() + 20
+        while pub.get_subscription_count() < 2 and time.monotonic() < end:
+            time.sleep(0.05)
+        assert take_queued(sub, 10) == []
+        for k in range(5):
+            pub.publish(String(data=str(k)))
+        time.sleep(1.0)                                       # delivered to both readers' queues
+        assert [m.data for m in take_queued(sub, 3)] == ['0', '1', '2']
+        assert [m.data for m in take_queued(sub, 10)] == ['3', '4']
+        assert take_queued(sub, 10) == []
+        taken = take_queued(raw, 10)
+        assert len(taken) == 5 and all(isinstance(b, bytes) for b in taken)
+        node.destroy_subscription(sub)
+        assert take_queued(sub, 10) == []
+    finally:
+        node.destroy_node()
+
+
+def test_a_nodes_odometry_subscriptions_are_drained_together(context):
+    """subscribe_odom: when the executor hands over one odometry message, the callback gets every message queued on
+    the node's odometry subscriptions (5 drones x 4), each drone's in order, in that one executor step."""
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+
+    from drone_density_ros.nodes.common import RELIABLE, GraphNode, fill_odom, ns_to_stamp, subscribe_odom
+
+    node = GraphNode('drain_probe', context=context)
+    ex = SingleThreadedExecutor(context=context)
+    got = []
+    try:
+        for i in range(5):
+            subscribe_odom(node, i, lambda i, t, x: got.append((i, t)), RELIABLE)
+        pubs = [node.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(5)]
+        ex.add_node(node)
+        end = time.monotonic() + 20
+        while any(p.get_subscription_count() < 1 for p in pubs) and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        for k in range(4):
+            for i, p in enumerate(pubs):
+                p.publish(fill_odom(Odometry(), np.full(6, float(i)), ns_to_stamp(1_000_000_000 * (k + 1)),
+                                    f'drone_{i}/base_link'))
+        time.sleep(1.0)                                       # all 20 in the queues
+        ex.spin_once(timeout_sec=1.0)
+        assert len(got) == 20, got
+        for i in range(5):
+            assert [t for j, t in got if j == i] == [1_000_000_000 * (k + 1) for k in range(4)]
+        for _ in range(10):                                   # the executor's other ready subscriptions find nothing
+            ex.spin_once(timeout_sec=0.02)
+        assert len(got) == 20
+    finally:
+        ex.remove_node(node)
+        node.destroy_node()

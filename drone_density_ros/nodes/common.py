@@ -275,6 +275,10 @@ def report_ns(report: dict, *names: str) -> int:
     return 0
 
 
+ODOM_DRAIN_LIMIT = 2
+"""At most this many queued messages per odometry subscription are taken in one drain (:func:`subscribe_odom`)."""
+
+
 def subscribe_odom(node, i: int, callback, qos, topic: str | None = None):
     """Subscribe drone i's odometry (``drone_<i>/odom``, or ``topic``, resolved in the node's namespace and remapped)
     as serialized messages: ``callback(i, stamp_ns, state)``, the stamp in integer nanoseconds.
@@ -284,23 +288,40 @@ def subscribe_odom(node, i: int, callback, qos, topic: str | None = None):
     straight from the CDR bytes (:mod:`..io.odom_cdr`, 2 us instead of rclpy's 47 us per
     message). A message that is not Odometry, or not in the ``world`` frame, is dropped with
     a throttled error naming the topic.
+
+    A node's odometry subscriptions are *drained together*: when the executor hands one message over, the messages
+    queued on every odometry subscription of the node are taken in the same callback (each subscription's in
+    order, up to :data:`ODOM_DRAIN_LIMIT` each; :func:`.rclpy_adapter.take_queued`). N drones' odometry arrives
+    together, and one executor wake-up per message (about 0.1 ms in Python) was most of what a composed graph
+    at 50 Hz x 25 drones could not keep up with; the callback sees the same messages, per drone in order.
     """
+    from .rclpy_adapter import take_queued
+
     relative = topic or odom_topic(i)
     topic = node.resolve_topic_name(relative)                 # for the messages: the name it resolves to
+    group = node.__dict__.setdefault('_odometry_subscriptions', [])
 
-    def on_raw(buf):
+    def handle(j, name, buf):
         try:
             t_ns, frame, _, x = decode_odom(buf)
         except OdomCodecError as exc:
-            node.get_logger().error(f'{topic}: {exc}', throttle_duration_sec=1.0)
+            node.get_logger().error(f'{name}: {exc}', throttle_duration_sec=1.0)
             return
         if frame != WORLD_FRAME:
-            node.get_logger().error(f"{topic}: odometry in frame '{frame}' ignored (expected '{WORLD_FRAME}')",
+            node.get_logger().error(f"{name}: odometry in frame '{frame}' ignored (expected '{WORLD_FRAME}')",
                                     throttle_duration_sec=1.0)
             return
-        callback(i, t_ns, x)
+        callback(j, t_ns, x)
 
-    return node.create_subscription(Odometry, relative, on_raw, qos, raw=True)
+    def on_raw(buf):
+        handle(i, topic, buf)
+        for sub, j, name, handle_j in group:
+            for queued in take_queued(sub, ODOM_DRAIN_LIMIT):
+                handle_j(j, name, queued)
+
+    sub = node.create_subscription(Odometry, relative, on_raw, qos, raw=True)
+    group.append((sub, i, topic, handle))
+    return sub
 
 
 def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):

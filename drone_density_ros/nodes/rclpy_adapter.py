@@ -10,12 +10,39 @@ this module relies on these private attributes:
   /clock subscription) with its ``detach_node`` and ``attach_clock``, which
   :func:`share_clock_subscription` uses to set every clock from one subscription.
 
+And one thing for every graph: taking the messages queued on a subscription outside the executor
+(:func:`take_queued`), with ``Subscription.handle.take_message(msg_type, raw)``, ``Subscription.msg_type`` and
+``Subscription.raw`` -- what ``Executor._take_subscription`` does for one message.
+
 ``test/test_rclpy_adapter.py`` fails when rclpy renames or changes any of them.
 """
 
 from __future__ import annotations
 
-__all__ = ['ordered_executor', 'share_clock_subscription']
+__all__ = ['ordered_executor', 'share_clock_subscription', 'take_queued']
+
+
+def take_queued(sub, limit: int) -> list:
+    """The messages queued on subscription ``sub`` now, oldest first, at most ``limit``: taken as the executor takes
+    them (raw bytes for a raw subscription), without waiting. A destroyed subscription has nothing queued; an error
+    of the take (a context shutting down: the take race of :func:`.common._spin`) is raised as from the executor's.
+
+    One executor wake-up per message costs a Python node about a tenth of a millisecond; a node with many
+    subscriptions that fill together (odometry of N drones at 50 Hz) takes them all in one callback instead.
+    """
+    from rclpy.exceptions import InvalidHandle
+
+    out = []
+    try:
+        with sub.handle:
+            while len(out) < limit:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+                if got is None:
+                    break
+                out.append(got[0])
+    except InvalidHandle:
+        pass
+    return out
 
 
 def ordered_executor(context=None):
