@@ -136,13 +136,15 @@ def test_take_queued_takes_what_is_queued_in_order_up_to_its_limit(context):
 
 
 def test_a_nodes_odometry_subscriptions_are_drained_together(context):
-    """subscribe_odom: when the executor hands over one odometry message, the callback gets every message queued on
-    the node's odometry subscriptions (5 drones x 4), each drone's in order, in that one executor step."""
+    """subscribe_odom: when the executor hands over one odometry message, the callback also takes up to
+    ODOM_DRAIN_LIMIT messages queued on each of the node's odometry subscriptions: 5 drones x 4 queued messages are
+    delivered in 3 executor steps instead of 20 (1 + 5 x 2, then the rest), each drone's in order."""
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
 
-    from drone_density_ros.nodes.common import RELIABLE, GraphNode, fill_odom, ns_to_stamp, subscribe_odom
+    from drone_density_ros.nodes.common import ODOM_DRAIN_LIMIT, RELIABLE, GraphNode, fill_odom, ns_to_stamp, subscribe_odom
 
+    assert ODOM_DRAIN_LIMIT == 2
     node = GraphNode('drain_probe', context=context)
     ex = SingleThreadedExecutor(context=context)
     got = []
@@ -160,12 +162,15 @@ def test_a_nodes_odometry_subscriptions_are_drained_together(context):
                                     f'drone_{i}/base_link'))
         time.sleep(1.0)                                       # all 20 in the queues
         ex.spin_once(timeout_sec=1.0)
-        assert len(got) == 20, got
+        assert len(got) == 1 + 5 * ODOM_DRAIN_LIMIT, got
+        delivering = 1
+        for _ in range(40):
+            before = len(got)
+            ex.spin_once(timeout_sec=0.02)
+            delivering += len(got) > before
+        assert len(got) == 20 and delivering <= 3, (delivering, got)
         for i in range(5):
             assert [t for j, t in got if j == i] == [1_000_000_000 * (k + 1) for k in range(4)]
-        for _ in range(10):                                   # the executor's other ready subscriptions find nothing
-            ex.spin_once(timeout_sec=0.02)
-        assert len(got) == 20
     finally:
         ex.remove_node(node)
         node.destroy_node()
