@@ -120,6 +120,11 @@ def next_text(t: dict) -> str:
     return text
 
 
+def _contiguous(t: dict) -> str:
+    """The largest N up to which every N of ladder ``t`` resolved, or ``none`` when its first N did not."""
+    return str(t['contiguous']) if t['contiguous'] >= min(t['levels']) else 'none'
+
+
 def _paper_packing(t: dict) -> str:
     return paper.PACKING_LIMITS.get((t['domain_label'], t['radius']), '—')
 
@@ -140,7 +145,7 @@ def summary_markdown(rows: list[dict], table: list[dict]) -> str:
         body.append([t['config'], t['controller'], str(t['packing_finite']), _paper_packing(t),
                      fmt(t['n_dyn_jam_tables'], 2), fmt(t['n_dyn_jam_definition2'], 3),
                      '—' if t['paper_resolved'] is None else str(t['paper_resolved']),
-                     str(t['resolved']) + (' (cap)' if t['capped'] else ''), str(t['contiguous']), next_text(t),
+                     str(t['resolved']) + (' (cap)' if t['capped'] else ''), _contiguous(t), next_text(t),
                      t['stop']])
     out += [md_table(['configuration', 'controller', 'finite packing (ours)', 'packing bound (paper)',
                       'N_dyn_jam (delta3)', 'Def. 2 (theta3)', 'paper resolved', 'capacity', 'every N up to it resolved',
@@ -160,8 +165,9 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
     gaps = [t for t in table if t['contiguous'] < t['resolved']]
     out.append('- Ladders with an unresolved N below their capacity (capacity is the largest resolved N; the '
                '"every N up to it" column of summary.md is the largest N below which every N resolved): '
-               + ('; '.join(f'{t["config"]} ({t["controller"]}): capacity {t["resolved"]}, every N up to '
-                            f'{t["contiguous"]} (unresolved: '
+               + ('; '.join(f'{t["config"]} ({t["controller"]}): capacity {t["resolved"]}, '
+                            + (f'every N up to {t["contiguous"]}' if _contiguous(t) != 'none'
+                               else f'not even N = {min(t["levels"])}') + ' (unresolved: '
                             + ', '.join(str(n) for n, lv in t['levels'].items() if n < t['resolved'] and lv[2] == 'unresolved')
                             + ')' for t in gaps) if gaps else 'none') + '.')
     climbing = [t for t in table if t['climbing']]
