@@ -184,6 +184,7 @@ def test_swarm_bench_and_experiment_options_are_checked_before_anything_runs(tmp
             ('swarm', [DEFAULT, '--odom-rate', 1e9], r'--odom-rate: must be <= 10000'),
             ('swarm', [DEFAULT, '--time-limit', 1e9], r'--time-limit \(run\.time_limit_s\): must be <= 1e\+06'),
             ('swarm', [DEFAULT, '--solver', 'bogus'], r"--solver \(mpc\.solver\): unknown back-end 'bogus'"),
+            ('swarm', [DEFAULT, '--monitor-timeout', -1], r'--monitor-timeout: must be non-negative, got -1'),
             ('bench', ['--solver', 'bogus'], r"--solver: unknown back-end 'bogus'"),
             ('bench', ['--only', 0], r'--only: must be >= 1, got 0'),
             ('experiment', ['tables', '--seeds', 10**9], r'--seeds: must be <= 100, got 1000000000'),

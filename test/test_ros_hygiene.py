@@ -359,6 +359,44 @@ def test_a_killed_coordinator_is_reported_and_ends_the_run_as_controller_lost(tm
 
 
 @pytest.mark.ros
+def test_a_hung_monitor_ends_the_run_with_an_error_instead_of_never(tmp_path):
+    """SIGSTOP the monitor of a running lock-step swarm: the coordinator and the clock tick on, the outcome can never
+    be decided; the bring-up stops the run after --monitor-timeout (3 s) of wall time without a summary while ticks
+    came, exit 1, the reason in the summary (before: the swarm ran for ever)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    env = isolated_env()
+    out = tmp_path / 'run'
+    swarm = subprocess.Popen([exe('swarm'), str(N2), '--clock', 'lockstep', '--no-record', '--out', str(out),
+                              '--monitor-timeout', '3'], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True)
+    probe = Probe('hung_probe')
+    monitor = []
+    try:
+        probe.collect(DiagnosticArray, '/diagnostics', 1000)
+        assert probe.wait(lambda: any(s['state'] == 'ok' for s in statuses(probe, 'monitor/controller')), timeout=120)
+        monitor = [pid for pid, cmd in children(swarm.pid).items() if '/monitor ' in cmd]
+        assert len(monitor) == 1, children(swarm.pid)
+        os.kill(monitor[0], signal.SIGSTOP)
+        t_stop = time.monotonic()
+        text, _ = swarm.communicate(timeout=120)
+    finally:
+        probe.close()
+        for pid in monitor:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if swarm.poll() is None:
+            swarm.send_signal(signal.SIGINT)
+            swarm.wait(timeout=30)
+    summary = json.loads((out / 'summary.json').read_text())
+    assert swarm.returncode == 1, text[-3000:]
+    assert 'the monitor has published no summary for 3 s of wall time while the coordinator published' in summary['error']
+    assert summary['outcome'] == 'unknown' and time.monotonic() - t_stop < 60      # nobody decided one
+
+
+@pytest.mark.ros
 def test_a_lockstep_clock_waiting_for_a_killed_drone_is_no_missing_coordinator(tmp_path):
     """Lock-step, a drone killed: the clock stands still at the coordinator's last tick for the clock's 5 s before it
     declares the drone missing; the coordinator owes no tick meanwhile, so the monitor keeps it OK."""

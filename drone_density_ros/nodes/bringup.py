@@ -170,7 +170,8 @@ class GraphRun:
     """Composed: odometry messages each drone published, by topic."""
 
 
-def run_graph(spec: GraphSpec, sc, *, composed: bool, log_dir: Path, startup_timeout_s: float) -> GraphRun:
+def run_graph(spec: GraphSpec, sc, *, composed: bool, log_dir: Path, startup_timeout_s: float,
+              monitor_timeout_s: float = 60.0) -> GraphRun:
     """Bring the graph up (separate processes, or composed in this process with the recorder in its own),
     spin the supervisor until the monitor decides the outcome, and stop everything.
 
@@ -187,6 +188,9 @@ def run_graph(spec: GraphSpec, sc, *, composed: bool, log_dir: Path, startup_tim
         Folder of the node processes' logs.
     startup_timeout_s : float
         Wall seconds to wait for the first tick.
+    monitor_timeout_s : float
+        Wall seconds without a monitor summary, while the coordinator ticks on, after which the run stops with an
+        error (:meth:`.supervisor.Supervisor.monitor_silent`); 0: never.
     """
     import rclpy
 
@@ -218,6 +222,10 @@ def run_graph(spec: GraphSpec, sc, *, composed: bool, log_dir: Path, startup_tim
             sup.send_start_when_matched()
             if not sup.stats and time.monotonic() > wall_guard:
                 error = f'no coordinator tick within {startup_timeout_s:g} s of wall time (see {log_dir})'
+                break
+            silent = sup.monitor_silent(time.monotonic(), monitor_timeout_s)
+            if silent:
+                error = f'{silent} (see {log_dir})'
                 break
             if graph is not None:
                 dead = {k: c for k, c in graph.dead().items() if not k.startswith('drone_')}

@@ -26,6 +26,10 @@ from .graph import START_TOPIC
 __all__ = ['Supervisor']
 
 
+MONITOR_SILENT_TICKS = 20
+"""Coordinator ticks that must pass without a monitor summary before :meth:`Supervisor.monitor_silent` says so."""
+
+
 class Supervisor:
     """Collects what the summary needs and waits for the monitor's outcome (a node of its own)."""
 
@@ -47,6 +51,8 @@ class Supervisor:
         self.outcome: str | None = None
         self.outcome_summary: dict | None = None
         self.last_summary: dict | None = None
+        self.summaries = 0                                  # monitor summaries received
+        self._monitor_heard: tuple[int, int, float] | None = None   # (summaries, ticks seen, wall time [s]) at the last change
         self.goal_changes: list[tuple[int, list]] = []      # (ROS time [ns], goals in force) as the monitor reports them
         self._counters = drone_sim_counters
         self._report_ns = report_ns
@@ -86,6 +92,23 @@ class Supervisor:
             self.start_sent = True
         return self.start_sent
 
+    def monitor_silent(self, wall_s: float, timeout_s: float, min_ticks: int = MONITOR_SILENT_TICKS) -> str | None:
+        """Why the monitor has stopped working, or None: no summary from it for ``timeout_s`` of wall time while the
+        coordinator published at least ``min_ticks`` new ticks (a monitor hung or starved while the run goes on would
+        never decide its outcome). ``wall_s``: the caller's monotonic wall time [s]. While no tick comes (a search
+        inside a lock-step tick, a stopped clock: the monitor's own cases) the monitor owes nothing.
+        """
+        now = (self.summaries, len(self.stats), wall_s)
+        if self._monitor_heard is None or now[0] != self._monitor_heard[0]:
+            self._monitor_heard = now
+            return None
+        silent_s, ticks = wall_s - self._monitor_heard[2], now[1] - self._monitor_heard[1]
+        if timeout_s > 0 and silent_s >= timeout_s and ticks >= min_ticks:
+            return (f'the monitor has published no summary for {silent_s:.0f} s of wall time while the coordinator '
+                    f'published {ticks} ticks: it hangs, cannot keep up, or has not heard from every drone yet, and '
+                    'would never decide the outcome')
+        return None
+
     def run_wall_s(self, fallback: float) -> float:
         """System time from the first tick's publication until now [s] (``fallback`` before any tick)."""
         return time.time() - self.first_tick[1] if self.first_tick is not None else fallback
@@ -96,6 +119,7 @@ class Supervisor:
         except ValueError:
             return
         self.last_summary = s
+        self.summaries += 1
         goals = s.get('goals')
         if goals is not None and (not self.goal_changes or goals != self.goal_changes[-1][1]):
             self.goal_changes.append((self._report_ns(s), goals))

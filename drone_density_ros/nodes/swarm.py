@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "or 'setpoint' (the latest on receipt, up to 50 ms late, failsafe braking: as autopilots do; "
                         'with --clock realtime)')
     p.add_argument('--startup-timeout', type=float, default=90.0, help='wall seconds to wait for the first tick')
+    p.add_argument('--monitor-timeout', type=float, default=60.0,
+                   help='wall seconds without a summary from the monitor, while the coordinator ticks, after which the '
+                        'run stops with an error (a hung monitor never decides the outcome); 0: never')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
     return p
 
@@ -89,7 +92,8 @@ def run_swarm(args) -> int:
     except OSError as exc:
         raise ConfigError('--out', f'cannot create {out}: {exc.strerror or exc}') from None
     spec = graph_spec(scenario_path, sc, graph_options(args, str(out.resolve())))
-    run = run_graph(spec, sc, composed=bool(args.composed), log_dir=out / 'logs', startup_timeout_s=args.startup_timeout)
+    run = run_graph(spec, sc, composed=bool(args.composed), log_dir=out / 'logs', startup_timeout_s=args.startup_timeout,
+                    monitor_timeout_s=args.monitor_timeout)
     error, codes, published = run.error, run.exit_codes, run.odom_published
     result, extra = run.supervisor.result(run.wall_s, args.rate if args.clock == 'realtime' else 1.0, run.run_wall_s)
     summary = result.summary()
@@ -122,6 +126,7 @@ def check_options(args) -> None:
     if args.odom_rate:                                        # (0: the control rate) drone_sim's 'physics_dt' = 1/rate
         expect_number(args.odom_rate, '--odom-rate', minimum=0.1, maximum=1e4)
     expect_number(args.startup_timeout, '--startup-timeout', positive=True, maximum=86400.0)
+    expect_number(args.monitor_timeout, '--monitor-timeout', nonnegative=True, maximum=86400.0)
     if args.drones == 'setpoint' and args.clock != 'realtime':
         raise ConfigError('--drones', 'setpoint: needs --clock realtime (lock-step drones step on the command for '
                           'their time)')
