@@ -606,6 +606,30 @@ def test_a_clock_that_stands_still_at_the_last_tick_ends_the_run_as_clock_stoppe
         mon.stop()
 
 
+def _play_tick(clock_pub, odom, stats, t_ns, stamp_ns=None, positions=None, velocities=None):
+    """A probe's control period: /clock at t_ns [ns]; when ``stamp_ns`` is given, every drone's odometry (publishers
+    ``odom``) stamped ``stamp_ns`` at ``positions`` (N, 3) [m] with ``velocities`` (N, 3) [m/s] (default at rest);
+    then the coordinator's statistics of t_ns; 0.1 s of wall time in all."""
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from drone_density_ros.nodes.common import ns_to_stamp
+    clock_pub.publish(Clock(clock=ns_to_stamp(t_ns)))
+    if stamp_ns is not None:
+        for i, pub in enumerate(odom):
+            m = Odometry()
+            m.header.stamp, m.header.frame_id, m.child_frame_id = ns_to_stamp(stamp_ns), 'world', f'drone_{i}/base_link'
+            m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(c) for c in positions[i])
+            if velocities is not None:
+                m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = (float(c) for c in velocities[i])
+            m.pose.pose.orientation.w = 1.0
+            pub.publish(m)
+    time.sleep(0.02)
+    stats.publish(String(data=json.dumps({'t_ns': t_ns, 'verified': True})))
+    time.sleep(0.08)
+
+
 @pytest.mark.parametrize('clock', ['lockstep', 'realtime'])
 def test_a_run_whose_drones_all_fall_silent_ends_as_drones_lost(clock):
     """A monitor on ROS time and a probe playing clock, coordinator and both drones of paper_cube5_n2: ticks with
@@ -616,7 +640,7 @@ def test_a_run_whose_drones_all_fall_silent_ends_as_drones_lost(clock):
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    from drone_density_ros.nodes.common import LATCHED, RELIABLE, ns_to_stamp
+    from drone_density_ros.nodes.common import LATCHED, RELIABLE
     sc = load_scenario(CONFIG / 'paper_cube5_n2.yaml')
     mon, probe, stats, outcomes = _monitor_and_coordinator(CONFIG / 'paper_cube5_n2.yaml',
                                                            f'lockstep:={str(clock == "lockstep").lower()}',
@@ -630,16 +654,7 @@ def test_a_run_whose_drones_all_fall_silent_ends_as_drones_lost(clock):
                           timeout=60), mon.output
 
         def tick(t_ns, with_odometry):
-            clock_pub.publish(Clock(clock=ns_to_stamp(t_ns)))
-            for i, pub in enumerate(odom if with_odometry else []):
-                m = Odometry()
-                m.header.stamp, m.header.frame_id, m.child_frame_id = ns_to_stamp(t_ns), 'world', f'drone_{i}/base_link'
-                m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(v) for v in sc.starts[i])
-                m.pose.pose.orientation.w = 1.0
-                pub.publish(m)
-            time.sleep(0.02)
-            stats.publish(String(data=json.dumps({'t_ns': t_ns, 'verified': True})))
-            time.sleep(0.08)
+            _play_tick(clock_pub, odom, stats, t_ns, t_ns if with_odometry else None, sc.starts)
         t_ns = 0
         for _ in range(15):
             t_ns += 100_000_000
@@ -667,9 +682,8 @@ def test_a_monitor_that_takes_its_odometry_late_is_no_lost_swarm():
     the odometry then stops, the outcome is drones_lost."""
     from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import String
 
-    from drone_density_ros.nodes.common import RELIABLE, ns_to_stamp
+    from drone_density_ros.nodes.common import RELIABLE
     sc = load_scenario(CONFIG / 'paper_cube5_n2.yaml')
     mon, probe, stats, outcomes = _monitor_and_coordinator(CONFIG / 'paper_cube5_n2.yaml', 'lockstep:=false',
                                                            'use_sim_time:=true', 'drones_lost_s:=1.0',
@@ -681,22 +695,12 @@ def test_a_monitor_that_takes_its_odometry_late_is_no_lost_swarm():
                           timeout=60), mon.output
 
         def tick(t_ns, lag_ns=None):
-            clock_pub.publish(Clock(clock=ns_to_stamp(t_ns)))
-            if lag_ns is not None:
-                stamp = max(0, t_ns - lag_ns)
-                f = min(1.0, stamp / 20e9)                  # along the straight line to the goal in 20 s
-                for i, pub in enumerate(odom):
-                    m = Odometry()
-                    m.header.stamp, m.header.frame_id, m.child_frame_id = ns_to_stamp(stamp), 'world', f'drone_{i}/base_link'
-                    p = sc.starts[i] + f * (sc.goals[i] - sc.starts[i])
-                    v = (sc.goals[i] - sc.starts[i]) / 20.0
-                    m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(c) for c in p)
-                    m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = (float(c) for c in v)
-                    m.pose.pose.orientation.w = 1.0
-                    pub.publish(m)
-            time.sleep(0.02)
-            stats.publish(String(data=json.dumps({'t_ns': t_ns, 'verified': True})))
-            time.sleep(0.08)
+            if lag_ns is None:
+                return _play_tick(clock_pub, odom, stats, t_ns)
+            stamp = max(0, t_ns - lag_ns)
+            f = min(1.0, stamp / 20e9)                      # along the straight line to the goal in 20 s
+            _play_tick(clock_pub, odom, stats, t_ns, stamp, sc.starts + f * (sc.goals - sc.starts),
+                       (sc.goals - sc.starts) / 20.0)
         t_ns = 0
         for _ in range(15):
             t_ns += 100_000_000

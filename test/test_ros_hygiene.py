@@ -320,25 +320,31 @@ def children(pid: int) -> dict[int, str]:
     return out
 
 
+def _node_pid_once_ticking(swarm, probe, executable: str) -> int:
+    """The pid of the one node process of ``swarm`` whose command line holds ``executable`` (e.g. '/monitor '),
+    once the monitor reports the coordinator ticking (``probe`` collects /diagnostics from then on)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    probe.collect(DiagnosticArray, '/diagnostics', 1000)
+    assert probe.wait(lambda: any(s['state'] == 'ok' for s in statuses(probe, 'monitor/controller')), timeout=120)
+    pids = [pid for pid, cmd in children(swarm.pid).items() if executable in cmd]
+    assert len(pids) == 1, children(swarm.pid)
+    return pids[0]
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize('clock', ['realtime', 'lockstep'])
 def test_a_killed_coordinator_is_reported_and_ends_the_run_as_controller_lost(tmp_path, clock):
     """SIGKILL the coordinator of a running swarm: the monitor reports ERROR monitor/controller within seconds and
     decides controller_lost (not a deadlock later), and the bring-up ends the run with it. In lock-step the clock
     stops one tick later (it waits for the coordinator): a stopped clock with a tick owed is the fault."""
-    from diagnostic_msgs.msg import DiagnosticArray
 
-    env = isolated_env()
     out = tmp_path / 'run'
-    swarm = subprocess.Popen([exe('swarm'), str(N2), '--clock', clock, '--no-record', '--out', str(out)], env=env,
+    swarm = subprocess.Popen([exe('swarm'), str(N2), '--clock', clock, '--no-record', '--out', str(out)], env=isolated_env(),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     probe = Probe('lost_probe')
     try:
-        probe.collect(DiagnosticArray, '/diagnostics', 1000)
-        assert probe.wait(lambda: any(s['state'] == 'ok' for s in statuses(probe, 'monitor/controller')), timeout=120)
-        coordinator = [pid for pid, cmd in children(swarm.pid).items() if '/coordinator ' in cmd]
-        assert len(coordinator) == 1, children(swarm.pid)
-        os.kill(coordinator[0], signal.SIGKILL)
+        os.kill(_node_pid_once_ticking(swarm, probe, '/coordinator '), signal.SIGKILL)
         t_kill = time.monotonic()
         assert probe.wait(lambda: any(s['level'] == 2 for s in statuses(probe, 'monitor/controller')), timeout=30)
         assert time.monotonic() - t_kill < 5.0
@@ -363,20 +369,15 @@ def test_a_hung_monitor_ends_the_run_with_an_error_instead_of_never(tmp_path):
     """SIGSTOP the monitor of a running lock-step swarm: the coordinator and the clock tick on, the outcome can never
     be decided; the bring-up stops the run after --monitor-timeout (3 s) of wall time without a summary while ticks
     came, exit 1, the reason in the summary (before: the swarm ran for ever)."""
-    from diagnostic_msgs.msg import DiagnosticArray
 
-    env = isolated_env()
     out = tmp_path / 'run'
     swarm = subprocess.Popen([exe('swarm'), str(N2), '--clock', 'lockstep', '--no-record', '--out', str(out),
-                              '--monitor-timeout', '3'], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True)
+                              '--monitor-timeout', '3'], env=isolated_env(), stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
     probe = Probe('hung_probe')
     monitor = []
     try:
-        probe.collect(DiagnosticArray, '/diagnostics', 1000)
-        assert probe.wait(lambda: any(s['state'] == 'ok' for s in statuses(probe, 'monitor/controller')), timeout=120)
-        monitor = [pid for pid, cmd in children(swarm.pid).items() if '/monitor ' in cmd]
-        assert len(monitor) == 1, children(swarm.pid)
+        monitor = [_node_pid_once_ticking(swarm, probe, '/monitor ')]
         os.kill(monitor[0], signal.SIGSTOP)
         t_stop = time.monotonic()
         text, _ = swarm.communicate(timeout=120)
