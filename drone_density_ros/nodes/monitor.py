@@ -431,7 +431,7 @@ class Monitor(GraphNode):
         node cannot keep up: its checks and verdicts are that late), again at each further second, and an INFO when
         it is back within a control period.
         """
-        if lag_ns > max(self.lag_warned_ns, 0) + 1_000_000_000:
+        if lag_ns > self.lag_warned_ns + 1_000_000_000:
             self.lag_warned_ns = lag_ns
             self.get_logger().warning(f'the monitor is behind: the newest odometry it has taken is {ns_to_s(lag_ns):.1f} s '
                                       'old; it cannot keep up with the odometry (its checks and its outcome come that '
