@@ -11,9 +11,9 @@ setup:
 run: setup
 	@$(ENV) ros2 run drone_density_ros swarm config/default.yaml
 
-## Lint, docstring style and the whole test suite.
+## Lint, docstring style and the whole test suite: on two workers, then the wall-clock tests alone (setup.cfg).
 test: setup
-	@$(ENV) ruff check . && python -m pytest
+	@$(ENV) ruff check . && python -m pytest -m 'not wallclock' && python -m pytest -n 0 -m wallclock
 
 lint: setup
 	@$(ENV) ruff check .

@@ -13,6 +13,9 @@ from drone_density_ros.core.scenario import load_scenario
 from drone_density_ros.core.setpoint import SetpointReceiver
 from drone_density_ros.nodes.graph import SETPOINT_DELAY_MAX_S, GraphOptions, graph_spec
 
+pytestmark = pytest.mark.wallclock      # run alone, after the rest (setup.cfg, Makefile)
+
+
 MS = 1_000_000
 
 

@@ -18,6 +18,8 @@ if str(EXAMPLES) not in sys.path:
 
 from setpoint_drones import SetpointFleet, load_fleet_json  # noqa: E402
 
+pytestmark = pytest.mark.wallclock      # run alone, after the rest (setup.cfg, Makefile)
+
 U, V = 3.0, 2.5
 
 

@@ -5,12 +5,16 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 from mcap.reader import make_reader
 from rostest_util import exe, isolated_env
 
 from drone_density_ros.core.safety import SEPARATION_TOL_M
 from drone_density_ros.core.scenario import load_scenario
 from rostest_util import Probe, Proc
+
+pytestmark = pytest.mark.wallclock      # run alone, after the rest (setup.cfg, Makefile)
+
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 

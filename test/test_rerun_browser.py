@@ -35,7 +35,7 @@ from drone_density_ros.analysis.figures import drone_color
 from drone_density_ros.io import BagWriter
 from drone_density_ros.nodes.common import base_frame, fill_odom, s_to_stamp
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.wallclock]     # wallclock: run alone, after the rest
 
 ARTIFACTS = ROOT / 'test' / 'artifacts'
 CHROMIUM = shutil.which('chromium') or shutil.which('chromium-browser')
