@@ -174,3 +174,39 @@ def test_a_nodes_odometry_subscriptions_are_drained_together(context):
     finally:
         ex.remove_node(node)
         node.destroy_node()
+
+
+def test_a_sweep_that_finds_nothing_is_not_tried_again_for_the_next_n_messages(context, monkeypatch):
+    """Odometry that comes one message at a time (drones in processes of their own): the first message's sweep of
+    the 5 subscriptions finds nothing, so the next 5 messages are taken without one (5 takes for 6 messages, not
+    30), and every message is delivered."""
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+
+    from drone_density_ros.nodes import rclpy_adapter
+    from drone_density_ros.nodes.common import RELIABLE, GraphNode, fill_odom, ns_to_stamp, subscribe_odom
+
+    takes = []
+    real = rclpy_adapter.take_queued
+    monkeypatch.setattr(rclpy_adapter, 'take_queued', lambda sub, limit: takes.append(sub) or real(sub, limit))
+    node = GraphNode('sweep_probe', context=context)
+    ex = SingleThreadedExecutor(context=context)
+    got = []
+    try:
+        for i in range(5):
+            subscribe_odom(node, i, lambda i, t, x: got.append((i, t)), RELIABLE)
+        pubs = [node.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(5)]
+        ex.add_node(node)
+        end = time.monotonic() + 20
+        while any(p.get_subscription_count() < 1 for p in pubs) and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        for k in range(6):
+            pubs[k % 5].publish(fill_odom(Odometry(), np.zeros(6), ns_to_stamp(1_000_000_000 * (k + 1)),
+                                          f'drone_{k % 5}/base_link'))
+            while len(got) < k + 1 and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.05)
+        assert [t for _, t in got] == [1_000_000_000 * (k + 1) for k in range(6)]
+        assert len(takes) == 5, len(takes)
+    finally:
+        ex.remove_node(node)
+        node.destroy_node()

@@ -294,12 +294,15 @@ def subscribe_odom(node, i: int, callback, qos, topic: str | None = None):
     order, up to :data:`ODOM_DRAIN_LIMIT` each; :func:`.rclpy_adapter.take_queued`). N drones' odometry arrives
     together, and one executor wake-up per message (about 0.1 ms in Python) was most of what a composed graph
     at 50 Hz x 25 drones could not keep up with; the callback sees the same messages, per drone in order.
+    A sweep costs a take per subscription (about 6 us when empty), so where messages come one at a time (drones
+    in processes of their own) a sweep that found nothing is not tried again for the next N messages: at most
+    one empty take per message, not N.
     """
     from .rclpy_adapter import take_queued
 
     relative = topic or odom_topic(i)
     topic = node.resolve_topic_name(relative)                 # for the messages: the name it resolves to
-    group = node.__dict__.setdefault('_odometry_subscriptions', [])
+    group = node.__dict__.setdefault('_odometry_subscriptions', _OdomGroup())
 
     def handle(j, name, buf):
         try:
@@ -315,13 +318,30 @@ def subscribe_odom(node, i: int, callback, qos, topic: str | None = None):
 
     def on_raw(buf):
         handle(i, topic, buf)
-        for sub, j, name, handle_j in group:
+        if group.skip:
+            group.skip -= 1
+            return
+        found = 0
+        for sub, j, name, handle_j in group.members:
             for queued in take_queued(sub, ODOM_DRAIN_LIMIT):
                 handle_j(j, name, queued)
+                found += 1
+        if not found:
+            group.skip = len(group.members)
 
     sub = node.create_subscription(Odometry, relative, on_raw, qos, raw=True)
-    group.append((sub, i, topic, handle))
+    group.members.append((sub, i, topic, handle))
     return sub
+
+
+class _OdomGroup:
+    """A node's odometry subscriptions (:func:`subscribe_odom`): ``members`` (subscription, drone, topic, handler),
+    and ``skip``, the messages to come before the next sweep is tried.
+    """
+
+    def __init__(self):
+        self.members: list = []
+        self.skip = 0
 
 
 def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):
