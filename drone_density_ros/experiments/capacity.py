@@ -120,9 +120,9 @@ def next_text(t: dict) -> str:
     return text
 
 
-def _contiguous(t: dict) -> str:
-    """The largest N up to which every N of ladder ``t`` resolved, or ``none`` when its first N did not."""
-    return str(t['contiguous']) if t['contiguous'] >= min(t['levels']) else 'none'
+def _contiguous(t: dict) -> int | None:
+    """The largest N up to which every N of ladder ``t`` resolved, or None when its first N did not."""
+    return t['contiguous'] if t['contiguous'] >= min(t['levels']) else None
 
 
 def _paper_packing(t: dict) -> str:
@@ -145,7 +145,7 @@ def summary_markdown(rows: list[dict], table: list[dict]) -> str:
         body.append([t['config'], t['controller'], str(t['packing_finite']), _paper_packing(t),
                      fmt(t['n_dyn_jam_tables'], 2), fmt(t['n_dyn_jam_definition2'], 3),
                      '—' if t['paper_resolved'] is None else str(t['paper_resolved']),
-                     str(t['resolved']) + (' (cap)' if t['capped'] else ''), _contiguous(t), next_text(t),
+                     str(t['resolved']) + (' (cap)' if t['capped'] else ''), str(_contiguous(t) or 'none'), next_text(t),
                      t['stop']])
     out += [md_table(['configuration', 'controller', 'finite packing (ours)', 'packing bound (paper)',
                       'N_dyn_jam (delta3)', 'Def. 2 (theta3)', 'paper resolved', 'capacity', 'every N up to it resolved',
@@ -166,7 +166,7 @@ def findings_markdown(rows: list[dict], table: list[dict]) -> str:
     out.append('- Ladders with an unresolved N below their capacity (capacity is the largest resolved N; the '
                '"every N up to it" column of summary.md is the largest N below which every N resolved): '
                + ('; '.join(f'{t["config"]} ({t["controller"]}): capacity {t["resolved"]}, '
-                            + (f'every N up to {t["contiguous"]}' if _contiguous(t) != 'none'
+                            + (f'every N up to {_contiguous(t)}' if _contiguous(t) is not None
                                else f'not even N = {min(t["levels"])}') + ' (unresolved: '
                             + ', '.join(str(n) for n, lv in t['levels'].items() if n < t['resolved'] and lv[2] == 'unresolved')
                             + ')' for t in gaps) if gaps else 'none') + '.')
