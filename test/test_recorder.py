@@ -35,7 +35,7 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
-from ros_domains import next_domain  # noqa: F401  (shared with test_replay_analyze, test_rerun_browser)
+from ros_domains import next_domain
 from std_msgs.msg import Float64, String
 from tf2_msgs.msg import TFMessage
 
