@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG
+from drone_density_ros.core.braking import BRAKE_ROW_SLACK_M
 from drone_density_ros.core.domain import Sphere, cube
 from drone_density_ros.core.engine import simulate
 from drone_density_ros.core.mpc import STATUSES, JointMPC
@@ -185,20 +186,34 @@ def head_on_among_hovering(hover_y):
     return x, tick, brake
 
 
-def test_braking_plan_steers_only_the_drones_straight_braking_leaves_unsafe():
-    """Only the two steer (the braking QP over them, the others fixed obstacles), and the plan passes the
-    true check over all drones."""
-    x, tick, brake = head_on_among_hovering(3.3)
+def test_braking_plan_steers_only_the_unsafe_drones_and_their_near_neighbours():
+    """The braking QP steers the two and the hovering drones their straight stop passes within
+    BRAKE_ROW_SLACK_M of contact (found here by sampling the two straight stops densely, in closed
+    form); the other hovering drones stay put as fixed obstacles, and the plan passes the true check."""
+    x, tick, brake = head_on_among_hovering(3.5)
+    t = np.linspace(0.0, 2.5 / 3.0, 2001)[:, None]
+    paths = np.broadcast_to(x[:, None, :3], (8, len(t), 3)).copy()       # the hovering ones stay put
+    for k, sign in ((6, 1.0), (7, -1.0)):                      # x(t) = x0 + v t - u t^2 / 2 along the line
+        paths[k] = x[k, :3] + sign * np.array([1.0, 0.0, 0.0]) * (2.5 * t - 1.5 * t * t)
+    i, j = brake.pairs.index.T
+    gap = np.linalg.norm(paths[i] - paths[j], axis=-1).min(axis=1) - tick.required()
+    near = {int(h) for a, b, g in zip(i, j, gap) for h, other in ((a, b), (b, a)) if other in (6, 7) and h < 6
+            and g < BRAKE_ROW_SLACK_M}
+    assert near and len(near) < 6
+    steer = brake.with_neighbours(np.isin(np.arange(8), [6, 7]), np.arange(len(i)), gap)
+    assert set(np.flatnonzero(steer)) == near | {6, 7}
     plan = brake.plan(x, tick, accept=lambda u: tick.check(x, u).ok)
     assert plan is not None and tick.check(x, plan).ok
     assert tick.counters['brake_qp_subset'] == 1
-    assert np.all(plan[:6] == 0.0)                             # the hovering drones stay put (they brake straight)
+    far = sorted(set(range(6)) - near)
+    assert np.all(plan[far] == 0.0)                            # the others stay put (they brake straight)
     assert np.abs(plan[6:, :, 1:]).max() > 0.1                # the two swerve out of the line
 
 
 def test_braking_plan_moves_the_others_when_the_two_alone_cannot_stop():
-    """Hovering drones 2.8 m off the line leave the two no room: the QP over the two is infeasible, the
-    one over all drones moves the hovering ones aside."""
+    """Hovering drones 2.8 m off the line leave the two no room: the QP over the two and their near
+    neighbours is infeasible, the one over all drones (with finer inputs, BRAKE_INPUT_BLOCK_FINE)
+    moves the hovering ones aside."""
     x, tick, brake = head_on_among_hovering(2.8)
     plan = brake.plan(x, tick, accept=lambda u: tick.check(x, u).ok)
     assert plan is not None and tick.check(x, plan).ok

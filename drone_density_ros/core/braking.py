@@ -13,10 +13,12 @@ terminal rest and the separation linearised around straight braking:
     ||v|| <= v_max, the airspace (with its margin).
 
 Only the drones that straight braking leaves unsafe need to steer: the QP is solved over
-them alone, every other drone braking straight as a fixed obstacle (one-drone rows), which
-is a fraction of the joint problem's size in a crowd; when that finds no plan the caller
-accepts, over all drones. Every iterate is checked with :func:`.safety.check_plan` on the
-pairs that can fail (the same function on a subset of pairs).
+them and their near neighbours (:meth:`BrakePlanner.with_neighbours`), every other drone
+braking straight as a fixed obstacle (one-drone rows), which is a fraction of the joint
+problem's size in a crowd, with inputs held for up to 3 steps; when that finds no plan the
+caller accepts, over all drones with inputs held for up to 2 steps (finer: more room to
+steer). Every iterate is checked with :func:`.safety.check_plan` on the pairs that can fail
+(the same function on a subset of pairs).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from .dynamics import clamp_norm
 from .prediction import braking_plan, rollout
 from .safety import SEPARATION_TOL_M, pair_margins_over_steps
 
-__all__ = ['BrakePlanner', 'BRAKE_QP_CACHE', 'BRAKE_ROW_SLACK_M', 'BRAKE_INPUT_BLOCK']
+__all__ = ['BrakePlanner', 'BRAKE_QP_CACHE', 'BRAKE_ROW_SLACK_M', 'BRAKE_INPUT_BLOCK', 'BRAKE_INPUT_BLOCK_FINE']
 
 BRAKE_QP_CACHE = 12
 """Braking QPs kept built (by horizon and drone subset radii): all drones and the recent subset sizes."""
@@ -39,12 +41,16 @@ BRAKE_ROW_SLACK_M = 1.0
 distance [m] of contact (all pairs are checked exactly; see :meth:`BrakePlanner._subset`)."""
 
 BRAKE_INPUT_BLOCK = 3
-"""Most steps per input of the braking QP (move blocking, :class:`.qp.StructuredQP` ``input_block``): a third of
-the variables, about 1/27 of each block's factorisation; its constraints, and the exact check of the plan it
-returns, stay on every step. A horizon of hb steps gets min(3, hb // 2) (at least two inputs, and 1 for hb = 3).
-Measured (``bench --scaling``-style runs, N = 100 random, 30 ticks, quiet machine, alternating): median per
-tick 339-340 ms with 2 steps per input, 233-276 ms with 3, 283-287 ms with 4; the benchmark matrix's outcomes
-unchanged."""
+"""Most steps per input of the first braking QP (move blocking, :class:`.qp.StructuredQP` ``input_block``): a
+third of the variables, about 1/27 of each block's factorisation; its constraints, and the exact check of the
+plan it returns, stay on every step. A horizon of hb steps gets min(3, hb // 2) (at least two inputs; 1 for
+hb = 3). Measured (N = 100 random, 30 ticks, quiet machine, alternating): median per tick 339-340 ms with 2 steps
+per input, 233-276 ms with 3, 283-287 ms with 4. Coarser inputs steer less: two drones head-on among hovering
+ones that must make room (test_mpc) have a stop with 2 and none with 3, hence the second attempt's
+:data:`BRAKE_INPUT_BLOCK_FINE`."""
+
+BRAKE_INPUT_BLOCK_FINE = 2
+"""Most steps per input of the second braking QP, over all drones, when the first found no stop."""
 
 
 class BrakePlanner:
@@ -94,11 +100,13 @@ class BrakePlanner:
     def plan(self, x, tick, accept=None, optional=False):
         """A plan (N, hb, 3) that brings every drone to rest from states x, or None.
 
-        Straight braking when it is safe; else the braking QP (module docstring) over the
-        drones straight braking leaves unsafe (:meth:`straight_unsafe`), then, when that
-        finds no plan that ``accept`` (inputs -> bool, the true constraint check) takes, over
-        all drones. ``accept`` also ends the interior point early at the first iterate that
-        passes it: the filter needs a safe stop, not the slowest one. ``optional``
+        Straight braking when it is safe; else the braking QP (module docstring) over the drones
+        straight braking leaves unsafe (:meth:`straight_unsafe`) and their near neighbours
+        (:meth:`with_neighbours`), with inputs of :data:`BRAKE_INPUT_BLOCK` steps, then, when that
+        finds no plan that ``accept`` (inputs -> bool, the true constraint check) takes, over all
+        drones with inputs of :data:`BRAKE_INPUT_BLOCK_FINE` steps. ``accept`` also ends the
+        interior point early at the first iterate that passes it: the filter needs a safe stop,
+        not the slowest one. ``optional``
         (certifying a nominal plan): no second attempt past the tick's deadline. (A coarser
         time grid with inflated radii was tried: cheaper per solve, but it certifies too few
         plans and the 7-drone swap then deadlocks.)
@@ -123,27 +131,29 @@ class BrakePlanner:
         steer = self.straight_unsafe(pr, gap, clear)
         if not steer.any():
             return clamp_norm(straight, p.u_max)[0]          # exactly ||u|| <= u_max, as the plant enforces it
+        steer = self.with_neighbours(steer, pr, gap)
         geom = (pr, normals, gap, lin, straight)
-        plan = self._subset(x, hb, steer, geom, tick, accept)
-        if plan is None and not steer.all() and not (optional and tick.past_deadline()):
-            plan = self._subset(x, hb, np.ones(p.n, bool), geom, tick, accept)
+        coarse, fine = (max(1, min(b, hb // 2)) for b in (BRAKE_INPUT_BLOCK, BRAKE_INPUT_BLOCK_FINE))
+        plan = self._subset(x, hb, steer, geom, tick, accept, coarse)
+        if plan is None and not (steer.all() and coarse == fine) and not (optional and tick.past_deadline()):
+            plan = self._subset(x, hb, np.ones(p.n, bool), geom, tick, accept, fine)
         elif plan is not None and not steer.all():
             tick.counters['brake_qp_subset'] += 1
         return plan
 
-    def _qp_for(self, hb: int, radii: np.ndarray):
-        """The braking QP over drones with these radii and horizon hb [steps] (cached, a few sizes kept).
+    def _qp_for(self, hb: int, radii: np.ndarray, block: int):
+        """The braking QP over drones with these radii, horizon hb [steps] and ``block`` steps per input (cached, a
+        few sizes kept).
 
         The one over all drones starts from its previous solution; one over a subset does not
         (the next subset of that size is other drones).
         """
         from .qp import StructuredQP
 
-        key = (hb, radii.tobytes())
+        key = (hb, block, radii.tobytes())
         warm = radii.size == self.problem.n
         qp = self._qps.pop(key, None)
         if qp is None:
-            block = max(1, min(BRAKE_INPUT_BLOCK, hb // 2))
             problem = self.problem.replace(radii=radii, horizon=hb, q_position=0.0, q_velocity=1.0, r_input=0.01,
                                            q_terminal=0.0, terminal_rest=True)
             qp = StructuredQP(problem, tol_gap=1e-3, max_iter=30, active_set_max_vars=0, input_block=block,
@@ -166,7 +176,26 @@ class BrakePlanner:
         bad |= clearance < -SEPARATION_TOL_M
         return bad
 
-    def _subset(self, x, hb, steer, geom, tick, accept):
+    def with_neighbours(self, steer: np.ndarray, pr: np.ndarray, gap: np.ndarray) -> np.ndarray:
+        """The drones ``steer`` (N,) bool and every drone that straight braking brings within
+        :data:`BRAKE_ROW_SLACK_M` of contact with one of them (``gap`` (len(pr),) [m]: closest approach less the
+        required distance of the pairs ``pr``, indices into all pairs): those the subset QP would otherwise hold
+        as fixed obstacles beside a steering drone.
+
+        Why: boxed in by neighbours that may not move, a steering drone often has no stop at all, and the subset
+        QP then spends a whole interior point proving it infeasible before the problem over all drones is solved.
+        Measured (N = 100 random at the density of N = 25 in [0,8]^3, 30 ticks; the [0,8]^3 N = 25 antipodal
+        swap, whole run): subset QPs found a stop in 16 of 27 and 84 of 103 calls with the unsafe drones alone,
+        in 21 of 22 and 75 of 75 with their neighbours; braking-QP time 3.9 -> 2.1 s and 2.0 -> 1.2 s.
+        """
+        i, j = self.pairs.index[pr, 0], self.pairs.index[pr, 1]
+        near = gap < BRAKE_ROW_SLACK_M
+        out = steer.copy()
+        out[i[near & steer[j]]] = True
+        out[j[near & steer[i]]] = True
+        return out
+
+    def _subset(self, x, hb, steer, geom, tick, accept, block):
         """The braking QP over the drones ``steer`` only, the others braking straight (their positions
         ``lin``): the full plan (N, hb, 3), or None when it finds none that ``accept`` takes.
 
@@ -198,7 +227,7 @@ class BrakePlanner:
         involved = np.union1d(sub, self.pairs.index[can_fail].ravel())
         x_inv, straight_inv, sub_inv = x[involved], straight[involved], np.searchsorted(involved, sub)
         xs = x[sub]
-        qp = self._qp_for(hb, p.radii[sub])
+        qp = self._qp_for(hb, p.radii[sub], block)
         frozen = tick.frozen[sub] if tick.any_frozen else None
 
         def full(u, base=straight, rows=sub):
