@@ -184,9 +184,10 @@ class BrakePlanner:
 
         Why: boxed in by neighbours that may not move, a steering drone often has no stop at all, and the subset
         QP then spends a whole interior point proving it infeasible before the problem over all drones is solved.
-        Measured (N = 100 random at the density of N = 25 in [0,8]^3, 30 ticks; the [0,8]^3 N = 25 antipodal
-        swap, whole run): subset QPs found a stop in 16 of 27 and 84 of 103 calls with the unsafe drones alone,
-        in 21 of 22 and 75 of 75 with their neighbours; braking-QP time 3.9 -> 2.1 s and 2.0 -> 1.2 s.
+        Measured (N = 100 random at the density of N = 25 in [0,8]^3, 40 ticks; the [0,8]^3 N = 25 antipodal
+        swap, whole run; README "Performance"): subset QPs found a stop in 23 of 37 and 85 of 102 calls with the
+        unsafe drones alone, in 31 of 32 and 75 of 75 with their neighbours; braking-QP time 8.6 -> 3.5 s and
+        1.9 -> 1.5 s (with the inputs of :data:`BRAKE_INPUT_BLOCK`).
         """
         i, j = self.pairs.index[pr, 0], self.pairs.index[pr, 1]
         near = gap < BRAKE_ROW_SLACK_M
