@@ -96,6 +96,63 @@ def test_composed_lockstep_graph_matches_engine(tmp_path):
     assert np.abs(traj['inputs'] - engine.inputs).max() <= 1e-9
 
 
+MONITOR_BATCHES = textwrap.dedent('''
+    import json, sys
+    import numpy as np, rclpy
+    from rclpy.parameter import Parameter
+    from drone_density_ros.nodes.monitor import Monitor
+    rclpy.init()
+    n, stamps, dt_ns = 12, 6, 100_000_000
+    rng = np.random.default_rng(3)
+    xs = np.zeros((stamps, n, 6))
+    xs[:, :, :3] = rng.uniform(1.0, 4.0, size=(stamps, n, 3))    # 12 r = 0.5 m drones in 3 m: overlaps at every stamp
+    orders = [rng.permutation(n) for _ in range(stamps)]
+    out = []
+    for batches in json.loads(sys.argv[1]):                      # batches per stamp
+        mon = Monitor(parameter_overrides=[Parameter('scenario', value=sys.argv[2]), Parameter('finite_packing', value=False)])
+        cut_rng = np.random.default_rng(batches)
+        for k in range(stamps):
+            cuts = [0, *sorted(cut_rng.choice(np.arange(1, n), size=batches - 1, replace=False).tolist()), n]
+            for a, b in zip(cuts, cuts[1:]):                    # the stamp's messages in batches, in random order
+                for i in orders[k][a:b]:
+                    mon.on_odom(int(i), (k + 1) * dt_ns, xs[k, i])
+                mon.check_odometry()
+        out.append(sorted([e['pair'][0], e['pair'][1], round(e['t'], 6), round(e['depth_m'], 9)] for e in mon.violation_events))
+        mon.destroy_node()
+    truth, open_pairs = [], set()                                # brute force: every pair at every stamp
+    for k in range(stamps):
+        for i in range(n):
+            for j in range(i + 1, n):
+                depth = 1.0 - float(np.sqrt(((xs[k, i, :3] - xs[k, j, :3]) ** 2).sum()))
+                if depth > 1e-6 and (i, j) not in open_pairs:
+                    truth.append([i, j, round((k + 1) * 0.1, 6)])
+                    open_pairs.add((i, j))
+                elif depth <= 0:
+                    open_pairs.discard((i, j))
+    print(json.dumps({'events': out, 'truth': sorted(truth)}))
+    rclpy.shutdown()
+''')
+
+
+def test_the_monitor_checks_a_batch_of_odometry_as_it_would_each_message(tmp_path):
+    """The monitor checks separation once per batch of odometry (subscribe_odom's after_batch): the same violation
+    events, pair, stamp and depth, whether a stamp's states come one per batch (as from drones in processes of
+    their own), a few per batch, or all in one (a composed graph's drain), in random order; and the same pairs at
+    the same stamps as a brute-force check of every pair (new events only: an open event is not counted again).
+    """
+    sc = tmp_path / 'crowd.yaml'
+    sc.write_text(json.dumps({'name': 'crowd', 'domain': {'type': 'cube', 'side': 5.0}, 'v_max': 2.5, 'u_max': 3.0,
+                              'drones': {'count': 12, 'radius': 0.5, 'generator': 'random', 'seed': 0}}))
+    splits = [12, 3, 1]                                        # 12 batches of one message, 3 batches, one batch
+    res = subprocess.run([sys.executable, '-c', MONITOR_BATCHES, json.dumps(splits), str(sc)], env=isolated_env(),
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-3000:]
+    got = json.loads(res.stdout.strip().splitlines()[-1])
+    one_each, few, one_batch = got['events']
+    assert one_each and one_each == few == one_batch
+    assert [e[:3] for e in one_each] == got['truth']
+
+
 def test_monitor_reports_which_pair_when_and_how_deep():
     """Odometry with two drones overlapping: the monitor names the pair, the stamp and the depth, closes the event
     when they part, and sees a second one between states of different stamps (carried at constant velocity).

@@ -279,7 +279,7 @@ ODOM_DRAIN_LIMIT = 2
 """At most this many queued messages per odometry subscription are taken in one drain (:func:`subscribe_odom`)."""
 
 
-def subscribe_odom(node, i: int, callback, qos, topic: str | None = None):
+def subscribe_odom(node, i: int, callback, qos, topic: str | None = None, after_batch=None):
     """Subscribe drone i's odometry (``drone_<i>/odom``, or ``topic``, resolved in the node's namespace and remapped)
     as serialized messages: ``callback(i, stamp_ns, state)``, the stamp in integer nanoseconds.
 
@@ -297,12 +297,18 @@ def subscribe_odom(node, i: int, callback, qos, topic: str | None = None):
     A sweep costs a take per subscription (about 6 us when empty), so where messages come one at a time (drones
     in processes of their own) a sweep that found nothing is not tried again for the next N messages: at most
     one empty take per message, not N.
+
+    ``after_batch`` (a callable without arguments; one per node, the last given counts) is called at the end of
+    every such callback, after the message handed over and those drained with it: a node that works on its
+    odometry together (the monitor's separation check) does it once per batch, not once per message.
     """
     from .rclpy_adapter import take_queued
 
     relative = topic or odom_topic(i)
     topic = node.resolve_topic_name(relative)                 # for the messages: the name it resolves to
     group = node.__dict__.setdefault('_odometry_subscriptions', _OdomGroup())
+    if after_batch is not None:
+        group.after_batch = after_batch
 
     def handle(j, name, buf):
         try:
@@ -320,14 +326,16 @@ def subscribe_odom(node, i: int, callback, qos, topic: str | None = None):
         handle(i, topic, buf)
         if group.skip:
             group.skip -= 1
-            return
-        found = 0
-        for sub, j, name, handle_j in group.members:
-            for queued in take_queued(sub, ODOM_DRAIN_LIMIT):
-                handle_j(j, name, queued)
-                found += 1
-        if not found:
-            group.skip = len(group.members)
+        else:
+            found = 0
+            for sub, j, name, handle_j in group.members:
+                for queued in take_queued(sub, ODOM_DRAIN_LIMIT):
+                    handle_j(j, name, queued)
+                    found += 1
+            if not found:
+                group.skip = len(group.members)
+        if group.after_batch is not None:
+            group.after_batch()
 
     sub = node.create_subscription(Odometry, relative, on_raw, qos, raw=True)
     group.members.append((sub, i, topic, handle))
@@ -336,12 +344,13 @@ def subscribe_odom(node, i: int, callback, qos, topic: str | None = None):
 
 class _OdomGroup:
     """A node's odometry subscriptions (:func:`subscribe_odom`): ``members`` (subscription, drone, topic, handler),
-    and ``skip``, the messages to come before the next sweep is tried.
+    ``skip``, the messages to come before the next sweep is tried, and ``after_batch`` (None or the node's callable).
     """
 
     def __init__(self):
         self.members: list = []
         self.skip = 0
+        self.after_batch = None
 
 
 def fill_odom(msg, state: np.ndarray, stamp, child_frame: str):

@@ -127,6 +127,7 @@ class Monitor(GraphNode):
         self.latest_t = np.zeros(self.n, dtype=np.int64)    # latest stamp [ns] per drone (where seen)
         self.latest_x = np.zeros((self.n, 6))               # ... and its state [m, m/s]
         self.history: list[dict[int, np.ndarray]] = [{} for _ in range(self.n)]   # stamp [ns] -> state
+        self.unchecked: list[tuple[int, int]] = []          # (drone, stamp [ns]) taken since the last check_odometry
         self.verified_at: dict[int, bool] = {}             # lock-step: tick [ns] -> controller verified
         self.dt_ns = s_to_ns(sc.dt)
         self.period = 1.0 / p['rate_hz'] if not self.lockstep else sc.dt
@@ -160,7 +161,7 @@ class Monitor(GraphNode):
         self.diag_rate = DiagnosticsRate()
         record_qos = HISTORY_SUB if p['history_qos'] else RELIABLE_DEEP
         for i in range(self.n):                         # the true states (ground truth under an uncertainty: section)
-            subscribe_odom(self, i, self.on_odom, record_qos, topic=state_topic(i, sc))
+            subscribe_odom(self, i, self.on_odom, record_qos, topic=state_topic(i, sc), after_batch=self.check_odometry)
             subscribe_goal(self, i, self.on_goal)
         self.create_subscription(String, STATS_TOPIC, self.on_stats, record_qos)
         self.create_subscription(Header, HEARTBEAT_TOPIC, self.on_heartbeat, 10)
@@ -186,12 +187,11 @@ class Monitor(GraphNode):
 
     # -- inputs ----------------------------------------------------------------------------------
     def on_odom(self, i: int, t: int, x: np.ndarray) -> None:
-        """Store drone i's state x (position, velocity) [m, m/s] stamped t [ns] and check its separation to
-        every other drone at the same stamp.
+        """Store drone i's state x (position, velocity) [m, m/s] stamped t [ns]; its separation to every other drone
+        at the same stamp is checked with the rest of its batch (:meth:`check_odometry`).
 
         Messages of different drones arrive in any order (one DDS reader each), so states are
-        kept per stamp (the last ``HISTORY_TICKS`` of each drone): a pair is checked by whichever of its two
-        states arrives second, and a lock-step tick is evaluated once all of its states are in.
+        kept per stamp (the last ``HISTORY_TICKS`` of each drone).
         """
         self.odom_received += 1
         if not np.all(np.isfinite(x)):
@@ -203,11 +203,41 @@ class Monitor(GraphNode):
                 del hist[k]
         if not self.seen[i] or t >= self.latest_t[i]:
             self.seen[i], self.latest_t[i], self.latest_x[i] = True, t, x
-        # Every other drone j at stamp t: its own state of that stamp when in, else its latest carried to t at
-        # constant velocity (drones on other physics grids); the double integrator deviates from that by at most
-        # u_max gap^2 / 2, so only a violation deeper than that counts (none is invented from states of different
-        # times). States more than half a period from t are not compared. One vector pass; Python only for pairs
-        # that violate or were violating.
+        self.unchecked.append((i, t))
+
+    def check_odometry(self) -> None:
+        """Check the states taken since the last call -- one executor callback's odometry (``subscribe_odom``'s
+        ``after_batch``) -- against every other drone at their stamps, then (lock-step) evaluate the ticks they
+        complete.
+
+        Per stamp t with new states: every other drone j at t is its own state of that stamp when in, else its
+        latest carried to t at constant velocity (drones on other physics grids); the double integrator deviates
+        from that by at most u_max gap^2 / 2, so only a violation deeper than that counts (none is invented from
+        states of different times). States more than half a period from t are not compared. A pair of two new
+        states is checked once. One vector pass per stamp (the new drones against all), Python only for pairs
+        that violate or were violating. Once per batch instead of once per message: at 50 Hz x 25 drones a
+        message's check, about a dozen numpy calls, was the composed graph's largest cost after the controller.
+        """
+        if not self.unchecked:
+            return
+        batch, self.unchecked = self.unchecked, []
+        if len(batch) == 1:
+            self._check_stamp(batch[0][1], np.array([batch[0][0]]))
+            if self.lockstep:
+                self._lockstep_eval()
+            return
+        stamps: dict[int, dict[int, None]] = {}
+        for i, t in batch:
+            stamps.setdefault(t, {})[i] = None
+        for t, new in stamps.items():
+            self._check_stamp(t, np.fromiter(new, dtype=np.int64, count=len(new)))
+        if self.lockstep:
+            self._lockstep_eval()
+
+    def _check_stamp(self, t: int, new: np.ndarray) -> None:
+        """Separation at stamp t [ns] of the drones ``new`` (indices, their states at t just taken) against every
+        other drone (:meth:`check_odometry`).
+        """
         gap_ns = t - self.latest_t
         gap = gap_ns / 1e9                                            # [s]
         others = self.latest_x[:, :3] + gap[:, None] * self.latest_x[:, 3:]
@@ -217,13 +247,17 @@ class Monitor(GraphNode):
             same = self.history[j].get(t) if gap_ns[j] != 0 else None
             if same is not None:
                 others[j], slack[j], usable[j] = same[:3], 0.0, True
-        usable[i] = False
-        depth = self.r[i] + self.r - np.linalg.norm(others - x[:3], axis=1)
-        flagged = usable & (depth > SEPARATION_TOL_M + slack)
-        for j in np.flatnonzero(flagged | (self.violating[i] & usable)):
-            self._pair_depth(i, int(j), float(depth[j]), ns_to_s(t), float(slack[j]))
-        if self.lockstep:
-            self._lockstep_eval()
+        depth = self.r[new, None] + self.r - np.linalg.norm(others - others[new, None], axis=2)      # (new, N) [m]
+        flagged = (depth > SEPARATION_TOL_M + slack) | self.violating[new]
+        flagged &= usable
+        flagged[np.arange(len(new)), new] = False
+        if len(new) > 1:                                              # a pair of two new states: once
+            is_new = np.zeros(self.n, dtype=bool)
+            is_new[new] = True
+            flagged &= ~(is_new & (new[:, None] > np.arange(self.n)))
+        ts = ns_to_s(t)
+        for a, j in zip(*np.nonzero(flagged)):
+            self._pair_depth(int(new[a]), int(j), float(depth[a, j]), ts, float(slack[j]))
 
     def _pair_depth(self, i: int, j: int, depth: float, t: float, slack: float = 0.0) -> None:
         """Record a violation event when drones i and j at time t overlap by ``depth`` = r_i + r_j - distance
