@@ -291,7 +291,9 @@ def test_the_lockstep_graph_under_wind_and_noisy_lost_odometry_equals_the_engine
     assert np.abs(traj['states'] - engine.states).max() <= 1e-9 and np.abs(traj['inputs'] - engine.inputs).max() <= 1e-9
     store = get_typestore(Stores.ROS2_JAZZY)
     seen = {}
+    swarm_output = res.stdout[-3000:] + res.stderr[-3000:]
     with Reader(out / 'bag') as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections if c.topic.endswith(('/odom', '/ground_truth'))}
         for conn, _, raw in reader.messages():
             if conn.topic.endswith(('/odom', '/ground_truth')):
                 m = store.deserialize_cdr(raw, conn.msgtype)
@@ -299,6 +301,11 @@ def test_the_lockstep_graph_under_wind_and_noisy_lost_odometry_equals_the_engine
                 p, v = m.pose.pose.position, m.twist.twist.linear
                 seen[(conn.topic, t)] = np.array([p.x, p.y, p.z, v.x, v.y, v.z])
     dt_ns = round(sc.dt * 1e9)
+    want = [(f'/drone_{i}/{topic}', k * dt_ns) for k in range(len(engine.inputs)) for i in range(sc.n)
+            for topic in ('ground_truth', 'odom')]
+    missing = [key for key in want if key not in seen]
+    assert not missing, (f'{len(missing)} of {len(want)} messages not in the bag, e.g. {missing[:5]}; per topic in the '
+                         f'bag: {counts}; swarm output: ' + swarm_output)
     errors = []
     for k in range(len(engine.inputs)):
         for i in range(sc.n):
