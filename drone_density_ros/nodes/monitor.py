@@ -221,11 +221,6 @@ class Monitor(GraphNode):
         if not self.unchecked:
             return
         batch, self.unchecked = self.unchecked, []
-        if len(batch) == 1:
-            self._check_stamp(batch[0][1], np.array([batch[0][0]]))
-            if self.lockstep:
-                self._lockstep_eval()
-            return
         stamps: dict[int, dict[int, None]] = {}
         for i, t in batch:
             stamps.setdefault(t, {})[i] = None
