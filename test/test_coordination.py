@@ -647,7 +647,8 @@ def test_a_plan_that_cannot_be_flown_in_the_time_left_is_not_taken():
         assert ctl.counters['coordination_plans'] == int(taken)
         assert ctl.counters['coordination_plan_too_slow'] == int(not taken)
         if not taken:
-            assert res.coordination['mode'] == 'mpc' and 'would take' in ctl.last_reason, ctl.last_reason
+            assert res.coordination['mode'] == 'mpc' and 'would take more than' in ctl.last_reason, ctl.last_reason
+            assert 'inf' not in ctl.last_reason and f'{0.8 * flight:.1f} s left' in ctl.last_reason, ctl.last_reason
             alone = make_controller(sc.replace(coordination={'method': 'none'})).solve(sc.initial_state, sc.goals)
             assert np.array_equal(res.u0, alone.u0)
     # every plan refused over a whole run (a fraction no plan fits in): the run is the MPC alone's, state for state

@@ -421,12 +421,21 @@ class CoordinatedController(ControllerWrapper):
             s = self.settings
             self.schedule = LockstepSchedule(outcome.positions, s.track_tolerance_m,
                                              s.track_speed_fraction * self.inner.problem.v_max, self.dt)
-        self.last_reason = (f'the plan found ({len(outcome.positions) - 1} steps) would take {outcome.flight_s:.1f} s '
-                            f'to fly, more than {self._flight_limit_s:.1f} s of the {self.time_left_s:.1f} s left'
-                            if too_slow else outcome.reason)
+        self.last_reason = self._too_slow_reason(outcome) if too_slow else outcome.reason
         self.exec_tracker = None
         self.tracker.reset(self.goals)
         return outcome.wall_s
+
+    def _too_slow_reason(self, outcome: PlanOutcome) -> str:
+        """Why a plan found is not flown: its estimated flight [s] against the limit (an estimate of inf stopped at
+        the limit: the flight takes longer, by how much is not known).
+        """
+        steps, limit, left = len(outcome.positions) - 1, self._flight_limit_s, self.time_left_s
+        if np.isfinite(outcome.flight_s):
+            return (f'the plan found ({steps} steps) would take {outcome.flight_s:.1f} s to fly, more than {limit:.1f} s '
+                    f'of the {left:.1f} s left')
+        return (f'the plan found ({steps} steps) would take more than {limit:.1f} s to fly (its estimate stops there), '
+                f'of the {left:.1f} s left')
 
     @property
     def searching(self) -> bool:
