@@ -336,3 +336,26 @@ def test_many_drones_with_a_long_horizon_are_refused_before_placing_them():
                             'drones': {'count': 1000, 'radius': 1.0, 'generator': 'random'}})
     assert scenario_from_dict({**spec, 'domain': {'type': 'cube', 'side': 8.0}, 'mpc': {'horizon': 40},
                                'drones': {'count': 25, 'radius': 1.0}}).mpc.horizon == 40
+
+
+def test_bench_scaling_prints_and_writes_time_against_n_with_the_nominal_share(tmp_path):
+    """``bench --scaling``, run as a user runs it: a table row per (back-end, generator, N), the growth line, and
+    scaling.json / scaling.png in --out; per run the median tick, the nominal solves' share of the time (the
+    back-end's part of every controller call, the rest being checks and the safety filter), 0 violations."""
+    import json
+    import subprocess
+
+    from rostest_util import exe
+    res = subprocess.run([exe('bench'), '--scaling', '4', '--scaling', '9', '--ticks', '4', '--backends', 'fast',
+                          '--generators', 'random', '--out', str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    rows = [line.split() for line in res.stdout.splitlines() if line.startswith('fast ')]
+    assert [(r[1], r[2]) for r in rows] == [('random', '4'), ('random', '9')]
+    assert 'growth of the median per tick, fast random: N^' in res.stdout
+    records = json.loads((tmp_path / 'scaling.json').read_text())
+    assert [r['n'] for r in records] == [4, 9]
+    for r, row in zip(records, rows):
+        assert r['ticks'] == 4 and r['violations'] == 0 and r['airspace_violations'] == 0
+        assert 0.0 < r['nominal_share'] <= 1.0 and 0.0 < r['nominal_median_ms'] <= r['max_ms']
+        assert row[8] == f"{r['nominal_share']:.0%}"
+    assert (tmp_path / 'scaling.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'

@@ -4,7 +4,8 @@ N drones (r = 1 m, V = 2.5 m/s, U = 3 m/s^2, H = 5) in a cube of side L(N) = 8 m
 -- the density of the N = 25 benchmark ([0,8]^3): 12.7 m at N = 100, 27.4 m at N = 1000 -- with
 the ``random`` and ``antipodal`` generators; each run is ``--ticks`` control ticks of the headless
 closed loop (:class:`..core.engine.Engine`), timing every controller call. Prints median / p95 /
-max per tick, fallbacks and violations (in continuous time) per (back-end, generator, N), the
+max per tick, the share of the time the back-end's nominal solves took (``nominal``: the rest is the checks and
+the safety filter), fallbacks and violations (in continuous time) per (back-end, generator, N), the
 growth exponent of the median between the smallest and largest N (log-log slope), and writes a
 log-log figure ``scaling.png`` (and ``scaling.json``) to ``--out``.
 """
@@ -44,13 +45,14 @@ def _one(n: int, generator: str, solver: str, ticks: int) -> dict:
 
     sc = scaling_scenario(n, generator, solver)
     eng = Engine(sc)
-    step_ms, fallbacks, states, inputs = [], 0, [eng.state.copy()], []
+    step_ms, propose_ms, fallbacks, states, inputs = [], [], 0, [eng.state.copy()], []
     t0 = time.perf_counter()
     for _ in range(ticks):
         if eng.outcome() is not None:
             break
         res = eng.control()
         step_ms.append(res.solve_time_s * 1000.0)
+        propose_ms.append(res.propose_time_s * 1000.0)
         fallbacks += res.fallback is not None
         eng.plant_step(res.u0)
         states.append(eng.state.copy())
@@ -60,6 +62,7 @@ def _one(n: int, generator: str, solver: str, ticks: int) -> dict:
     ms = np.array(step_ms)
     return {'solver': solver, 'generator': generator, 'n': n, 'side_m': side_for(n), 'ticks': len(ms),
             'median_ms': float(np.median(ms)), 'p95_ms': float(np.percentile(ms, 95)), 'max_ms': float(ms.max()),
+            'nominal_median_ms': float(np.median(propose_ms)), 'nominal_share': float(np.sum(propose_ms) / ms.sum()),
             'fallbacks': int(fallbacks), 'violations': len(margins.pair_violations),
             'airspace_violations': len(margins.airspace_violations), 'wall_s': time.perf_counter() - t0}
 
@@ -79,14 +82,14 @@ def run_scaling(counts, solvers, generators, ticks: int, out=None, stream=None) 
     stream = stream or sys.stdout
     records = []
     print(f"{'back-end':<12} {'gen':<10} {'N':>5} {'side m':>7} {'ticks':>5} {'median ms':>10} {'p95 ms':>9} "
-          f"{'max ms':>9} {'fallbacks':>9} {'viol':>5}", file=stream)
+          f"{'max ms':>9} {'nominal':>8} {'fallbacks':>9} {'viol':>5}", file=stream)
     for solver in solvers:
         for gen in generators:
             for n in counts:
                 r = _one(n, gen, solver, ticks)
                 records.append(r)
                 print(f"{solver:<12} {gen:<10} {n:>5} {r['side_m']:>7.1f} {r['ticks']:>5} {r['median_ms']:>10.1f} "
-                      f"{r['p95_ms']:>9.1f} {r['max_ms']:>9.1f} {r['fallbacks']:>9} "
+                      f"{r['p95_ms']:>9.1f} {r['max_ms']:>9.1f} {r['nominal_share']:>8.0%} {r['fallbacks']:>9} "
                       f"{r['violations'] + r['airspace_violations']:>5}", file=stream, flush=True)
     for solver in solvers:
         for gen in generators:

@@ -64,6 +64,9 @@ class MPCResult:
         The back-end's own status text of the last nominal solve.
     solve_time_s : float
         Wall time of the whole controller call [s].
+    propose_time_s : float
+        The part of it the back-end took to propose its candidates (the nominal QP solves) [s]; the rest is the
+        checks, the safety filter's certification and any fallback. NaN where a controller does not time it.
     iterations : int
         Solver iterations in this call (all re-linearisations).
     sqp_iterations : int
@@ -101,6 +104,7 @@ class MPCResult:
     pairs_total: int = 0
     message: str = ''
     backup_inputs: np.ndarray | None = None
+    propose_time_s: float = float('nan')
     coordination: dict | None = None
     """What the coordination layer did this tick (:mod:`.coordination.layer`), None without a layer: ``mode``
     (``mpc``, ``executing`` a plan, ``released`` at its end), ``targets`` (N, 3) the goals handed to the MPC [m],

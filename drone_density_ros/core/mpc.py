@@ -226,7 +226,9 @@ class JointMPC:
         tick = self.tick_for(states, goals, frozen, deadline_s, input_reference)
         x, u_max = tick.states, self.problem.u_max
         self.ticks += 1
+        t_propose = time.perf_counter()
         proposal = self.backend.propose(tick, self._guess(x))
+        propose_s = time.perf_counter() - t_propose
         raw_status = proposal.status
         accepted, status = None, 'solver_error'
         for inputs, exact_ok in proposal.candidates:
@@ -271,7 +273,7 @@ class JointMPC:
                          iterations=proposal.iterations, sqp_iterations=proposal.solves,
                          min_predicted_separation_m=min_dist, min_predicted_margin_m=chk.min_separation_margin_m,
                          active=active, pairs_kept=int(len(tick.kept)), pairs_total=int(len(self.pairs)), message=msg,
-                         backup_inputs=self.safety_filter.sequence_to_rest(tick, inputs))
+                         backup_inputs=self.safety_filter.sequence_to_rest(tick, inputs), propose_time_s=propose_s)
 
     def _active_counts(self, traj, inputs):
         p, tol = self.problem, 1e-4
