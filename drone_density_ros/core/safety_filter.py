@@ -57,7 +57,8 @@ class SafetyFilter:
     Attributes
     ----------
     backup : array (N, K, 3) or None
-        The last certified backup (from the state of its tick), None before the first.
+        The last certified backup (from the state of its tick), None before the first. Whatever sets it keeps it
+        verified against that tick's constraints (:meth:`sequence_to_rest` relies on it).
     brake : BrakePlanner
         The braking problem (fallback 2, and certification in :class:`BrakingFilter`).
     """
@@ -118,8 +119,12 @@ class SafetyFilter:
             return plan.copy()
         tail = tick.freeze(braking_plan(end, self.brake.max_steps, p.u_max, p.dt))
         moving = np.flatnonzero(np.abs(tail).max(axis=(0, 2)) > 0)
-        ext = np.concatenate([plan, tail[:, :int(moving[-1]) + 1 if moving.size else 0]], axis=1)
-        return ext if tick.check(x, ext).ok else plan.copy()
+        tail = tail[:, :int(moving[-1]) + 1 if moving.size else 0]
+        ext = np.concatenate([plan, tail], axis=1)
+        # The check is a conjunction over steps, so a backup (verified from x, every step) extends safely iff its
+        # tail passes from where the backup ends: only the tail is checked (a few steps at mm/s, not the plan).
+        ok = tick.check(end, tail).ok if self.backup is not None else tick.check(x, ext).ok
+        return ext if ok else plan.copy()
 
 
 class BrakingFilter(SafetyFilter):
