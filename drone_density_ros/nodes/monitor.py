@@ -127,7 +127,7 @@ class Monitor(GraphNode):
         self.latest_t = np.zeros(self.n, dtype=np.int64)    # latest stamp [ns] per drone (where seen)
         self.latest_x = np.zeros((self.n, 6))               # ... and its state [m, m/s]
         self.history: list[dict[int, np.ndarray]] = [{} for _ in range(self.n)]   # stamp [ns] -> state
-        self.unchecked: list[tuple[int, int]] = []          # (drone, stamp [ns]) taken since the last check_odometry
+        self.unchecked: list[tuple] = []                   # (drone, stamp [ns], state) taken since the last check_odometry
         self.verified_at: dict[int, bool] = {}             # lock-step: tick [ns] -> controller verified
         self.dt_ns = s_to_ns(sc.dt)
         self.period = 1.0 / p['rate_hz'] if not self.lockstep else sc.dt
@@ -203,7 +203,7 @@ class Monitor(GraphNode):
                 del hist[k]
         if not self.seen[i] or t >= self.latest_t[i]:
             self.seen[i], self.latest_t[i], self.latest_x[i] = True, t, x
-        self.unchecked.append((i, t))
+        self.unchecked.append((i, t, x))
 
     def check_odometry(self) -> None:
         """Check the states taken since the last call -- one executor callback's odometry (``subscribe_odom``'s
@@ -221,17 +221,17 @@ class Monitor(GraphNode):
         if not self.unchecked:
             return
         batch, self.unchecked = self.unchecked, []
-        stamps: dict[int, dict[int, None]] = {}
-        for i, t in batch:
-            stamps.setdefault(t, {})[i] = None
+        stamps: dict[int, dict[int, np.ndarray]] = {}
+        for i, t, x in batch:
+            stamps.setdefault(t, {})[i] = x                         # a drone's stamp given twice: the last state
         for t, new in stamps.items():
-            self._check_stamp(t, np.fromiter(new, dtype=np.int64, count=len(new)))
+            self._check_stamp(t, np.fromiter(new, dtype=np.int64, count=len(new)), np.array(list(new.values())))
         if self.lockstep:
             self._lockstep_eval()
 
-    def _check_stamp(self, t: int, new: np.ndarray) -> None:
-        """Separation at stamp t [ns] of the drones ``new`` (indices, their states at t just taken) against every
-        other drone (:meth:`check_odometry`).
+    def _check_stamp(self, t: int, new: np.ndarray, states: np.ndarray) -> None:
+        """Separation at stamp t [ns] of the drones ``new`` (indices) in the states just taken at t (``states``
+        (len(new), 6) [m, m/s]) against every other drone (:meth:`check_odometry`).
         """
         gap_ns = t - self.latest_t
         gap = gap_ns / 1e9                                            # [s]
@@ -242,7 +242,8 @@ class Monitor(GraphNode):
             same = self.history[j].get(t) if gap_ns[j] != 0 else None
             if same is not None:
                 others[j], slack[j], usable[j] = same[:3], 0.0, True
-        depth = self.r[new, None] + self.r - np.linalg.norm(others - others[new, None], axis=2)      # (new, N) [m]
+        others[new], slack[new], usable[new] = states[:, :3], 0.0, True    # the new states are at t
+        depth = self.r[new, None] + self.r - np.linalg.norm(others - states[:, None, :3], axis=2)     # (new, N) [m]
         flagged = (depth > SEPARATION_TOL_M + slack) | self.violating[new]
         flagged &= usable
         flagged[np.arange(len(new)), new] = False
