@@ -1,5 +1,6 @@
 """The workarounds on rclpy internals (nodes.rclpy_adapter): they fail here first when rclpy changes them."""
 
+import contextlib
 import time
 
 import numpy as np
@@ -135,17 +136,16 @@ def test_take_queued_takes_what_is_queued_in_order_up_to_its_limit(context):
         node.destroy_node()
 
 
-def test_a_nodes_odometry_subscriptions_are_drained_together(context):
-    """subscribe_odom: when the executor hands over one odometry message, the callback also takes up to
-    ODOM_DRAIN_LIMIT messages queued on each of the node's odometry subscriptions: 5 drones x 4 queued messages are
-    delivered in 3 executor steps instead of 20 (1 + 5 x 2, then the rest), each drone's in order."""
+@contextlib.contextmanager
+def _five_drones_odometry(context, name):
+    """A node with subscribe_odom on drones 0-4 (callback appends (drone, stamp)) and a publisher per drone, matched
+    and on an executor: yields (executor, publishers, received, deadline [monotonic s])."""
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
 
-    from drone_density_ros.nodes.common import ODOM_DRAIN_LIMIT, RELIABLE, GraphNode, fill_odom, ns_to_stamp, subscribe_odom
+    from drone_density_ros.nodes.common import RELIABLE, GraphNode, subscribe_odom
 
-    assert ODOM_DRAIN_LIMIT == 2
-    node = GraphNode('drain_probe', context=context)
+    node = GraphNode(name, context=context)
     ex = SingleThreadedExecutor(context=context)
     got = []
     try:
@@ -156,6 +156,22 @@ def test_a_nodes_odometry_subscriptions_are_drained_together(context):
         end = time.monotonic() + 20
         while any(p.get_subscription_count() < 1 for p in pubs) and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
+        yield ex, pubs, got, end
+    finally:
+        ex.remove_node(node)
+        node.destroy_node()
+
+
+def test_a_nodes_odometry_subscriptions_are_drained_together(context):
+    """subscribe_odom: when the executor hands over one odometry message, the callback also takes up to
+    ODOM_DRAIN_LIMIT messages queued on each of the node's odometry subscriptions: 5 drones x 4 queued messages are
+    delivered in 3 executor steps instead of 20 (1 + 5 x 2, then the rest), each drone's in order."""
+    from nav_msgs.msg import Odometry
+
+    from drone_density_ros.nodes.common import ODOM_DRAIN_LIMIT, fill_odom, ns_to_stamp
+
+    assert ODOM_DRAIN_LIMIT == 2
+    with _five_drones_odometry(context, 'drain_probe') as (ex, pubs, got, _):
         for k in range(4):
             for i, p in enumerate(pubs):
                 p.publish(fill_odom(Odometry(), np.full(6, float(i)), ns_to_stamp(1_000_000_000 * (k + 1)),
@@ -171,9 +187,6 @@ def test_a_nodes_odometry_subscriptions_are_drained_together(context):
         assert len(got) == 20 and delivering <= 3, (delivering, got)
         for i in range(5):
             assert [t for j, t in got if j == i] == [1_000_000_000 * (k + 1) for k in range(4)]
-    finally:
-        ex.remove_node(node)
-        node.destroy_node()
 
 
 def test_a_sweep_that_finds_nothing_is_not_tried_again_for_the_next_n_messages(context, monkeypatch):
@@ -181,25 +194,14 @@ def test_a_sweep_that_finds_nothing_is_not_tried_again_for_the_next_n_messages(c
     the 5 subscriptions finds nothing, so the next 5 messages are taken without one (5 takes for 6 messages, not
     30), and every message is delivered."""
     from nav_msgs.msg import Odometry
-    from rclpy.executors import SingleThreadedExecutor
 
     from drone_density_ros.nodes import rclpy_adapter
-    from drone_density_ros.nodes.common import RELIABLE, GraphNode, fill_odom, ns_to_stamp, subscribe_odom
+    from drone_density_ros.nodes.common import fill_odom, ns_to_stamp
 
     takes = []
     real = rclpy_adapter.take_queued
     monkeypatch.setattr(rclpy_adapter, 'take_queued', lambda sub, limit: takes.append(sub) or real(sub, limit))
-    node = GraphNode('sweep_probe', context=context)
-    ex = SingleThreadedExecutor(context=context)
-    got = []
-    try:
-        for i in range(5):
-            subscribe_odom(node, i, lambda i, t, x: got.append((i, t)), RELIABLE)
-        pubs = [node.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(5)]
-        ex.add_node(node)
-        end = time.monotonic() + 20
-        while any(p.get_subscription_count() < 1 for p in pubs) and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
+    with _five_drones_odometry(context, 'sweep_probe') as (ex, pubs, got, end):
         for k in range(6):
             pubs[k % 5].publish(fill_odom(Odometry(), np.zeros(6), ns_to_stamp(1_000_000_000 * (k + 1)),
                                           f'drone_{k % 5}/base_link'))
@@ -207,6 +209,3 @@ def test_a_sweep_that_finds_nothing_is_not_tried_again_for_the_next_n_messages(c
                 ex.spin_once(timeout_sec=0.05)
         assert [t for _, t in got] == [1_000_000_000 * (k + 1) for k in range(6)]
         assert len(takes) == 5, len(takes)
-    finally:
-        ex.remove_node(node)
-        node.destroy_node()
