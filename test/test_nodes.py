@@ -840,3 +840,77 @@ def test_a_lockstep_clock_repeat_right_after_the_tick_resends_nothing_a_later_on
     assert run.returncode == 0, run.stderr[-3000:]
     got = json.loads(run.stdout.strip().splitlines()[-1])
     assert got == {'ticked': True, 'soon': 2, 'later': 4}, got
+
+
+EARLY_TICK = textwrap.dedent("""
+    import json, time, rclpy
+    from geometry_msgs.msg import AccelStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from drone_density_ros.core.scenario import load_scenario
+    from drone_density_ros.nodes.common import RELIABLE, ns_to_stamp, stamp_to_ns
+    from drone_density_ros.nodes.coordinator import Coordinator
+    rclpy.init()
+    path = 'config/paper_cube5_n2.yaml'
+    sc = load_scenario(path)
+    coord = Coordinator(parameter_overrides=[Parameter('scenario', value=path), Parameter('use_sim_time', value=True),
+                                             Parameter('lockstep', value=True)])
+    probe = rclpy.create_node('probe')
+    clock = probe.create_publisher(Clock, '/clock', 10)
+    odom = [probe.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(sc.n)]
+    got = []
+    for i in range(sc.n):
+        probe.create_subscription(AccelStamped, f'/drone_{i}/cmd_accel',
+                                  lambda m, i=i: got.append((i, stamp_to_ns(m.header.stamp))), RELIABLE)
+    ex = SingleThreadedExecutor()
+    ex.add_node(coord)
+    ex.add_node(probe)
+    while coord.count_subscribers('/drone_0/cmd_accel') < 1 or probe.count_subscribers('/drone_0/odom') < 1 \\
+            or probe.count_subscribers('/clock') < 1:
+        ex.spin_once(timeout_sec=0.05)
+
+    def state(i, t):                                # drone i at rest at its start, stamped t [ns]
+        m = Odometry()
+        m.header.stamp, m.header.frame_id, m.child_frame_id = ns_to_stamp(t), 'world', f'drone_{i}/base_link'
+        m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(v) for v in sc.starts[i])
+        m.pose.pose.orientation.w = 1.0
+        odom[i].publish(m)
+
+    def spin(seconds, until=lambda: False):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            ex.spin_once(timeout_sec=0.01)
+
+    t, dt = 1_000_000_000, 100_000_000
+    for i in range(sc.n):
+        state(i, t)
+    spin(20, lambda: all(s is not None for s in coord.states))
+    clock.publish(Clock(clock=ns_to_stamp(t)))      # the clock at t, and never further
+    spin(20, lambda: coord.last_tick_ns == t)
+    first = coord.last_tick_ns
+    state(0, t + dt)                                # one drone's state of t + dt: the step is not complete
+    spin(1.0)
+    partial = coord.last_tick_ns
+    state(1, t + dt)                                # both: the tick of t + dt, before any /clock of t + dt
+    spin(20, lambda: coord.last_tick_ns == t + dt)
+    spin(0.3)
+    print(json.dumps({'first': first, 'partial': partial, 'early': coord.last_tick_ns, 'clock': coord.clock_ns,
+                      'commands': sorted(got)}), flush=True)
+""")
+
+
+def test_a_lockstep_coordinator_plans_the_next_tick_once_every_state_of_it_is_in_before_the_clock_says_so():
+    """Lock-step: once every drone's state of (k + 1) dt is in, the coordinator plans tick k + 1 at once -- the
+    clock's own rule for advancing (core.timing.lockstep_step_complete) -- instead of a message hop later, when the
+    clock's /clock of (k + 1) dt arrives; with one state missing it waits. A real coordinator in process, a probe
+    playing clock (at t, never further) and drones: no tick on one state of t + dt, the tick of t + dt on both, its
+    commands stamped t + dt, the node's clock still at t."""
+    run = subprocess.run([sys.executable, '-c', EARLY_TICK], env=isolated_env(), capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr[-3000:]
+    got = json.loads(run.stdout.strip().splitlines()[-1])
+    t, dt = 1_000_000_000, 100_000_000
+    assert (got['first'], got['partial'], got['early'], got['clock']) == (t, t, t + dt, t), got
+    assert got['commands'] == [[0, t], [0, t + dt], [1, t], [1, t + dt]], got

@@ -25,7 +25,7 @@ import numpy as np
 from .prediction import NS_PER_S, seconds_to_ns
 
 __all__ = ['DELIVERY_WALL_S', 'PUBLISH_RESERVE', 'TICK_TOLERANCE', 'CLOCK_WINDOW_S', 's_to_ns', 'ns_to_s', 'whole_periods',
-           'Tick', 'CommandTiming', 'ClockEstimate', 'grid_phase_error_ns']
+           'Tick', 'CommandTiming', 'ClockEstimate', 'grid_phase_error_ns', 'lockstep_step_complete']
 
 DELIVERY_WALL_S = 0.025
 """Real time: the wall time [s] the default publish margin leaves at least for commands to reach the drones."""
@@ -303,3 +303,15 @@ def grid_phase_error_ns(due_ns: int, dt_ns: int, phase_ns: int) -> int:
     """
     off = (int(due_ns) - int(phase_ns)) % int(dt_ns)
     return min(off, int(dt_ns) - off)
+
+
+def lockstep_step_complete(stamps_ns, missing, t_ns: int) -> bool:
+    """Lock-step: whether every drone has reported its state of time ``t_ns`` [ns] (or later), or is missing.
+
+    The one rule of a completed lock-step step, for the clock (which then advances to ``t_ns``)
+    and the coordinator (which then plans the tick of ``t_ns`` at once, without waiting for that
+    /clock message: its inputs are exactly these states, so the tick is the same). ``stamps_ns``:
+    each drone's latest odometry stamp [ns] or None (none yet); ``missing``: the indices the clock
+    no longer waits for.
+    """
+    return all(i in missing or (s is not None and s >= t_ns) for i, s in enumerate(stamps_ns))

@@ -19,7 +19,11 @@ It commands nothing before it has every drone's state. A drone whose odometry is
 than the newest of the others by ``stale_timeout_s`` is reported (log and diagnostics ERROR) and kept in the problem
 as a static obstacle at its last known position, never silently dropped. In lock-step
 (``lockstep: true``, with ``sim_clock``) it solves once per clock tick, as soon as every
-live drone's state for that tick has arrived, and then announces ``~/tick``.
+live drone's state for that tick has arrived, and then announces ``~/tick``; after its first tick
+it plans tick k + 1 as soon as every drone's state of (k + 1) dt is in
+(:func:`..core.timing.lockstep_step_complete`, the clock's own rule for advancing), without waiting
+for that /clock message: the same inputs, so the same tick, one message hop sooner (while a drone
+is missing, the clock's advance decides, as before).
 
 Times that are stamped or compared are integer nanoseconds of ROS time: the odometry stamps, the
 schedules sent (the prediction), the ticks (``k dt_ns``) and their commands (``k dt_ns + lead_ns``),
@@ -49,7 +53,8 @@ from ..core.goals import GoalsInForce
 from ..core.load import LoadMonitor
 from ..core.prediction import NS_PER_S, braking_inputs, command_in_force, propagate, rollout
 from ..core.setpoint import DelayEstimator, SetpointContract, schedule_errors, setpoint_settings
-from ..core.timing import ClockEstimate, CommandTiming, Tick, grid_phase_error_ns, ns_to_s, s_to_ns, whole_periods
+from ..core.timing import (ClockEstimate, CommandTiming, Tick, grid_phase_error_ns, lockstep_step_complete, ns_to_s, s_to_ns,
+                           whole_periods)
 from .common import (CLOCK_SUB, HEARTBEAT_PERIOD_S, HISTORY_PUB, LATCHED, MISSING_TOPIC, ODOM_LATEST, RELIABLE, WORLD_FRAME,
                      DiagnosticsRate, GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
                      drone_sim_counters, drone_sim_statuses, goal_topic, heard, input_plan_bytes, json_default, ns_to_stamp,
@@ -368,6 +373,11 @@ class Coordinator(GraphNode):
         t = self.clock_ns
         if t is None:
             return
+        if self.last_tick_ns is not None and t <= self.last_tick_ns:
+            # The step the clock advances to next, complete with every drone (with one missing, the clock decides):
+            nxt = self.last_tick_ns + self.dt_ns
+            if lockstep_step_complete([None if s is None else s[0] for s in self.states], (), nxt):
+                t = nxt
         if self.last_tick_ns is not None and t <= self.last_tick_ns:
             return
         if any(s is None for s in self.states):

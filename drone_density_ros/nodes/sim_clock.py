@@ -39,7 +39,7 @@ from std_msgs.msg import Empty, Header, String
 
 from ..core.limits import MAX_DRONES
 from ..core.scenario import load_scenario
-from ..core.timing import ns_to_s, s_to_ns
+from ..core.timing import lockstep_step_complete, ns_to_s, s_to_ns
 from .common import (LATCHED, RELIABLE, TICK_TOPIC, GraphNode, Param, ParameterError, declare_parameters, ns_to_stamp,
                      run_node, stamp_to_ns, subscribe_odom)
 
@@ -201,8 +201,7 @@ class SimClock(GraphNode):
     def _maybe_advance(self) -> None:
         if not self.started or self.coord_t is None or self.coord_t < self.t_ns:
             return
-        target = self.t_ns + self.dt_ns
-        if all(i in self.missing or (self.drone_t[i] is not None and self.drone_t[i] >= target) for i in range(self.n)):
+        if lockstep_step_complete(self.drone_t, self.missing, self.t_ns + self.dt_ns):
             self.k += 1
             self.wait_since = time.monotonic()
             self._publish(self.t_ns)
