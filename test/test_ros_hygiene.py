@@ -109,6 +109,12 @@ def test_a_clock_standing_at_the_last_tick_is_measured_from_when_it_stopped():
     assert watch.clock_stopped_for(20.0, 1_100 * MS) == 0.0
     watch.heard(21.0, 1_100 * MS)                                 # a long tick at 1.1 s (a search): from its end on
     assert watch.clock_stopped_for(24.0, 1_100 * MS) == pytest.approx(3.0)     # it is the clock that stands
+    watch.heard(25.0, 1_200 * MS)         # lock-step: the tick of 1.2 s planned on the drones' states, before /clock
+    watch.state(25.0, 1_100 * MS)         # of 1.2 s, which never comes: the clock stands one period behind
+    assert watch.clock_stopped_for(27.0, 1_100 * MS) == pytest.approx(2.0)
+    assert watch.state(27.0, 1_100 * MS) == 'ok'                  # and the controller owes nothing
+    watch.heard(28.0, 1_300 * MS)                                 # two periods behind: not the coordinator's rule
+    assert watch.clock_stopped_for(30.0, 1_100 * MS) == 0.0
 
 
 def test_controller_watch_needs_wall_time_and_owed_ticks_or_a_stopped_clock():
@@ -395,6 +401,45 @@ def test_a_hung_monitor_ends_the_run_with_an_error_instead_of_never(tmp_path):
     assert swarm.returncode == 1, text[-3000:]
     assert 'the monitor has published no summary for 3 s of wall time while the coordinator published' in summary['error']
     assert summary['outcome'] == 'unknown' and time.monotonic() - t_stop < 60      # nobody decided one
+
+
+@pytest.mark.ros
+def test_a_hung_lockstep_clock_stops_the_swarm_and_ends_the_run_as_clock_stopped(tmp_path):
+    """SIGSTOP the sim_clock of a running lock-step swarm (separate processes). The coordinator plans a tick as soon
+    as the drones' states of it are in, before the clock's message of it, but never more than one step ahead of
+    /clock, so the graph stops with the clock (before that bound the swarm flew on to 'reached' with every other
+    node's ROS time frozen, and nobody noticed); the monitor decides clock_stopped once ROS time has stood one step
+    behind the coordinator's last tick for clock_stopped_s (15 s), and the bring-up ends the run with it."""
+    from std_msgs.msg import String
+
+    out = tmp_path / 'run'
+    swarm = subprocess.Popen([exe('swarm'), str(N2), '--clock', 'lockstep', '--no-record', '--out', str(out)],
+                             env=isolated_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    probe = Probe('hung_clock_probe')
+    clock = []
+    try:
+        probe.collect(String, '/coordinator/stats', 10000)
+        clock = [_node_pid_once_ticking(swarm, probe, '/sim_clock ')]
+        os.kill(clock[0], signal.SIGSTOP)
+        t_stop = time.monotonic()
+        n_stop = len(probe.msgs['/coordinator/stats'])
+        text, _ = swarm.communicate(timeout=120)
+        waited = time.monotonic() - t_stop
+    finally:
+        probe.close()
+        for pid in clock:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if swarm.poll() is None:
+            swarm.send_signal(signal.SIGINT)
+            swarm.wait(timeout=30)
+    summary = json.loads((out / 'summary.json').read_text())
+    assert swarm.returncode == 1 and summary['outcome'] == 'clock_stopped', text[-3000:]
+    assert 14.0 < waited < 60.0, waited
+    assert len(probe.msgs['/coordinator/stats']) <= n_stop + 2          # at most the tick in flight and one ahead
+    assert 'clock stopped: ROS time has stood at t = ' in (out / 'logs' / 'monitor.log').read_text()
 
 
 @pytest.mark.ros

@@ -33,7 +33,9 @@ Definitions (all times are *simulated* seconds, never wall-clock):
   controller inside a tick's budgeted search, in lock-step) counts as statistics for the silence,
   not as a tick.
 * **clock_stopped** (the ROS graph only, decided by the monitor): ROS time has stood still at the
-  controller's last tick for ``clock_stopped_s`` of wall time (15 s by default): the controller owes
+  controller's last tick, or one control period before it, for ``clock_stopped_s`` of wall time (15 s by
+  default; a lock-step controller plans the next tick as soon as the drones' states of it are in, before
+  the clock's message of it, :func:`.timing.lockstep_step_complete`, and never further ahead): the controller owes
   nothing, and the clock does not move on (a lock-step clock that died, hung, or waits for drones
   that never answer -- ``sim_clock`` gives up on a silent drone after its ``lockstep_timeout_s``, 5 s --
   or a simulator's clock paused). A clock that stops anywhere else owes the controller ticks: that is
@@ -93,6 +95,7 @@ class ControllerWatch:
 
     def __init__(self, dt: float, timeout_s: float = 1.0, lost_after_s: float = 2.0):
         self.owed_ns = int(round(CONTROLLER_TIMEOUT_TICKS * dt * 1e9))
+        self.dt_ns = int(round(dt * 1e9))
         self.timeout_s, self.lost_after_s = float(timeout_s), float(lost_after_s)
         self.last: tuple[float, int] | None = None        # (wall time [s] of arrival, the tick's ROS time [ns])
         self.missing_since: float | None = None           # wall time [s] they became missing
@@ -122,11 +125,13 @@ class ControllerWatch:
         return wall_s - self.last[0], (ros_ns - self.last[1]) * 1e-9, stopped
 
     def clock_stopped_for(self, wall_s: float, ros_ns: int) -> float:
-        """Wall time [s] that ROS time ``ros_ns`` [ns] has stood still at the controller's last tick since that tick's
-        statistics (nothing owed: the clock is what stopped, ``clock_stopped`` in the module docstring), as of the
-        last :meth:`state` call; 0 when it moves, stands anywhere else, or before any statistics.
+        """Wall time [s] that ROS time ``ros_ns`` [ns] has stood still at the controller's last tick, or one control
+        period before it (a lock-step tick planned before the clock's message of it), since that tick's statistics
+        (nothing owed: the clock is what stopped, ``clock_stopped`` in the module docstring), as of the last
+        :meth:`state` call; 0 when it moves, stands anywhere else, or before any statistics.
         """
-        if self.last is None or self.ros is None or self.ros[0] != ros_ns or ros_ns != self.last[1]:
+        if self.last is None or self.ros is None or self.ros[0] != ros_ns or ros_ns not in (self.last[1],
+                                                                                            self.last[1] - self.dt_ns):
             return 0.0
         # from the later of: the clock reaching this time, the tick's statistics (a long tick is the controller's)
         return max(0.0, float(wall_s) - max(self.ros[1], self.last[0]))

@@ -23,7 +23,9 @@ live drone's state for that tick has arrived, and then announces ``~/tick``; aft
 it plans tick k + 1 as soon as every drone's state of (k + 1) dt is in
 (:func:`..core.timing.lockstep_step_complete`, the clock's own rule for advancing), without waiting
 for that /clock message: the same inputs, so the same tick, one message hop sooner (while a drone
-is missing, the clock's advance decides, as before).
+is missing, the clock's advance decides, as before). Never more than that one step ahead of /clock,
+so a clock that died or hung stops the graph (the monitor's ``clock_stopped``) instead of leaving
+every other node's ROS time behind a swarm that flies on.
 
 Times that are stamped or compared are integer nanoseconds of ROS time: the odometry stamps, the
 schedules sent (the prediction), the ticks (``k dt_ns``) and their commands (``k dt_ns + lead_ns``),
@@ -373,9 +375,10 @@ class Coordinator(GraphNode):
         t = self.clock_ns
         if t is None:
             return
-        if self.last_tick_ns is not None and t <= self.last_tick_ns:
-            # The step the clock advances to next, complete with every drone (with one missing, the clock decides):
-            nxt = self.last_tick_ns + self.dt_ns
+        if t == self.last_tick_ns:
+            # The step the clock advances to next, complete with every drone (with one missing, the clock decides).
+            # One step ahead of /clock at most: a clock that hung stops the graph, and the monitor says so.
+            nxt = t + self.dt_ns
             if lockstep_step_complete([None if s is None else s[0] for s in self.states], (), nxt):
                 t = nxt
         if self.last_tick_ns is not None and t <= self.last_tick_ns:

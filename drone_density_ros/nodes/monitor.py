@@ -20,8 +20,9 @@ publishes, at ``rate_hz`` of ROS time (or once per complete tick in lock-step):
 * the coordinator itself: when its statistics stop (:class:`..core.metrics.ControllerWatch`, on
   wall time, since a stopped ROS clock is one of the faults) an ERROR ``monitor/controller``, and
   the outcome ``controller_lost`` when they stay away; a clock that stands still at the coordinator's
-  last tick for ``clock_stopped_s`` an ERROR and the outcome ``clock_stopped``; no drone reporting any more (all
-  declared missing by the lock-step clock, or silent for ``drones_lost_s`` of ROS time) the outcome ``drones_lost``.
+  last tick (or one period before it) for ``clock_stopped_s`` an ERROR and the outcome ``clock_stopped``; no
+  drone reporting any more (all declared missing by the lock-step clock, or silent for ``drones_lost_s`` of ROS
+  time) the outcome ``drones_lost``.
 
 Outputs: ``/diagnostics`` (OK/WARN/ERROR with key-values), ``~/markers``
 (safety spheres coloured by margin, the airspace), plain ``std_msgs/Float64`` topics under
@@ -80,7 +81,8 @@ PARAMS = SWARM_PARAMS + [
           '/diagnostics', 0.05, 1e6),
     Param('controller_lost_s', 2.0, 'a coordinator missing this much longer [s of wall time] is lost: the outcome '
           'controller_lost', 0.0, 1e6),
-    Param('clock_stopped_s', 15.0, 'ROS time standing still at the coordinator\'s last tick this long [s of wall time] '
+    Param('clock_stopped_s', 15.0, 'ROS time standing still at the coordinator\'s last tick (or one period before it) '
+          'this long [s of wall time] '
           '(nothing owed: the clock stopped, or waits for drones that never answer; longer than sim_clock\'s '
           'lockstep_timeout_s) is the outcome clock_stopped; 0: never', 0.0, 1e6),
     Param('drones_lost_s', 5.0, 'real time: no odometry from any drone for this long [s of ROS time] once the run '
@@ -494,9 +496,10 @@ class Monitor(GraphNode):
         state = self.watch.state(wall, ros_ns)
         stood = self.watch.clock_stopped_for(wall, ros_ns)
         if self.clock_stopped_s > 0 and stood >= self.clock_stopped_s:
-            self._fault('clock_stopped', f'clock stopped: ROS time has stood at t = {ns_to_s(ros_ns):.2f} s, the '
-                        f'coordinator\'s last tick, for {stood:.1f} s of wall time (the clock died or hung, or waits for '
-                        'drones that never answer)')
+            ahead = self.watch.last is not None and self.watch.last[1] > ros_ns    # ticked on the states, before /clock
+            self._fault('clock_stopped', f'clock stopped: ROS time has stood at t = {ns_to_s(ros_ns):.2f} s, '
+                        + ('one period before ' if ahead else '') + f'the coordinator\'s last tick, for {stood:.1f} s '
+                        'of wall time (the clock died or hung, or waits for drones that never answer)')
         if state == self.controller_state:
             return
         prev, self.controller_state = self.controller_state, state
