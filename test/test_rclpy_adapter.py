@@ -105,6 +105,55 @@ def test_shared_clock_subscription_sets_every_composed_clock(context):
             n.destroy_node()
 
 
+def test_a_node_reading_the_clock_takes_each_message_once_after_its_clock_is_set(context):
+    """on_clock_message: a sim-time node that reads /clock itself has one /clock subscription (its TimeSource's), whose
+    messages reach the callback with the node's clock already at their time; composed (share_clock_subscription)
+    every node's callback still comes, from the one subscription left, and after use_sim_time off and on again; a
+    wall-time node gets a subscription of its own."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from drone_density_ros.nodes.common import CLOCK_SUB, GraphNode, ns_to_stamp, stamp_to_ns
+    from drone_density_ros.nodes.rclpy_adapter import on_clock_message, share_clock_subscription
+
+    sim = [Parameter('use_sim_time', value=True)]
+    nodes = [GraphNode(f'reader{k}', context=context, parameter_overrides=sim) for k in range(2)]
+    wall = GraphNode('wall_reader', context=context)
+    pub = wall.create_publisher(Clock, '/clock', 10)
+    seen = {k: [] for k in range(3)}
+    for k, n in enumerate(nodes + [wall]):
+        on_clock_message(n, lambda m, k=k, n=n: seen[k].append((stamp_to_ns(m.clock), n.get_clock().now().nanoseconds)),
+                         CLOCK_SUB)
+    ex = SingleThreadedExecutor(context=context)
+    for n in nodes + [wall]:
+        ex.add_node(n)
+
+    def clock_until(t_ns, wanted):
+        end = time.monotonic() + 20
+        while time.monotonic() < end and not all(seen[k] and seen[k][-1][0] == t_ns for k in wanted):
+            pub.publish(Clock(clock=ns_to_stamp(t_ns)))
+            ex.spin_once(timeout_sec=0.05)
+
+    try:
+        assert [len([s for s in n.subscriptions if s.topic_name == '/clock']) for n in nodes + [wall]] == [1, 1, 1]
+        assert wall.count_subscribers('/clock') == 3
+        clock_until(1_500_000_000, (0, 1, 2))
+        assert seen[0][-1] == (1_500_000_000, 1_500_000_000) and seen[1][-1] == (1_500_000_000, 1_500_000_000)
+        assert seen[2][-1][0] == 1_500_000_000 and seen[2][-1][1] > 10**18     # the wall-time node: its own time
+        assert share_clock_subscription(nodes + [wall]) == 1
+        assert wall.count_subscribers('/clock') == 2                          # one for both sim-time nodes
+        clock_until(2_500_000_000, (0, 1))
+        assert seen[0][-1] == (2_500_000_000, 2_500_000_000) and seen[1][-1] == (2_500_000_000, 2_500_000_000)
+        nodes[0].set_parameters([Parameter('use_sim_time', value=False)])    # the TimeSource unsubscribes ...
+        nodes[0].set_parameters([Parameter('use_sim_time', value=True)])     # ... and subscribes again
+        clock_until(3_500_000_000, (0, 1))
+        assert seen[0][-1] == (3_500_000_000, 3_500_000_000) and seen[1][-1] == (3_500_000_000, 3_500_000_000)
+    finally:
+        for n in nodes + [wall]:
+            n.destroy_node()
+
+
 def test_take_queued_takes_what_is_queued_in_order_up_to_its_limit(context):
     """Subscription.handle.take_message(msg_type, raw), msg_type and raw: what take_queued uses, outside the executor."""
     from std_msgs.msg import String

@@ -61,6 +61,7 @@ from .common import (CLOCK_SUB, HEARTBEAT_PERIOD_S, HISTORY_PUB, LATCHED, MISSIN
                      DiagnosticsRate, GraphNode, Param, ParameterError, base_frame, cmd_plan_topic, cmd_topic, declare_parameters,
                      drone_sim_counters, drone_sim_statuses, goal_topic, heard, input_plan_bytes, json_default, ns_to_stamp,
                      plan_topic, run_node, stamp_to_ns, subscribe_goal, subscribe_odom, take_goal, warn_without_clock)
+from .rclpy_adapter import on_clock_message
 from .swarm_config import SWARM_PARAMS, resolve_swarm
 
 PARAMS = SWARM_PARAMS + [
@@ -185,7 +186,7 @@ class Coordinator(GraphNode):
         self.clock_estimate = ClockEstimate()              # ROS time from the /clock messages' publication times
         self.use_sim_time = bool(self.get_parameter('use_sim_time').value)
         if self.lockstep:
-            self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
+            on_clock_message(self, self.on_clock, CLOCK_SUB)
             self.create_subscription(String, MISSING_TOPIC, self.on_missing, LATCHED)
             if sc.coordination.enabled:                   # only the coordination layer searches inside a tick
                 self.heartbeat_pub = self.create_publisher(Header, '~/heartbeat', 10)

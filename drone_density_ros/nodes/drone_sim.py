@@ -64,6 +64,7 @@ from ..core.timing import ns_to_s, s_to_ns
 from ..core.uncertainty.world import GustProcess, OdometryChannel, OdometryProcess, state_at
 from ..io.odom_cdr import OdomEncoder
 from ..io.plan_cdr import decode_plan
+from .rclpy_adapter import on_clock_message
 from .common import (CLOCK_SUB, CMD_ACCEL, CMD_PLAN, GROUND_TRUTH, HISTORY_PUB, ODOM, RELIABLE, WORLD_FRAME, GraphNode, Param,
                      ParameterError, base_frame, declare_parameters, heard, ns_to_stamp, plan_from_wire, run_node,
                      stamp_to_ns, warn_without_clock)
@@ -152,7 +153,7 @@ class DroneSim(GraphNode):
             self.create_subscription(MultiDOFJointTrajectory, CMD_PLAN, self.on_plan, RELIABLE, raw=True)
         self.physics_timer = None                    # real time: the timer that steps the physics
         if self.lockstep:
-            self.create_subscription(Clock, '/clock', self.on_clock, CLOCK_SUB)
+            on_clock_message(self, self.on_clock, CLOCK_SUB)
         else:
             self.physics_timer = self.create_timer(self.plant.dt, self.on_physics)
         self.create_timer(1.0, self.publish_diagnostics)

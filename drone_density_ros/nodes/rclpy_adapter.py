@@ -10,8 +10,11 @@ this module relies on these private attributes:
   /clock subscription) with its ``detach_node`` and ``attach_clock``, which
   :func:`share_clock_subscription` uses to set every clock from one subscription.
 
-And one thing for every graph: taking the messages queued on a subscription outside the executor
-(:func:`take_queued`), with ``Subscription.handle.take_message(msg_type, raw)``, ``Subscription.msg_type`` and
+And for every graph: the TimeSource's ``clock_callback`` and ``_clock_sub`` (the subscription it
+creates with that callback), which :func:`on_clock_message` extends so that a node reading /clock
+itself takes each message once, not once for its clock and once more for itself; and taking the
+messages queued on a subscription outside the executor (:func:`take_queued`), with
+``Subscription.handle.take_message(msg_type, raw)``, ``Subscription.msg_type`` and
 ``Subscription.raw`` -- what ``Executor._take_subscription`` does for one message.
 
 ``test/test_rclpy_adapter.py`` fails when rclpy renames or changes any of them.
@@ -19,7 +22,7 @@ And one thing for every graph: taking the messages queued on a subscription outs
 
 from __future__ import annotations
 
-__all__ = ['ordered_executor', 'share_clock_subscription', 'take_queued']
+__all__ = ['ordered_executor', 'share_clock_subscription', 'on_clock_message', 'take_queued']
 
 
 def take_queued(sub, limit: int) -> list:
@@ -90,6 +93,47 @@ def share_clock_subscription(nodes) -> int:
     """
     sim = [n for n in nodes if n.get_parameter('use_sim_time').value and getattr(n, '_time_source', None) is not None]
     for n in sim[1:]:
+        hooks = getattr(n._time_source, '_clock_hooks', [])
         n._time_source.detach_node()                  # destroys its /clock subscription
         sim[0]._time_source.attach_clock(n.get_clock())
+        for hook in hooks:                            # what the node read from its own: now from the shared one
+            _hook_time_source(sim[0]._time_source, hook)
     return max(0, len(sim) - 1)
+
+
+def _hook_time_source(ts, callback) -> None:
+    """Make TimeSource ``ts`` call ``callback(msg)`` after it set its clocks from each /clock message: on the
+    subscription it has now and on any it creates later (use_sim_time switched off and on again).
+    """
+    hooks = getattr(ts, '_clock_hooks', None)
+    if hooks is None:
+        hooks = ts._clock_hooks = []
+        set_clocks = ts.clock_callback
+
+        def clock_callback(msg):
+            set_clocks(msg)
+            for hook in list(hooks):
+                hook(msg)
+        ts.clock_callback = clock_callback           # read when the TimeSource subscribes again
+        if ts._clock_sub is not None:
+            ts._clock_sub.callback = clock_callback  # the executor calls a subscription's callback attribute
+    hooks.append(callback)
+
+
+def on_clock_message(node, callback, qos) -> None:
+    """Call ``callback(msg)`` (rosgraph_msgs/Clock) for every /clock message ``node`` takes, after its ROS clock has
+    been set from it.
+
+    With ``use_sim_time`` rclpy's TimeSource already subscribes /clock for the node's clock; a second
+    subscription of the node's own made every lock-step drone and the coordinator take each message twice
+    (a drone alone in lock-step: 0.73-0.87 -> 0.63-0.71 ms of CPU a step with one take). So the callback runs
+    from the TimeSource's subscription (depth 1, best effort: the newest time, which is all a node reads
+    from /clock). Without sim time, a subscription of its own with ``qos``.
+    """
+    from rosgraph_msgs.msg import Clock
+
+    ts = getattr(node, '_time_source', None)
+    if node.get_parameter('use_sim_time').value and ts is not None and getattr(ts, '_clock_sub', None) is not None:
+        _hook_time_source(ts, callback)
+        return
+    node.create_subscription(Clock, '/clock', callback, qos)
