@@ -778,7 +778,7 @@ def test_a_monitor_that_takes_its_odometry_late_is_no_lost_swarm():
         mon.stop()
 
 
-REPEATED_CLOCK = textwrap.dedent('''
+LOCKSTEP_COORDINATOR_AND_PROBE = textwrap.dedent('''
     import json, time, rclpy
     from geometry_msgs.msg import AccelStamped
     from nav_msgs.msg import Odometry
@@ -786,7 +786,7 @@ REPEATED_CLOCK = textwrap.dedent('''
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
     from drone_density_ros.core.scenario import load_scenario
-    from drone_density_ros.nodes.common import RELIABLE, ns_to_stamp
+    from drone_density_ros.nodes.common import RELIABLE, ns_to_stamp, stamp_to_ns
     from drone_density_ros.nodes.coordinator import Coordinator
     rclpy.init()
     path = 'config/paper_cube5_n2.yaml'
@@ -796,15 +796,22 @@ REPEATED_CLOCK = textwrap.dedent('''
     probe = rclpy.create_node('probe')
     clock = probe.create_publisher(Clock, '/clock', 10)
     odom = [probe.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(sc.n)]
-    got = []
+    got = []                                        # the commands received: (drone, stamp [ns])
     for i in range(sc.n):
-        probe.create_subscription(AccelStamped, f'/drone_{i}/cmd_accel', lambda m, i=i: got.append(i), RELIABLE)
+        probe.create_subscription(AccelStamped, f'/drone_{i}/cmd_accel',
+                                  lambda m, i=i: got.append((i, stamp_to_ns(m.header.stamp))), RELIABLE)
     ex = SingleThreadedExecutor()
     ex.add_node(coord)
     ex.add_node(probe)
     while coord.count_subscribers('/drone_0/cmd_accel') < 1 or probe.count_subscribers('/drone_0/odom') < 1 \\
             or probe.count_subscribers('/clock') < 1:
         ex.spin_once(timeout_sec=0.05)
+''')
+"""A lock-step coordinator of the two-drone scenario in this process and a probe node with a /clock publisher
+``clock``, odometry publishers ``odom`` and the commands it receives in ``got``, matched on one executor ``ex``."""
+
+
+REPEATED_CLOCK = LOCKSTEP_COORDINATOR_AND_PROBE + textwrap.dedent('''
     t = 1_000_000_000
     for i, pub in enumerate(odom):                  # both drones at rest at their starts, stamped t
         m = Odometry()
@@ -842,35 +849,7 @@ def test_a_lockstep_clock_repeat_right_after_the_tick_resends_nothing_a_later_on
     assert got == {'ticked': True, 'soon': 2, 'later': 4}, got
 
 
-EARLY_TICK = textwrap.dedent("""
-    import json, time, rclpy
-    from geometry_msgs.msg import AccelStamped
-    from nav_msgs.msg import Odometry
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-    from rosgraph_msgs.msg import Clock
-    from drone_density_ros.core.scenario import load_scenario
-    from drone_density_ros.nodes.common import RELIABLE, ns_to_stamp, stamp_to_ns
-    from drone_density_ros.nodes.coordinator import Coordinator
-    rclpy.init()
-    path = 'config/paper_cube5_n2.yaml'
-    sc = load_scenario(path)
-    coord = Coordinator(parameter_overrides=[Parameter('scenario', value=path), Parameter('use_sim_time', value=True),
-                                             Parameter('lockstep', value=True)])
-    probe = rclpy.create_node('probe')
-    clock = probe.create_publisher(Clock, '/clock', 10)
-    odom = [probe.create_publisher(Odometry, f'/drone_{i}/odom', RELIABLE) for i in range(sc.n)]
-    got = []
-    for i in range(sc.n):
-        probe.create_subscription(AccelStamped, f'/drone_{i}/cmd_accel',
-                                  lambda m, i=i: got.append((i, stamp_to_ns(m.header.stamp))), RELIABLE)
-    ex = SingleThreadedExecutor()
-    ex.add_node(coord)
-    ex.add_node(probe)
-    while coord.count_subscribers('/drone_0/cmd_accel') < 1 or probe.count_subscribers('/drone_0/odom') < 1 \\
-            or probe.count_subscribers('/clock') < 1:
-        ex.spin_once(timeout_sec=0.05)
-
+EARLY_TICK = LOCKSTEP_COORDINATOR_AND_PROBE + textwrap.dedent("""
     def state(i, t):                                # drone i at rest at its start, stamped t [ns]
         m = Odometry()
         m.header.stamp, m.header.frame_id, m.child_frame_id = ns_to_stamp(t), 'world', f'drone_{i}/base_link'

@@ -370,26 +370,30 @@ def test_a_killed_coordinator_is_reported_and_ends_the_run_as_controller_lost(tm
     assert 'outcome controller_lost' in monitor_log and 'deadlock' not in monitor_log
 
 
-@pytest.mark.ros
-def test_a_hung_monitor_ends_the_run_with_an_error_instead_of_never(tmp_path):
-    """SIGSTOP the monitor of a running lock-step swarm: the coordinator and the clock tick on, the outcome can never
-    be decided; the bring-up stops the run after --monitor-timeout (3 s) of wall time without a summary while ticks
-    came, exit 1, the reason in the summary (before: the swarm ran for ever)."""
+def _swarm_with_a_node_stopped(tmp_path, executable: str, *args: str):
+    """Run the two-drone lock-step swarm (``args`` added), SIGSTOP its one node process whose command line holds
+    ``executable`` once the monitor reports the coordinator ticking, and let the swarm end by itself (killed after
+    120 s): (its exit code, its output, its summary, the wall time [s] from the stop to its end, the coordinator's
+    statistics messages by then and at the stop)."""
+    from std_msgs.msg import String
 
     out = tmp_path / 'run'
-    swarm = subprocess.Popen([exe('swarm'), str(N2), '--clock', 'lockstep', '--no-record', '--out', str(out),
-                              '--monitor-timeout', '3'], env=isolated_env(), stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True)
-    probe = Probe('hung_probe')
-    monitor = []
+    swarm = subprocess.Popen([exe('swarm'), str(N2), '--clock', 'lockstep', '--no-record', '--out', str(out), *args],
+                             env=isolated_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    probe = Probe('stopping_probe')
+    stopped = []
     try:
-        monitor = [_node_pid_once_ticking(swarm, probe, '/monitor ')]
-        os.kill(monitor[0], signal.SIGSTOP)
+        probe.collect(String, '/coordinator/stats', 10000)
+        stopped = [_node_pid_once_ticking(swarm, probe, executable)]
+        os.kill(stopped[0], signal.SIGSTOP)
         t_stop = time.monotonic()
+        stats_at_stop = len(probe.msgs['/coordinator/stats'])
         text, _ = swarm.communicate(timeout=120)
+        waited = time.monotonic() - t_stop
+        stats = len(probe.msgs['/coordinator/stats'])
     finally:
         probe.close()
-        for pid in monitor:
+        for pid in stopped:
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
@@ -397,10 +401,18 @@ def test_a_hung_monitor_ends_the_run_with_an_error_instead_of_never(tmp_path):
         if swarm.poll() is None:
             swarm.send_signal(signal.SIGINT)
             swarm.wait(timeout=30)
-    summary = json.loads((out / 'summary.json').read_text())
-    assert swarm.returncode == 1, text[-3000:]
+    return swarm.returncode, text, json.loads((out / 'summary.json').read_text()), waited, stats, stats_at_stop
+
+
+@pytest.mark.ros
+def test_a_hung_monitor_ends_the_run_with_an_error_instead_of_never(tmp_path):
+    """SIGSTOP the monitor of a running lock-step swarm: the coordinator and the clock tick on, the outcome can never
+    be decided; the bring-up stops the run after --monitor-timeout (3 s) of wall time without a summary while ticks
+    came, exit 1, the reason in the summary (before: the swarm ran for ever)."""
+    code, text, summary, waited, _, _ = _swarm_with_a_node_stopped(tmp_path, '/monitor ', '--monitor-timeout', '3')
+    assert code == 1, text[-3000:]
     assert 'the monitor has published no summary for 3 s of wall time while the coordinator published' in summary['error']
-    assert summary['outcome'] == 'unknown' and time.monotonic() - t_stop < 60      # nobody decided one
+    assert summary['outcome'] == 'unknown' and waited < 60      # nobody decided one
 
 
 @pytest.mark.ros
@@ -410,36 +422,11 @@ def test_a_hung_lockstep_clock_stops_the_swarm_and_ends_the_run_as_clock_stopped
     /clock, so the graph stops with the clock (before that bound the swarm flew on to 'reached' with every other
     node's ROS time frozen, and nobody noticed); the monitor decides clock_stopped once ROS time has stood one step
     behind the coordinator's last tick for clock_stopped_s (15 s), and the bring-up ends the run with it."""
-    from std_msgs.msg import String
-
-    out = tmp_path / 'run'
-    swarm = subprocess.Popen([exe('swarm'), str(N2), '--clock', 'lockstep', '--no-record', '--out', str(out)],
-                             env=isolated_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    probe = Probe('hung_clock_probe')
-    clock = []
-    try:
-        probe.collect(String, '/coordinator/stats', 10000)
-        clock = [_node_pid_once_ticking(swarm, probe, '/sim_clock ')]
-        os.kill(clock[0], signal.SIGSTOP)
-        t_stop = time.monotonic()
-        n_stop = len(probe.msgs['/coordinator/stats'])
-        text, _ = swarm.communicate(timeout=120)
-        waited = time.monotonic() - t_stop
-    finally:
-        probe.close()
-        for pid in clock:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        if swarm.poll() is None:
-            swarm.send_signal(signal.SIGINT)
-            swarm.wait(timeout=30)
-    summary = json.loads((out / 'summary.json').read_text())
-    assert swarm.returncode == 1 and summary['outcome'] == 'clock_stopped', text[-3000:]
+    code, text, summary, waited, stats, stats_at_stop = _swarm_with_a_node_stopped(tmp_path, '/sim_clock ')
+    assert code == 1 and summary['outcome'] == 'clock_stopped', text[-3000:]
     assert 14.0 < waited < 60.0, waited
-    assert len(probe.msgs['/coordinator/stats']) <= n_stop + 2          # at most the tick in flight and one ahead
-    assert 'clock stopped: ROS time has stood at t = ' in (out / 'logs' / 'monitor.log').read_text()
+    assert stats <= stats_at_stop + 2                    # at most the tick in flight and one ahead
+    assert 'clock stopped: ROS time has stood at t = ' in (tmp_path / 'run' / 'logs' / 'monitor.log').read_text()
 
 
 @pytest.mark.ros
