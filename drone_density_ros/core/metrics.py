@@ -59,6 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dynamics import clamp_norm
+from .prediction import seconds_to_ns
 from .reachability import unreachable_pairs
 from .safety import step_margins
 from .scenario import RunSettings
@@ -95,7 +96,7 @@ class ControllerWatch:
 
     def __init__(self, dt: float, timeout_s: float = 1.0, lost_after_s: float = 2.0):
         self.owed_ns = int(round(CONTROLLER_TIMEOUT_TICKS * dt * 1e9))
-        self.dt_ns = int(round(dt * 1e9))
+        self.dt_ns = seconds_to_ns(dt)                    # the control grid [ns], as the nodes round it
         self.timeout_s, self.lost_after_s = float(timeout_s), float(lost_after_s)
         self.last: tuple[float, int] | None = None        # (wall time [s] of arrival, the tick's ROS time [ns])
         self.missing_since: float | None = None           # wall time [s] they became missing

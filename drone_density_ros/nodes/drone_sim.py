@@ -64,10 +64,10 @@ from ..core.timing import ns_to_s, s_to_ns
 from ..core.uncertainty.world import GustProcess, OdometryChannel, OdometryProcess, state_at
 from ..io.odom_cdr import OdomEncoder
 from ..io.plan_cdr import decode_plan
-from .rclpy_adapter import on_clock_message
 from .common import (CLOCK_SUB, CMD_ACCEL, CMD_PLAN, GROUND_TRUTH, HISTORY_PUB, ODOM, RELIABLE, WORLD_FRAME, GraphNode, Param,
                      ParameterError, base_frame, declare_parameters, heard, ns_to_stamp, plan_from_wire, run_node,
                      stamp_to_ns, warn_without_clock)
+from .rclpy_adapter import on_clock_message
 
 PARAMS = [
     Param('drone_id', 0, 'index i of this drone: frame drone_<i>/base_link, diagnostics drone_<i>/sim (run it in '
