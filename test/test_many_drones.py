@@ -359,3 +359,41 @@ def test_bench_scaling_prints_and_writes_time_against_n_with_the_nominal_share(t
         assert 0.0 < r['nominal_share'] <= 1.0 and 0.0 < r['nominal_median_ms'] <= r['max_ms']
         assert row[8] == f"{r['nominal_share']:.0%}"
     assert (tmp_path / 'scaling.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_path_lengths_sum_each_drones_sampled_steps():
+    """path_lengths: one drone around three sides of a unit square (3 m), one still (0 m), one along a diagonal
+    (sqrt 3 m in two steps)."""
+    from drone_density_ros.cli.side_by_side import path_lengths
+
+    p = np.zeros((4, 3, 3))
+    p[:, 0] = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
+    p[:, 2] = [[0, 0, 0], [0.5, 0.5, 0.5], [1, 1, 1], [1, 1, 1]]
+    assert path_lengths(p) == pytest.approx([3.0, 0.0, np.sqrt(3.0)])
+    assert path_lengths(p[:1]).tolist() == [0.0, 0.0, 0.0]
+
+
+def test_bench_side_by_side_runs_each_backend_to_its_outcome_on_the_same_scenarios(tmp_path):
+    """``bench --side-by-side``, run as a user runs it: per (N, generator) a row for each back-end, on the same
+    scenario (the --scaling density), run to its outcome; side_by_side.json in --out. A drone that reached its goal
+    flew at least the straight distance to it, so a reached run's path over straight is >= 1; 0 violations."""
+    import json
+    import subprocess
+
+    from rostest_util import exe
+    res = subprocess.run([exe('bench'), '--side-by-side', '--only', '3', '--backends', 'fast,distributed',
+                          '--generators', 'antipodal', '--out', str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    rows = [line.split() for line in res.stdout.splitlines() if line.split()[:1] == ['3']]
+    assert [(r[2], r[3]) for r in rows] == [('antipodal', 'fast'), ('antipodal', 'distributed')]
+    records = json.loads((tmp_path / 'side_by_side.json').read_text())
+    assert [(r['n'], r['solver'], r['generator']) for r in records] == [(3, 'fast', 'antipodal'),
+                                                                        (3, 'distributed', 'antipodal')]
+    for r, row in zip(records, rows):
+        assert r['outcome'] == row[4] and r['violations'] == 0 and r['airspace_violations'] == 0
+        assert r['steps'] > 0 and r['step_ms_median'] <= r['step_ms_p95']
+        if r['outcome'] == 'reached':
+            assert r['path_over_straight'] >= 1.0 and r['time_to_goal_s'] == pytest.approx(r['steps'] * 0.1)
+    bad = subprocess.run([exe('bench'), '--side-by-side', '--backends', 'fast,nope'], capture_output=True, text=True,
+                         timeout=60)
+    assert bad.returncode == 2 and '--backends' in bad.stderr and len(bad.stderr.strip().splitlines()) == 1

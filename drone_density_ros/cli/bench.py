@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     fz.add_argument('--seed', type=int, default=0, help='first fuzz seed (default 0)')
     fz.add_argument('--workers', type=int, default=2, help='fuzz worker processes (default 2)')
     fz.add_argument('--out', metavar='DIR', help='fuzz: write runs.json and the scenario of every violating run here; '
-                    'scaling: scaling.json and scaling.png')
+                    'scaling: scaling.json and scaling.png; side by side: side_by_side.json')
     sg = p.add_argument_group('scaling', 'per-tick time against N at the density of the N = 25 benchmark, every '
                               'back-end (see drone_density_ros/cli/scaling.py)')
     sg.add_argument('--scaling', metavar='N', type=int, action='append',
@@ -80,6 +80,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help='scaling: comma-separated back-ends (default fast,distributed)')
     sg.add_argument('--generators', default='random,antipodal', help='scaling: comma-separated generators')
     sg.add_argument('--ticks', type=int, default=40, help='scaling: control ticks per run (default 40)')
+    sb = p.add_argument_group('side by side', 'the back-ends on the same whole runs at the density of --scaling '
+                              '(see drone_density_ros/cli/side_by_side.py)')
+    sb.add_argument('--side-by-side', action='store_true',
+                    help='run N = 7, 25, 100 (or --only N) to their outcomes with every back-end of --backends and '
+                    'generator of --generators: outcome, time to the goals, path length, fallbacks, per-tick time; '
+                    'side_by_side.json in --out')
     return p
 
 
@@ -91,6 +97,8 @@ def main(argv) -> int:
         return _fuzz(args)
     if args.scaling:
         return _scaling(args)
+    if args.side_by_side:
+        return _side_by_side(args)
     BACKENDS.check(args.solver, '--solver')
     for n in args.only or ():
         expect_int(n, '--only', minimum=1, maximum=MAX_DRONES)
@@ -127,9 +135,9 @@ def main(argv) -> int:
     return 1 if total_viol else OUTPUT_FAULT if lost else 0
 
 
-def _scaling(args) -> int:
+def _backends_and_generators(args) -> tuple[list, list]:
+    """``--backends`` and ``--generators`` as lists, each name checked (one clear line for a bad one)."""
     from ..core.config_checks import ConfigError
-    from .scaling import run_scaling
 
     solvers = [s for s in args.backends.split(',') if s]
     for s in solvers:
@@ -138,16 +146,38 @@ def _scaling(args) -> int:
     for g in gens:
         if g not in ('random', 'antipodal', 'crossing', 'opposite_faces'):
             raise ConfigError('--generators', f'unknown generator {g!r}')
+    return solvers, gens
+
+
+def _write_records(args, name: str, records: list, also: str = '') -> int:
+    """``name`` in ``--out`` (when given); the exit status: 1 on a violation, else OUTPUT_FAULT if it was lost."""
+    lost = None
+    if args.out:
+        lost = write_outputs(Path(args.out), {name: dump_json(records) + '\n'})
+        print(f'error: bench: {lost}' if lost else f'wrote {args.out}/{name}{also}', file=sys.stderr)
+    viol = sum(r['violations'] + r['airspace_violations'] for r in records)
+    return 1 if viol else OUTPUT_FAULT if lost else 0
+
+
+def _scaling(args) -> int:
+    from .scaling import run_scaling
+
+    solvers, gens = _backends_and_generators(args)
     for n in args.scaling:
         expect_int(n, '--scaling', minimum=2, maximum=MAX_DRONES)
     expect_int(args.ticks, '--ticks', minimum=1, maximum=10_000)
     records = run_scaling(sorted(set(args.scaling)), solvers, gens, args.ticks, out=args.out)
-    lost = None
-    if args.out:
-        lost = write_outputs(Path(args.out), {'scaling.json': dump_json(records) + '\n'})
-        print(f'error: bench: {lost}' if lost else f'wrote {args.out}/scaling.json and scaling.png', file=sys.stderr)
-    viol = sum(r['violations'] + r['airspace_violations'] for r in records)
-    return 1 if viol else OUTPUT_FAULT if lost else 0
+    return _write_records(args, 'scaling.json', records, ' and scaling.png')
+
+
+def _side_by_side(args) -> int:
+    from .side_by_side import DEFAULT_COUNTS, run_side_by_side
+
+    solvers, gens = _backends_and_generators(args)
+    for n in args.only or ():
+        expect_int(n, '--only', minimum=2, maximum=MAX_DRONES)
+    records = run_side_by_side(sorted(set(args.only)) if args.only else DEFAULT_COUNTS, solvers, gens)
+    return _write_records(args, 'side_by_side.json', records)
 
 
 def _fuzz(args) -> int:
