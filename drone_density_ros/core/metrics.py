@@ -102,6 +102,11 @@ class ControllerWatch:
         self.missing_since: float | None = None           # wall time [s] they became missing
         self.ros: tuple[int, float] | None = None         # (ROS time [ns], wall time [s] it last changed)
 
+    @property
+    def last_tick_ns(self) -> int | None:
+        """ROS time [ns] of the tick whose statistics came last, None before any."""
+        return None if self.last is None else self.last[1]
+
     def heard(self, wall_s: float, tick_ns: int) -> None:
         """Statistics of the tick at ROS time ``tick_ns`` [ns] arrived at wall time ``wall_s`` [s]."""
         self.last = (float(wall_s), int(tick_ns))

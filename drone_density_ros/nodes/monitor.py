@@ -496,7 +496,8 @@ class Monitor(GraphNode):
         state = self.watch.state(wall, ros_ns)
         stood = self.watch.clock_stopped_for(wall, ros_ns)
         if self.clock_stopped_s > 0 and stood >= self.clock_stopped_s:
-            ahead = self.watch.last is not None and self.watch.last[1] > ros_ns    # ticked on the states, before /clock
+            last = self.watch.last_tick_ns
+            ahead = last is not None and last > ros_ns            # ticked on the states, before /clock
             self._fault('clock_stopped', f'clock stopped: ROS time has stood at t = {ns_to_s(ros_ns):.2f} s, '
                         + ('one period before ' if ahead else '') + f'the coordinator\'s last tick, for {stood:.1f} s '
                         'of wall time (the clock died or hung, or waits for drones that never answer)')
