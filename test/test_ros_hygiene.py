@@ -373,8 +373,9 @@ def test_a_killed_coordinator_is_reported_and_ends_the_run_as_controller_lost(tm
 def _swarm_with_a_node_stopped(tmp_path, executable: str, *args: str):
     """Run the two-drone lock-step swarm (``args`` added), SIGSTOP its one node process whose command line holds
     ``executable`` once the monitor reports the coordinator ticking, and let the swarm end by itself (killed after
-    120 s): (its exit code, its output, its summary, the wall time [s] from the stop to its end, the coordinator's
-    statistics messages by then and at the stop)."""
+    120 s): (its exit code, its output, its summary, the wall time [s] from the stop to its end, the /clock and
+    /coordinator/stats messages a probe received meanwhile, by topic)."""
+    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
     out = tmp_path / 'run'
@@ -384,13 +385,13 @@ def _swarm_with_a_node_stopped(tmp_path, executable: str, *args: str):
     stopped = []
     try:
         probe.collect(String, '/coordinator/stats', 10000)
+        probe.collect(Clock, '/clock', 10000)             # reliable, as sim_clock publishes it
         stopped = [_node_pid_once_ticking(swarm, probe, executable)]
         os.kill(stopped[0], signal.SIGSTOP)
         t_stop = time.monotonic()
-        stats_at_stop = len(probe.msgs['/coordinator/stats'])
         text, _ = swarm.communicate(timeout=120)
         waited = time.monotonic() - t_stop
-        stats = len(probe.msgs['/coordinator/stats'])
+        msgs = {topic: list(m) for topic, m in probe.msgs.items()}
     finally:
         probe.close()
         for pid in stopped:
@@ -401,7 +402,7 @@ def _swarm_with_a_node_stopped(tmp_path, executable: str, *args: str):
         if swarm.poll() is None:
             swarm.send_signal(signal.SIGINT)
             swarm.wait(timeout=30)
-    return swarm.returncode, text, json.loads((out / 'summary.json').read_text()), waited, stats, stats_at_stop
+    return swarm.returncode, text, json.loads((out / 'summary.json').read_text()), waited, msgs
 
 
 @pytest.mark.ros
@@ -409,7 +410,7 @@ def test_a_hung_monitor_ends_the_run_with_an_error_instead_of_never(tmp_path):
     """SIGSTOP the monitor of a running lock-step swarm: the coordinator and the clock tick on, the outcome can never
     be decided; the bring-up stops the run after --monitor-timeout (3 s) of wall time without a summary while ticks
     came, exit 1, the reason in the summary (before: the swarm ran for ever)."""
-    code, text, summary, waited, _, _ = _swarm_with_a_node_stopped(tmp_path, '/monitor ', '--monitor-timeout', '3')
+    code, text, summary, waited, _ = _swarm_with_a_node_stopped(tmp_path, '/monitor ', '--monitor-timeout', '3')
     assert code == 1, text[-3000:]
     assert 'the monitor has published no summary for 3 s of wall time while the coordinator published' in summary['error']
     assert summary['outcome'] == 'unknown' and waited < 60      # nobody decided one
@@ -422,10 +423,14 @@ def test_a_hung_lockstep_clock_stops_the_swarm_and_ends_the_run_as_clock_stopped
     /clock, so the graph stops with the clock (before that bound the swarm flew on to 'reached' with every other
     node's ROS time frozen, and nobody noticed); the monitor decides clock_stopped once ROS time has stood one step
     behind the coordinator's last tick for clock_stopped_s (15 s), and the bring-up ends the run with it."""
-    code, text, summary, waited, stats, stats_at_stop = _swarm_with_a_node_stopped(tmp_path, '/sim_clock ')
+    from drone_density_ros.nodes.common import stamp_to_ns
+
+    code, text, summary, waited, msgs = _swarm_with_a_node_stopped(tmp_path, '/sim_clock ')
     assert code == 1 and summary['outcome'] == 'clock_stopped', text[-3000:]
     assert 14.0 < waited < 60.0, waited
-    assert stats <= stats_at_stop + 2                    # at most the tick in flight and one ahead
+    last_clock = max(stamp_to_ns(m.clock) for m in msgs['/clock'])
+    last_tick = max(json.loads(m.data)['t_ns'] for m in msgs['/coordinator/stats'])
+    assert last_clock <= last_tick <= last_clock + 100_000_000, (last_clock, last_tick)   # at most one step ahead
     assert 'clock stopped: ROS time has stood at t = ' in (tmp_path / 'run' / 'logs' / 'monitor.log').read_text()
 
 
