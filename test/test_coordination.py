@@ -373,18 +373,20 @@ print(json.dumps({'outcome': s['outcome'], 'error': run.error, 'violations': s['
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_search_inside_a_lockstep_tick_is_not_taken_for_a_lost_coordinator(tmp_path):
-    """The default swap with the behind-time stall plans at 4.8 s, inside the tick (lock-step: ROS time waits). The
-    monitor, told to call the coordinator lost after 0.25 + 0.25 s of silence, hears its heartbeat instead and the run
-    arrives. (Before the heartbeat: controller_lost after 48 steps, measured 2026-12-24, the search 1.7 s.)"""
+    """The [0,5]^3 eight-drone swap with the layer plans inside the tick (lock-step: ROS time waits), its longest
+    search about 1.8 s headless. The monitor, told to call the coordinator lost after 0.25 + 0.25 s of silence, hears
+    its heartbeat instead and the run arrives. (Before the heartbeat: controller_lost after 48 steps, measured
+    2026-12-24 on the default swap with the behind-time stall, whose search took 1.7 s then and 0.3-0.55 s since the
+    search is compiled: too short to need the heartbeat.)"""
     import json
     import subprocess
 
     import yaml
     from rostest_util import isolated_env
 
-    data = yaml.safe_load((CONFIG / 'default.yaml').read_text())
-    data['coordination'] = {'method': 'mapf', 'behind_factor': 1}
-    path = tmp_path / 'default_behind.yaml'
+    data = yaml.safe_load((CONFIG / 'paper_cube5_n8.yaml').read_text())
+    data['coordination'] = {'method': 'mapf'}
+    path = tmp_path / 'cube5_n8_layer.yaml'
     path.write_text(yaml.safe_dump(data))
     run = subprocess.run([sys.executable, '-c', GRAPH_WITH_A_QUICK_MONITOR, str(path), str(tmp_path / 'run'), '0.25', '0.25'],
                          env=isolated_env(), capture_output=True, text=True, timeout=300)

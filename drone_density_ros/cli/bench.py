@@ -86,6 +86,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help='run N = 7, 25, 100 (or --only N) to their outcomes with every back-end of --backends and '
                     'generator of --generators: outcome, time to the goals, path length, fallbacks, per-tick time; '
                     'side_by_side.json in --out')
+    se = p.add_argument_group('search', "the coordination layer's search on fixed swaps "
+                              '(see drone_density_ros/cli/search_bench.py)')
+    se.add_argument('--search', action='store_true',
+                    help='time the searches from the [0,5]^3 example to the capacity frontier: wall time, successors, '
+                    'ms per successor, outcome (--json FILE: the rows)')
+    se.add_argument('--frontier', action='store_true', help='search: also two full-budget searches of 16-17 drones')
+    se.add_argument('--repeats', type=int, default=1, help='search: runs of each case (default 1)')
     return p
 
 
@@ -99,6 +106,8 @@ def main(argv) -> int:
         return _scaling(args)
     if args.side_by_side:
         return _side_by_side(args)
+    if args.search:
+        return _search(args)
     BACKENDS.check(args.solver, '--solver')
     for n in args.only or ():
         expect_int(n, '--only', minimum=1, maximum=MAX_DRONES)
@@ -133,6 +142,19 @@ def main(argv) -> int:
         lost = write_outputs(path.parent, {path.name: dump_json(records) + '\n'})
         print(f'error: bench: {lost}' if lost else f'wrote {args.json}', file=sys.stderr)
     return 1 if total_viol else OUTPUT_FAULT if lost else 0
+
+
+def _search(args) -> int:
+    """``bench --search``: the layer's search timed (:mod:`.search_bench`)."""
+    from .search_bench import run_search_bench
+
+    rows = run_search_bench(args.frontier, expect_int(args.repeats, '--repeats', minimum=1, maximum=100))
+    if args.json:
+        path = Path(args.json)
+        lost = write_outputs(path.parent, {path.name: dump_json(rows) + '\n'})
+        print(f'error: bench: {lost}' if lost else f'wrote {args.json}', file=sys.stderr)
+        return OUTPUT_FAULT if lost else 0
+    return 0
 
 
 def _backends_and_generators(args) -> tuple[list, list]:

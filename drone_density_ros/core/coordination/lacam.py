@@ -53,12 +53,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..segments import origin_distance, segment_distances
+from .pibt import CandidateCache, candidates, moves_valid, successor
 from .roadmap import Roadmap
 
 __all__ = ['MapfResult', 'plan_moves', 'joint_moves_valid']
 
-_TOL_M = 1e-9
 REFINE_FACTOR = 3
 """After the first plan, the search goes on for this many times the successors the first one took (LaCAM*),
 keeping the shortest plan found (within ``max_successors`` in all)."""
@@ -76,50 +75,72 @@ class MapfResult:
         ``found``, ``no_plan`` (the search space is exhausted: no plan on this roadmap) or ``budget``.
     nodes : int
         High-level nodes created.
+    reason : str
+        Why there is no plan (empty with one).
+    successors : int
+        Successor generations tried (the budget's unit).
     """
 
     configurations: list | None
     status: str
     nodes: int
     reason: str = ''
+    successors: int = 0
     steps: int = field(init=False, default=0)
 
     def __post_init__(self):
         self.steps = 0 if self.configurations is None else len(self.configurations) - 1
 
 
-MOVE_MEMO_MAX = 400_000
-"""Verdicts of pairs of moves a search keeps (:meth:`_Generator._clear`; about 60 MB); beyond, it starts afresh."""
-
-
-class _Budget(Exception):
-    pass
-
-
 def joint_moves_valid(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray, need) -> np.ndarray:
     """The move rule (module docstring) for drones a: a0 -> a1 and b: b0 -> b1 [m], flown straight in the same
-    time; broadcastable (..., 3) arrays and ``need`` (...) [m]; bool (...).
+    time; broadcastable (..., 3) arrays and ``need`` (...) [m] (broadcast to the points' shape); bool (...).
 
-    Valid: min_t |d(t)| >= min(need, |d0|) (exact, :func:`..segments.origin_distance`), and, when both move,
-    also safe one after the other in some order or the two segments that far apart.
+    Valid: min_t |d(t)| >= min(need, |d0|) (exact: the closest point of a segment to the origin), and, when both
+    move, also safe one after the other in some order or the two segments that far apart
+    (:func:`.pibt.move_valid`, compiled, whose arithmetic is :func:`..segments.origin_distance`'s and
+    :func:`..segments.segment_distances`'s).
     """
     a0, a1, b0, b1 = np.broadcast_arrays(*(np.asarray(v, float) for v in (a0, a1, b0, b1)))
-    d0 = a0 - b0
-    need_eff = np.minimum(np.broadcast_to(np.asarray(need, float), a0.shape[:-1]), np.linalg.norm(d0, axis=-1)) - _TOL_M
-    ok = np.array(origin_distance(d0, d0 + (a1 - a0) - (b1 - b0)) >= need_eff)     # a fresh, contiguous array
-    both = np.flatnonzero(ok & np.any(a1 != a0, axis=-1) & np.any(b1 != b0, axis=-1))
-    if both.size:                   # the cheap point-segment tests first, the segment-segment one where they fail
-        x0, x1, y0, y1 = (v.reshape(-1, 3)[both] for v in (a0, a1, b0, b1))
-        nb = need_eff.reshape(-1)[both]
-        # a first: a's segment clear of b at its start, then b's segment clear of a at its end (and b first alike);
-        # the distance of point q to segment [p0, p1] is origin_distance(p0 - q, p1 - q)
-        fine = ((origin_distance(x0 - y0, x1 - y0) >= nb) & (origin_distance(y0 - x1, y1 - x1) >= nb)) | \
-            ((origin_distance(y0 - x0, y1 - x0) >= nb) & (origin_distance(x0 - y1, x1 - y1) >= nb))
-        rest = np.flatnonzero(~fine)
-        if rest.size:
-            fine[rest] = segment_distances(x0[rest], x1[rest], y0[rest], y1[rest]) >= nb[rest]
-        ok.reshape(-1)[both] = fine
-    return ok
+    shape = a0.shape[:-1]
+    need = np.broadcast_to(np.asarray(need, float), shape)
+    flat = [np.ascontiguousarray(v.reshape(-1, 3)) for v in (a0, a1, b0, b1)]
+    return moves_valid(*flat, np.ascontiguousarray(need.reshape(-1))).reshape(shape)
+
+
+class _Generator:
+    """PIBT for large agents under LaCAM's constraints (module docstring), compiled (:mod:`.pibt`): the roadmap and
+    the search's arrays in the kernel's form.
+    """
+
+    def __init__(self, roadmap: Roadmap, need: np.ndarray, dist: np.ndarray, rng: np.random.Generator,
+                 calls_per_successor: int):
+        self.n = len(need)
+        self.x = np.ascontiguousarray(roadmap.points, float)
+        degrees = np.array([len(nb) for nb in roadmap.neighbours], np.int64)
+        self.neighbour_start = np.concatenate([[0], np.cumsum(degrees)]).astype(np.int64)
+        self.neighbour_index = (np.concatenate([np.asarray(nb, np.int64) for nb in roadmap.neighbours])
+                                if len(degrees) and degrees.sum() else np.zeros(0, np.int64))
+        self.owner = np.asarray(roadmap.owner, np.int64)
+        self.need = np.ascontiguousarray(need, float)
+        self.dist = np.ascontiguousarray(dist, float)
+        self.calls_per_successor = int(calls_per_successor)
+        self.tie = rng.random((self.n, len(roadmap.points))) * 1e-6
+        self.cache = CandidateCache(self.n, len(self.x), int(degrees.max()) if len(degrees) else 0)
+
+    def candidates(self, i: int, v: int) -> np.ndarray:
+        """Vertices drone i may take from v, best first (shortest remaining path, seeded ties)."""
+        return candidates(i, v, self.neighbour_start, self.neighbour_index, self.owner, self.dist, self.tie,
+                          self.cache.order, self.cache.count)
+
+    def successor(self, frm: np.ndarray, order: np.ndarray, constraints: list) -> np.ndarray | None:
+        """The next configuration from ``frm`` with ``constraints`` [(drone, vertex)], or None."""
+        fixed = np.array(constraints, np.int64).reshape(-1, 2)
+        found, to = successor(np.asarray(frm, np.int64), np.asarray(order, np.int64), fixed[:, 0].copy(),
+                              fixed[:, 1].copy(), self.x, self.neighbour_start, self.neighbour_index, self.owner,
+                              self.dist, self.tie, self.need, self.cache.order, self.cache.count,
+                              self.calls_per_successor)
+        return to if found else None
 
 
 class _Node:
@@ -132,115 +153,6 @@ class _Node:
         self.g = 0 if parent is None else parent.g + 1   # moves from the start on the best known way
         self.neighbours: set = set()
         self.tree = deque([(None, None, None, 0)])     # constraint: (parent constraint, drone, vertex, depth)
-
-
-class _Generator:
-    """PIBT for large agents under LaCAM's constraints (module docstring)."""
-
-    def __init__(self, roadmap: Roadmap, need: np.ndarray, dist: np.ndarray, rng: np.random.Generator,
-                 calls_per_successor: int):
-        self.rm = roadmap
-        self.x = roadmap.points
-        self.need = need
-        self.dist = dist
-        self.n = len(need)
-        self.calls_per_successor = calls_per_successor
-        self.tie = rng.random((self.n, len(roadmap.points))) * 1e-6
-        self.cands = {}
-        self.moves: dict = {}       # (v, u, a, b, need) -> joint_moves_valid of x[v] -> x[u] against x[a] -> x[b]
-
-    def candidates(self, i: int, v: int) -> np.ndarray:
-        """Vertices drone i may take from v, best first (shortest remaining path, seeded ties)."""
-        key = (i, v)
-        c = self.cands.get(key)
-        if c is None:
-            nb = np.array([u for u in self.rm.neighbours[v] if self.rm.usable(u, i)] + [v], int)
-            c = nb[np.argsort(self.dist[i, nb] + self.tie[i, nb], kind='stable')]
-            c = c[np.isfinite(self.dist[i, c])]
-            self.cands[key] = c
-        return c
-
-    def _clear(self, i: int, v: int, targets: np.ndarray, others: np.ndarray, to: np.ndarray,
-               frm: np.ndarray) -> np.ndarray:
-        """Whether drone i moving v -> u is valid against each of ``others`` moving frm -> to, for every u of
-        ``targets`` (K,): bool (K, M). Valid: the pair keeps its distance flown together (module docstring),
-        and, when both move, also one after the other in some order or their segments are that far apart.
-
-        The verdict of a pair of moves depends on the four vertices and the distance only, and the search asks
-        the same ones again and again (most of a failing search's time went into them): each is computed once
-        per search (:func:`joint_moves_valid`, vectorised over those not seen yet) and remembered.
-        """
-        x, memo = self.x, self.moves
-        a, b, need = frm[others].tolist(), to[others].tolist(), self.need[i, others].tolist()
-        keys = [(v, u, a[m], b[m], need[m]) for u in targets.tolist() for m in range(len(a))]
-        got = [memo.get(k) for k in keys]
-        new = [c for c, g in enumerate(got) if g is None]
-        if new:
-            if len(memo) > MOVE_MEMO_MAX:
-                memo.clear()
-            q = np.array([keys[c][:4] for c in new])
-            ok = joint_moves_valid(x[q[:, 0]], x[q[:, 1]], x[q[:, 2]], x[q[:, 3]], [keys[c][4] for c in new])
-            for c, r in zip(new, ok.tolist()):
-                memo[keys[c]] = got[c] = r
-        return np.array(got, bool).reshape(len(targets), len(a))
-
-    def successor(self, frm: np.ndarray, order: np.ndarray, constraints: list) -> np.ndarray | None:
-        """The next configuration from ``frm`` with ``constraints`` [(drone, vertex)], or None."""
-        to = np.full(self.n, -1)
-        self.calls = 0
-        for i, u in constraints:
-            assigned = np.flatnonzero(to >= 0)
-            if assigned.size and not self._clear(i, frm[i], np.array([u]), assigned, to, frm).all():
-                return None
-            to[i] = u
-        try:
-            # a constrained move pushes the unconstrained drones whose staying it conflicts with (as PIBT does)
-            for i, u in constraints:
-                v, target = int(frm[i]), np.array([u])
-                free = np.flatnonzero(to < 0)
-                blocked = free[~self._clear(i, v, target, free, frm, frm)[0]] if free.size else free
-                if not self._push(i, v, target, blocked, frm, to):
-                    return None
-            for i in order:
-                if to[i] < 0 and not self._pibt(int(i), frm, to):
-                    return None
-        except _Budget:
-            return None
-        return to
-
-    def _push(self, i: int, v: int, target: np.ndarray, blocked: np.ndarray, frm: np.ndarray,
-              to: np.ndarray) -> bool:
-        """Drone i, assigned v -> ``target`` (1,), makes each of the ``blocked`` drones (unassigned when the move
-        was chosen, and conflicting with it if they stayed) move first (recursively). On failure the caller
-        restores ``to``.
-        """
-        for k in blocked:
-            if to[k] >= 0:                          # moved by an earlier blocker's recursion: still compatible?
-                if not self._clear(i, v, target, np.array([k]), to, frm)[0, 0]:
-                    return False
-            elif not self._pibt(int(k), frm, to):
-                return False
-        return True
-
-    def _pibt(self, i: int, frm: np.ndarray, to: np.ndarray) -> bool:
-        self.calls += 1
-        if self.calls > self.calls_per_successor:
-            raise _Budget
-        v = int(frm[i])
-        cands = self.candidates(i, v)
-        assigned = np.flatnonzero(to >= 0)
-        if assigned.size:
-            cands = cands[self._clear(i, v, cands, assigned, to, frm).all(axis=1)]
-        free = np.flatnonzero(to < 0)
-        free = free[free != i]
-        blocking = self._clear(i, v, cands, free, frm, frm) if free.size else np.ones((len(cands), 0), bool)
-        for c, u in enumerate(cands):
-            saved = to.copy()
-            to[i] = int(u)
-            if self._push(i, v, cands[c:c + 1], free[~blocking[c]], frm, to):
-                return True
-            to[:] = saved
-        return False
 
 
 def plan_moves(roadmap: Roadmap, starts: np.ndarray, goals: np.ndarray, need: np.ndarray, *,
@@ -326,12 +238,12 @@ def plan_moves(roadmap: Roadmap, starts: np.ndarray, goals: np.ndarray, need: np
         while node is not None:
             path.append(np.array(node.config))
             node = node.parent
-        return MapfResult(path[::-1], 'found', nodes)
+        return MapfResult(path[::-1], 'found', nodes, successors=tried)
     if not stack:
-        return MapfResult(None, 'no_plan', nodes, 'the search exhausted every configuration reachable on the roadmap')
+        return MapfResult(None, 'no_plan', nodes, 'the search exhausted every configuration reachable on the roadmap', tried)
     if nodes >= max_nodes:
-        return MapfResult(None, 'budget', nodes, f'no plan within {max_nodes} search nodes')
-    return MapfResult(None, 'budget', nodes, f'no plan within {max_successors} successor generations')
+        return MapfResult(None, 'budget', nodes, f'no plan within {max_nodes} search nodes', tried)
+    return MapfResult(None, 'budget', nodes, f'no plan within {max_successors} successor generations', tried)
 
 
 def _rewire(start: _Node) -> None:

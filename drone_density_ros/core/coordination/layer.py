@@ -156,7 +156,8 @@ class JointPlanner:
                     res = plan_moves(rm, g0 + np.arange(n), g0 + n + np.arange(n), need,
                                      seed=seed, max_successors=self.settings.max_successors)
                     attempts.append({'buffer_m': buffer, 'step_m': rm.step_m, 'status': res.status,
-                                     'reason': res.reason, 'steps': res.steps, 'nodes': res.nodes})
+                                     'reason': res.reason, 'steps': res.steps, 'nodes': res.nodes,
+                                     'successors': res.successors})
                     if res.configurations is not None:
                         pos = rm.points[np.array(res.configurations)]           # (T+1, N, 3)
                         if self.settings.shortcut:
